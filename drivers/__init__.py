@@ -1,0 +1,31 @@
+"""Arm drivers: one contract (ArmDriver), drivers chosen by name (make_driver)."""
+
+from drivers.base import ArmDriver, JointSpec, JointState, Lifecycle
+from drivers.errors import (
+    ConfigError,
+    DeviceDisconnected,
+    DeviceFault,
+    DeviceTimeout,
+    DriverError,
+    LifecycleError,
+    ProtocolError,
+    TargetOutOfLimits,
+)
+from drivers.registry import available_drivers, make_driver
+
+__all__ = [
+    "ArmDriver",
+    "ConfigError",
+    "DeviceDisconnected",
+    "DeviceFault",
+    "DeviceTimeout",
+    "DriverError",
+    "JointSpec",
+    "JointState",
+    "Lifecycle",
+    "LifecycleError",
+    "ProtocolError",
+    "TargetOutOfLimits",
+    "available_drivers",
+    "make_driver",
+]

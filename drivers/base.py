@@ -1,0 +1,257 @@
+"""The one contract every arm driver implements.
+
+A driver owns a transport (a serial port or a CAN bus) and the device units behind it
+(steps, ticks, counts). Above this contract everything is SI: radians, rad/s, seconds.
+The lifecycle follows ros2_control's hardware components:
+
+    UNCONFIGURED --open()--> UNCONFIGURED (connected) --configure()--> INACTIVE
+    INACTIVE --enable()--> ACTIVE --disable()--> INACTIVE --close()--> CLOSED
+
+Any transport or device failure moves the driver to ERROR; `recover()` clears a
+device fault and returns to INACTIVE. Controllers never see a driver: the bench calls
+`write()` then `read()` once per control period.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from abc import ABC, abstractmethod
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any, TypeVar
+
+import numpy as np
+
+from drivers.errors import DeviceFault, DriverError, LifecycleError, TargetOutOfLimits
+
+
+class Lifecycle(enum.Enum):
+    """Lifecycle state of a driver."""
+
+    UNCONFIGURED = "unconfigured"
+    INACTIVE = "inactive"
+    ACTIVE = "active"
+    ERROR = "error"
+    CLOSED = "closed"
+
+
+@dataclass(frozen=True)
+class JointSpec:
+    """One joint as the driver exposes it: name, limits [rad], resolution [rad], speed [rad/s]."""
+
+    name: str
+    lower: float
+    upper: float
+    resolution: float
+    max_velocity: float
+
+    def contains(self, angle: float) -> bool:
+        """True when `angle` lies within the limits (inclusive)."""
+        return self.lower <= angle <= self.upper
+
+
+@dataclass(frozen=True)
+class JointState:
+    """Measured state of all joints at one instant.
+
+    `stamp` is the device clock in seconds (the card's clock for the pulse card),
+    `host_time` the host's monotonic clock when the state arrived. `faults` holds the names
+    of latched device faults (empty when healthy); `residual` is the part of the last
+    target that the joint resolution could not represent [rad].
+    """
+
+    stamp: float
+    host_time: float
+    positions: np.ndarray
+    velocities: np.ndarray
+    faults: tuple[str, ...] = ()
+    residual: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    flags: tuple[str, ...] = ()
+
+
+_T = TypeVar("_T")
+
+
+class ArmDriver(ABC):
+    """Base of every arm driver: lifecycle bookkeeping around the device hooks.
+
+    Subclasses implement the `_on_*` hooks and `_write`/`_read`; this class checks the
+    lifecycle, validates targets against the joint limits, and moves to ERROR when a hook
+    raises a DriverError, so every driver behaves the same way at the contract.
+    """
+
+    def __init__(self, device: str, joints: Sequence[JointSpec]) -> None:
+        self.device = device
+        self._joints = tuple(joints)
+        self._state = Lifecycle.UNCONFIGURED
+        self._connected = False
+        self.last_error: DriverError | None = None
+
+    # --- description -------------------------------------------------------------------
+    @property
+    def joints(self) -> tuple[JointSpec, ...]:
+        """The joints, in command order."""
+        return self._joints
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        """Joint names, in command order."""
+        return tuple(j.name for j in self._joints)
+
+    @property
+    def state(self) -> Lifecycle:
+        """Current lifecycle state."""
+        return self._state
+
+    def describe(self) -> dict[str, Any]:
+        """Identity of the driver and device, for logs and recordings."""
+        return {"driver": type(self).__name__, "device": self.device}
+
+    # --- lifecycle ---------------------------------------------------------------------
+    def open(self) -> None:
+        """Open the transport and identify the device (stays UNCONFIGURED)."""
+        self._require({Lifecycle.UNCONFIGURED}, "open")
+        if not self._connected:
+            self._guarded(self._on_open)
+            self._connected = True
+
+    def configure(self) -> None:
+        """Send the joint configuration; afterwards state is readable (INACTIVE)."""
+        self._require({Lifecycle.UNCONFIGURED}, "configure")
+        if not self._connected:
+            self.open()
+        self._guarded(self._on_configure)
+        self._state = Lifecycle.INACTIVE
+
+    def enable(self) -> None:
+        """Energise the joints; afterwards `write` applies commands (ACTIVE)."""
+        self._require({Lifecycle.INACTIVE}, "enable")
+        self._guarded(self._on_enable)
+        self._state = Lifecycle.ACTIVE
+
+    def disable(self) -> None:
+        """Stop applying commands and de-energise (INACTIVE)."""
+        self._require({Lifecycle.ACTIVE}, "disable")
+        self._guarded(self._on_disable)
+        self._state = Lifecycle.INACTIVE
+
+    def stop(self) -> None:
+        """Controlled stop: bring the joints to rest, then disable (INACTIVE)."""
+        self._require({Lifecycle.ACTIVE}, "stop")
+        self._guarded(self._on_stop)
+        self._state = Lifecycle.INACTIVE
+
+    def emergency_stop(self) -> None:
+        """Cut motion at once, in any state; never raises. Leaves the driver in ERROR."""
+        if self._connected:
+            try:
+                self._on_emergency_stop()
+            except Exception as exc:  # an e-stop must not fail
+                self.last_error = DriverError(self.device, f"emergency stop not confirmed: {exc}")
+        if self._state is not Lifecycle.CLOSED:
+            self._state = Lifecycle.ERROR
+
+    def recover(self) -> None:
+        """Clear a latched device fault after an error; returns to INACTIVE."""
+        self._require({Lifecycle.ERROR}, "recover")
+        self._guarded(self._on_recover)
+        self._state = Lifecycle.INACTIVE
+
+    def close(self) -> None:
+        """Release the transport, in any state; idempotent (CLOSED)."""
+        if self._state is Lifecycle.CLOSED:
+            return
+        try:
+            if self._connected:
+                self._on_close()
+        finally:
+            self._connected = False
+            self._state = Lifecycle.CLOSED
+
+    def __enter__(self) -> ArmDriver:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # --- per period --------------------------------------------------------------------
+    def write(self, targets: Sequence[float] | np.ndarray, period: float) -> None:
+        """Command joint position targets [rad] to be reached over the next `period` [s]."""
+        self._require({Lifecycle.ACTIVE}, "write")
+        q = np.asarray(targets, dtype=float)
+        if q.shape != (len(self._joints),):
+            raise TargetOutOfLimits(
+                self.device, f"expected {len(self._joints)} joint targets, got shape {q.shape}"
+            )
+        if not (math.isfinite(period) and period > 0):
+            raise TargetOutOfLimits(self.device, f"period must be a positive number of seconds, got {period}")
+        for joint, value in zip(self._joints, q, strict=True):
+            if not math.isfinite(value) or not joint.contains(value):
+                raise TargetOutOfLimits(
+                    self.device,
+                    f"target {value:.6g} rad for joint {joint.name} outside "
+                    f"[{joint.lower:.6g}, {joint.upper:.6g}]",
+                )
+        self._guarded(lambda: self._write(q, period))
+
+    def read(self) -> JointState:
+        """Measured joint state (after the last write, or a fresh poll)."""
+        self._require({Lifecycle.INACTIVE, Lifecycle.ACTIVE, Lifecycle.ERROR}, "read")
+        joint_state = self._guarded(self._read)
+        if joint_state.faults and self._state is not Lifecycle.ERROR:
+            # A latched device fault is reported, not raised: the caller gets the data and
+            # finds the driver in ERROR with the cause in last_error.
+            self.last_error = DeviceFault(
+                self.device, f"device fault {', '.join(joint_state.faults)}", joint_state.faults
+            )
+            self._state = Lifecycle.ERROR
+        return joint_state
+
+    # --- helpers -----------------------------------------------------------------------
+    def _require(self, allowed: set[Lifecycle], action: str) -> None:
+        if self._state not in allowed:
+            names = ", ".join(sorted(s.value for s in allowed))
+            raise LifecycleError(
+                self.device, f"cannot {action} in state {self._state.value} (needs {names})"
+            )
+
+    def _guarded(self, hook: Callable[[], _T]) -> _T:
+        try:
+            return hook()
+        except DriverError as exc:
+            self.last_error = exc
+            if self._state is not Lifecycle.CLOSED and not isinstance(exc, TargetOutOfLimits):
+                self._state = Lifecycle.ERROR
+            raise
+
+    # --- device hooks ------------------------------------------------------------------
+    @abstractmethod
+    def _on_open(self) -> None: ...
+
+    @abstractmethod
+    def _on_configure(self) -> None: ...
+
+    @abstractmethod
+    def _on_enable(self) -> None: ...
+
+    @abstractmethod
+    def _on_disable(self) -> None: ...
+
+    @abstractmethod
+    def _on_stop(self) -> None: ...
+
+    @abstractmethod
+    def _on_emergency_stop(self) -> None: ...
+
+    @abstractmethod
+    def _on_recover(self) -> None: ...
+
+    @abstractmethod
+    def _on_close(self) -> None: ...
+
+    @abstractmethod
+    def _write(self, targets: np.ndarray, period: float) -> None: ...
+
+    @abstractmethod
+    def _read(self) -> JointState: ...

@@ -1,0 +1,205 @@
+"""Configuration of a pulse-card arm: SI in, the card's step units out.
+
+A configuration entry (a TOML table or a dict) names every joint with its limits and its
+drive train; this module validates it with messages that name the key, and converts it
+into the card's AXIS_CONFIG values.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from fractions import Fraction
+from typing import Any
+
+from drivers.errors import ConfigError
+from drivers.pulse_card.wire import AxisConfig
+
+
+@dataclass(frozen=True)
+class StepperJoint:
+    """One stepper-driven joint, SI units; `steps_per_joint_rev` fixes the step angle."""
+
+    name: str
+    lower: float
+    upper: float
+    steps_per_rev: int
+    microsteps: int
+    gear: Fraction
+    invert_dir: bool
+    max_velocity: float
+    max_acceleration: float
+    min_velocity: float
+    stall_tolerance: float
+    home: float
+    soft_limits: bool
+
+    @property
+    def steps_per_joint_rev(self) -> Fraction:
+        """Microsteps per joint revolution."""
+        return self.steps_per_rev * self.microsteps * self.gear
+
+    @property
+    def step_angle(self) -> float:
+        """Joint angle of one step [rad]."""
+        return float(2 * math.pi / self.steps_per_joint_rev)
+
+    def to_steps(self, angle: float) -> float:
+        """Angle [rad] to (fractional) steps from the home position."""
+        return (angle - self.home) / self.step_angle
+
+    def to_angle(self, steps: int) -> float:
+        """Step counter to angle [rad]: exactly home + steps x step angle."""
+        return self.home + steps * self.step_angle
+
+    def axis_config(self, axis: int) -> AxisConfig:
+        """The card's AXIS_CONFIG for this joint on `axis`."""
+        q = self.step_angle
+        if self.soft_limits:
+            # Inside the joint limits: ceil/floor keep the soft limit within [lower, upper].
+            limit_min = math.ceil(self.to_steps(self.lower) - 1e-9)
+            limit_max = math.floor(self.to_steps(self.upper) + 1e-9)
+        else:
+            limit_min = limit_max = 0
+        return AxisConfig(
+            axis=axis,
+            invert_dir=self.invert_dir,
+            steps_per_rev=self.steps_per_rev,
+            microsteps=self.microsteps,
+            gear_num=self.gear.numerator,
+            gear_den=self.gear.denominator,
+            max_rate=max(1, round(self.max_velocity / q)),
+            max_accel=max(1, round(self.max_acceleration / q)),
+            min_rate=round(self.min_velocity / q),
+            stall_threshold=round(self.stall_tolerance / q),
+            limit_min=limit_min,
+            limit_max=limit_max,
+        )
+
+
+@dataclass(frozen=True)
+class PulseCardConfig:
+    """Everything the pulse-card driver needs besides the device string."""
+
+    joints: tuple[StepperJoint, ...]
+    baudrate: int = 1_000_000
+    reply_timeout: float = 0.05
+    retries: int = 3
+    watchdog: float = 0.5
+    zero_on_configure: bool = False
+
+    @classmethod
+    def from_mapping(cls, entry: Mapping[str, Any], source: str = "driver config") -> PulseCardConfig:
+        """Validate a config entry; raises ConfigError naming `source`, the key and the problem."""
+        reader = _Reader(entry, source)
+        joints_raw = entry.get("joints")
+        if not isinstance(joints_raw, list) or not joints_raw:
+            raise ConfigError(source, "'joints' must be a non-empty list of joint tables")
+        if len(joints_raw) > 8:
+            raise ConfigError(source, f"'joints' has {len(joints_raw)} entries; the card drives at most 8")
+        joints = tuple(_joint(j, f"{source}: joints[{i}]") for i, j in enumerate(joints_raw))
+        names = [j.name for j in joints]
+        if len(set(names)) != len(names):
+            raise ConfigError(source, f"joint names must be unique, got {names}")
+        return cls(
+            joints=joints,
+            baudrate=reader.integer("baudrate", 1_000_000, low=1200),
+            reply_timeout=reader.number("reply_timeout", 0.05, low=1e-3, high=5.0),
+            retries=reader.integer("retries", 3, low=0, high=20),
+            watchdog=reader.number("watchdog", 0.5, low=0.0, high=65.0),
+            zero_on_configure=reader.boolean("zero_on_configure", False),
+        )
+
+
+class _Reader:
+    """Typed access to one table, with errors that say where."""
+
+    def __init__(self, table: Any, where: str) -> None:
+        if not isinstance(table, Mapping):
+            raise ConfigError(where, f"expected a table, got {type(table).__name__}")
+        self.table = table
+        self.where = where
+
+    def _get(self, key: str, default: Any) -> Any:
+        if key not in self.table:
+            if default is None:
+                raise ConfigError(self.where, f"missing key '{key}'")
+            return default
+        return self.table[key]
+
+    def number(self, key: str, default: float | None = None, low: float = -math.inf,
+               high: float = math.inf) -> float:
+        value = self._get(key, default)
+        if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+            raise ConfigError(self.where, f"'{key}' must be a finite number, got {value!r}")
+        if not low <= value <= high:
+            raise ConfigError(self.where, f"'{key}' = {value} outside [{low}, {high}]")
+        return float(value)
+
+    def integer(self, key: str, default: int | None = None, low: int = 0, high: int = 2**31 - 1) -> int:
+        value = self._get(key, default)
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(self.where, f"'{key}' must be an integer, got {value!r}")
+        if not low <= value <= high:
+            raise ConfigError(self.where, f"'{key}' = {value} outside [{low}, {high}]")
+        return value
+
+    def boolean(self, key: str, default: bool) -> bool:
+        value = self._get(key, default)
+        if not isinstance(value, bool):
+            raise ConfigError(self.where, f"'{key}' must be true or false, got {value!r}")
+        return value
+
+    def string(self, key: str) -> str:
+        value = self._get(key, None)
+        if not isinstance(value, str) or not value:
+            raise ConfigError(self.where, f"'{key}' must be a non-empty string, got {value!r}")
+        return value
+
+    def gear(self, key: str) -> Fraction:
+        value = self._get(key, 1)
+        try:
+            if isinstance(value, list) and len(value) == 2:
+                gear = Fraction(int(value[0]), int(value[1]))
+            elif isinstance(value, int | float) and not isinstance(value, bool):
+                gear = Fraction(value).limit_denominator(1000)
+            else:
+                raise ValueError
+        except (ValueError, ZeroDivisionError, TypeError, OverflowError):
+            raise ConfigError(self.where, f"'{key}' must be a positive number or [num, den], got {value!r}") from None
+        if gear <= 0 or gear.numerator > 65535 or gear.denominator > 65535:
+            raise ConfigError(self.where, f"'{key}' = {value!r} must be positive with terms below 65536")
+        return gear
+
+
+def _joint(table: Any, where: str) -> StepperJoint:
+    r = _Reader(table, where)
+    name = r.string("name")
+    lower = r.number("lower", None)
+    upper = r.number("upper", None)
+    if not lower < upper:
+        raise ConfigError(where, f"'lower' ({lower}) must be below 'upper' ({upper})")
+    microsteps = r.integer("microsteps", 8, low=1, high=256)
+    if microsteps & (microsteps - 1):
+        raise ConfigError(where, f"'microsteps' = {microsteps} must be a power of two")
+    joint = StepperJoint(
+        name=name,
+        lower=lower,
+        upper=upper,
+        steps_per_rev=r.integer("steps_per_rev", 200, low=1, high=65535),
+        microsteps=microsteps,
+        gear=r.gear("gear_ratio"),
+        invert_dir=r.boolean("invert_dir", False),
+        max_velocity=r.number("max_velocity", 1.0, low=1e-6),
+        max_acceleration=r.number("max_acceleration", 5.0, low=1e-6),
+        min_velocity=r.number("min_velocity", 0.0, low=0.0),
+        stall_tolerance=r.number("stall_tolerance", 0.0, low=0.0),
+        home=r.number("home", 0.0),
+        soft_limits=r.boolean("soft_limits", True),
+    )
+    if joint.min_velocity > joint.max_velocity:
+        raise ConfigError(where, "'min_velocity' must not exceed 'max_velocity'")
+    if not joint.lower <= joint.home <= joint.upper:
+        raise ConfigError(where, f"'home' ({joint.home}) must lie within [lower, upper]")
+    return joint

@@ -1,0 +1,347 @@
+"""ArmDriver for the FPGA pulse card: joint angles over the serial pulse-train protocol.
+
+One MOVE round trip per control period: the host turns each absolute joint target into an
+absolute step target (round half to even), sends the difference to where the card's queue
+will end (`planned`), and gets the card's STATUS back in the same exchange.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+import serial
+
+from drivers.base import ArmDriver, JointSpec, JointState
+from drivers.errors import DeviceDisconnected, DeviceFault, DeviceTimeout, ProtocolError
+from drivers.pulse_card.config import PulseCardConfig
+from drivers.pulse_card.wire import (
+    ACK_BIT,
+    NAK,
+    Command,
+    Fault,
+    Flag,
+    Frame,
+    FrameParser,
+    Identity,
+    NakReason,
+    Status,
+    bit_names,
+    encode_enable,
+    encode_frame,
+    encode_move,
+    encode_zero,
+)
+from drivers.serial_port import open_serial
+
+PROTOCOL_VERSION = 1
+_MAX_RAMP_SEGMENTS = 200
+
+
+@dataclass
+class ProtocolCounters:
+    """Host-side protocol counters, plus the card's own from its last STATUS."""
+
+    requests: int = 0
+    retransmits: int = 0
+    naks: int = 0
+    host_crc_errors: int = 0
+    stale_replies: int = 0
+    card_crc_errors: int = 0
+    card_duplicates: int = 0
+
+    def as_dict(self) -> dict[str, int]:
+        """Counters by name."""
+        return asdict(self)
+
+
+class PulseCardDriver(ArmDriver):
+    """N-axis stepper arm behind the pulse card on a serial device or pyserial URL."""
+
+    def __init__(self, config: PulseCardConfig, device: str) -> None:
+        joints = [
+            JointSpec(j.name, j.lower, j.upper, j.step_angle, j.max_velocity) for j in config.joints
+        ]
+        super().__init__(device, joints)
+        self.config = config
+        self.counters = ProtocolCounters()
+        self.identity: Identity | None = None
+        self._port: serial.SerialBase | None = None
+        self._parser = FrameParser()
+        self._seq = 0
+        self._status: Status | None = None
+        self._status_fresh = False
+        self._status_host_time = 0.0
+        self._last_period_us = 20_000
+        self._residual = np.zeros(len(joints))
+        self._clock_base = 0
+        self._clock_last: int | None = None
+
+    @classmethod
+    def from_config(cls, entry: Mapping[str, Any], device: str) -> PulseCardDriver:
+        """Factory used by `drivers.make_driver`."""
+        return cls(PulseCardConfig.from_mapping(entry, source=f"pulse_card driver for {device}"), device)
+
+    def describe(self) -> dict[str, Any]:
+        """Driver, device and card identity."""
+        info = super().describe()
+        if self.identity is not None:
+            info.update(
+                model=self.identity.model,
+                serial_number=self.identity.serial_number,
+                firmware_version=f"{self.identity.firmware_version >> 8}.{self.identity.firmware_version & 0xFF}",
+                lockstep=self.identity.lockstep,
+            )
+        return info
+
+    @property
+    def status(self) -> Status | None:
+        """The last STATUS the card sent (device units), for diagnostics."""
+        return self._status
+
+    # --- transport ---------------------------------------------------------------------
+    def _send(self, data: bytes) -> None:
+        assert self._port is not None
+        try:
+            self._port.write(data)
+        except (serial.SerialException, OSError) as exc:
+            raise DeviceDisconnected(self.device, f"pulse card unplugged or port closed ({exc})") from exc
+
+    def _receive_until(self, seq: int, deadline: float) -> Frame | None:
+        assert self._port is not None
+        while True:
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                return None
+            try:
+                chunk = self._port.read(max(1, self._port.in_waiting))
+            except (serial.SerialException, OSError) as exc:
+                raise DeviceDisconnected(self.device, f"pulse card unplugged or port closed ({exc})") from exc
+            if not chunk:
+                continue
+            before = self._parser.crc_errors
+            frames = self._parser.feed(chunk)
+            self.counters.host_crc_errors += self._parser.crc_errors - before
+            for frame in frames:
+                if frame.seq == seq:
+                    return frame
+                self.counters.stale_replies += 1
+
+    def _request(self, cmd: Command, payload: bytes = b"", retries: int | None = None) -> bytes:
+        """Send one request, resend it on silence, and return the ACK payload."""
+        if self._port is None:
+            raise DeviceDisconnected(self.device, "port is not open")
+        tries = 1 + (self.config.retries if retries is None else retries)
+        self._seq = (self._seq + 1) & 0xFF
+        seq = self._seq
+        frame = encode_frame(seq, cmd, payload)
+        self.counters.requests += 1
+        reply: Frame | None = None
+        for attempt in range(tries):
+            if attempt:
+                self.counters.retransmits += 1
+                self._parser.reset()
+            self._send(frame)
+            reply = self._receive_until(seq, time.monotonic() + self.config.reply_timeout)
+            if reply is not None:
+                break
+        if reply is None:
+            raise DeviceTimeout(
+                self.device,
+                f"pulse card did not answer {cmd.name} (seq {seq}) after {tries} tries of "
+                f"{self.config.reply_timeout * 1e3:.0f} ms",
+            )
+        if reply.cmd == NAK:
+            self.counters.naks += 1
+            self._raise_nak(cmd, reply.payload)
+        if reply.cmd != cmd | ACK_BIT:
+            expected = cmd | ACK_BIT
+            raise ProtocolError(self.device, f"reply code 0x{reply.cmd:02X} to {cmd.name}, expected 0x{expected:02X}")
+        return reply.payload
+
+    def _raise_nak(self, cmd: Command, payload: bytes) -> None:
+        if len(payload) != 2:
+            raise ProtocolError(self.device, f"malformed NAK to {cmd.name}: {payload.hex()}")
+        try:
+            reason = NakReason(payload[1]).name
+        except ValueError:
+            reason = f"reason {payload[1]}"
+        if payload[1] == NakReason.FAULTED and cmd != Command.STATUS:
+            status = self._poll_status()
+            faults = self._fault_names(status)
+            raise DeviceFault(self.device, f"pulse card refused {cmd.name}: fault {', '.join(faults)} latched", faults)
+        raise ProtocolError(self.device, f"pulse card refused {cmd.name}: {reason}")
+
+    def _decode_status(self, payload: bytes, cmd: Command) -> Status:
+        try:
+            status = Status.decode(payload)
+        except ValueError as exc:
+            raise ProtocolError(self.device, f"bad STATUS in reply to {cmd.name}: {exc}") from exc
+        if len(status.axes) < len(self.joints):
+            raise ProtocolError(self.device, f"STATUS has {len(status.axes)} axes, need {len(self.joints)}")
+        self._status = status
+        self._status_host_time = time.monotonic()
+        self.counters.card_crc_errors = status.crc_errors
+        self.counters.card_duplicates = status.duplicates
+        self._advance_clock(status.card_time_us)
+        return status
+
+    def _poll_status(self) -> Status:
+        return self._decode_status(self._request(Command.STATUS), Command.STATUS)
+
+    def _advance_clock(self, raw_us: int) -> None:
+        if self._clock_last is not None:
+            self._clock_base += (raw_us - self._clock_last) & 0xFFFFFFFF
+        else:
+            self._clock_base = raw_us
+        self._clock_last = raw_us
+
+    def _fault_names(self, status: Status) -> tuple[str, ...]:
+        names = []
+        for fault in bit_names(status.faults, Fault):
+            if fault in ("stall", "limit") and status.fault_axes:
+                axes = [self.joints[i].name for i in range(len(self.joints)) if status.fault_axes >> i & 1]
+                names.append(f"{fault} ({', '.join(axes)})")
+            else:
+                names.append(fault)
+        return tuple(names)
+
+    def _check_faults(self, status: Status) -> None:
+        if status.faults:
+            faults = self._fault_names(status)
+            raise DeviceFault(self.device, f"pulse card latched fault {', '.join(faults)}", faults)
+
+    # --- lifecycle hooks ---------------------------------------------------------------
+    def _on_open(self) -> None:
+        self._port = open_serial(self.device, self.config.baudrate, self.config.reply_timeout)
+        try:
+            self._port.reset_input_buffer()
+            identity = Identity.decode(self._request(Command.IDENTIFY))
+        except ValueError as exc:
+            raise ProtocolError(self.device, f"bad IDENTIFY reply: {exc}") from exc
+        except BaseException:
+            self._port.close()
+            self._port = None
+            raise
+        if identity.protocol_version != PROTOCOL_VERSION:
+            raise ProtocolError(
+                self.device, f"card speaks protocol v{identity.protocol_version}, driver v{PROTOCOL_VERSION}"
+            )
+        if identity.n_axes < len(self.joints):
+            raise ProtocolError(self.device, f"card has {identity.n_axes} axes, config names {len(self.joints)} joints")
+        self.identity = identity
+
+    def _on_configure(self) -> None:
+        for axis, joint in enumerate(self.config.joints):
+            self._request(Command.CONFIG_AXIS, joint.axis_config(axis).encode())
+        if self.config.zero_on_configure:
+            self._request(Command.ZERO, encode_zero((1 << len(self.joints)) - 1))
+        self._poll_status()
+
+    def _on_enable(self) -> None:
+        watchdog_ms = min(65535, round(self.config.watchdog * 1000))
+        self._request(Command.ENABLE, encode_enable(True, watchdog_ms))
+        self._check_faults(self._poll_status())
+        self._residual[:] = 0.0
+
+    def _on_disable(self) -> None:
+        self._request(Command.ENABLE, encode_enable(False, 0))
+
+    def _on_stop(self) -> None:
+        self._ramp_down()
+        self._decode_status(self._request(Command.STOP), Command.STOP)
+        self._request(Command.ENABLE, encode_enable(False, 0))
+
+    def _ramp_down(self) -> None:
+        """Decelerate every axis at its max acceleration until it is below its start rate."""
+        assert self._status is not None
+        period_us = self._last_period_us
+        t = period_us / 1e6
+        rates = [a.rate for a in self._status.axes[: len(self.joints)]]
+        cfg = [j.axis_config(i) for i, j in enumerate(self.config.joints)]
+        for _ in range(_MAX_RAMP_SEGMENTS):
+            if all(abs(r) <= c.min_rate for r, c in zip(rates, cfg, strict=True)):
+                return
+            rates = [
+                int(math.copysign(max(abs(r) - c.max_accel * t, 0.0), r))
+                for r, c in zip(rates, cfg, strict=True)
+            ]
+            counts = [int(r * t) for r in rates]
+            status = self._decode_status(self._request(Command.MOVE, encode_move(period_us, counts)), Command.MOVE)
+            self._check_faults(status)
+
+    def _on_emergency_stop(self) -> None:
+        self._request(Command.ESTOP, retries=1)
+
+    def _on_recover(self) -> None:
+        self._request(Command.CLEAR_FAULT)
+        self._check_faults(self._poll_status())
+
+    def _on_close(self) -> None:
+        if self._port is None:
+            return
+        try:
+            if self._status is not None and self._status.flags & Flag.ENABLED:
+                self._request(Command.ENABLE, encode_enable(False, 0), retries=0)
+        except Exception:  # closing must not fail because the card is gone
+            pass
+        finally:
+            self._port.close()
+            self._port = None
+
+    # --- per period --------------------------------------------------------------------
+    def zero(self) -> None:
+        """Declare the current pose the home pose: every joint's counter becomes 0."""
+        self._require_connected()
+        self._guarded(lambda: self._request(Command.ZERO, encode_zero((1 << len(self.joints)) - 1)))
+        self._guarded(self._poll_status)
+
+    def _require_connected(self) -> None:
+        if self._port is None:
+            raise DeviceDisconnected(self.device, "port is not open")
+
+    def step_targets(self, targets: np.ndarray) -> np.ndarray:
+        """Absolute step targets for joint targets [rad] (round half to even)."""
+        steps = np.array([j.to_steps(v) for j, v in zip(self.config.joints, targets, strict=True)])
+        return np.rint(steps).astype(np.int64)
+
+    def _write(self, targets: np.ndarray, period: float) -> None:
+        assert self._status is not None
+        period_us = round(period * 1e6)
+        if not 1 <= period_us <= 0xFFFFFFFF:
+            raise ProtocolError(self.device, f"period {period} s does not fit the card's u32 microseconds")
+        n_target = self.step_targets(targets)
+        planned = np.array([a.planned for a in self._status.axes[: len(self.joints)]], dtype=np.int64)
+        counts = n_target - planned
+        if np.any(np.abs(counts) > 2**31 - 1):
+            raise ProtocolError(self.device, "step count does not fit the card's i32")
+        self._residual = targets - np.array(
+            [j.to_angle(int(n)) for j, n in zip(self.config.joints, n_target, strict=True)]
+        )
+        self._last_period_us = period_us
+        payload = self._request(Command.MOVE, encode_move(period_us, [int(c) for c in counts]))
+        status = self._decode_status(payload, Command.MOVE)
+        self._status_fresh = True
+        self._check_faults(status)
+
+    def _read(self) -> JointState:
+        if not self._status_fresh or self._status is None:
+            self._poll_status()
+        self._status_fresh = False
+        status = self._status
+        assert status is not None
+        joints = self.config.joints
+        axes = status.axes[: len(joints)]
+        return JointState(
+            stamp=self._clock_base / 1e6,
+            host_time=self._status_host_time,
+            positions=np.array([j.to_angle(a.position) for j, a in zip(joints, axes, strict=True)]),
+            velocities=np.array([a.rate * j.step_angle for j, a in zip(joints, axes, strict=True)]),
+            faults=self._fault_names(status),
+            residual=self._residual.copy(),
+            flags=bit_names(status.flags, Flag),
+        )

@@ -1,0 +1,72 @@
+"""The `hil` command: one entry point, one subcommand per job."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import NoReturn
+
+from drivers.errors import ConfigError, DriverError
+from hil.config_files import BenchConfigError
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors: `hil: error: ...` and exit code 2, no usage dump."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
+
+
+def _build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="hil", description="Visual-servo hardware-in-the-loop bench.")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True, parser_class=_Parser)
+
+    demo = sub.add_parser("demo", help="drive the emulated pulse card through a joint trajectory")
+    demo.add_argument("--bench", type=Path, help="bench TOML with a [driver] table (default: built-in 5-DOF arm)")
+    demo.add_argument("--device", help="a real card's serial device or pyserial URL (default: start the emulator)")
+
+    emulate = sub.add_parser("emulate", help="serve an emulated device on a pseudo-terminal")
+    emulate.add_argument("device", choices=["pulse-card"], help="which device to emulate")
+    emulate.add_argument("--axes", type=int, default=5, choices=range(1, 9), metavar="N", help="axes 1-8 (5)")
+    emulate.add_argument("--mode", choices=["lockstep", "realtime"], default="realtime",
+                         help="realtime follows the wall clock (default); lockstep integrates each MOVE's period")
+    emulate.add_argument("--seed", type=int, default=0, help="seed for injected faults")
+
+    bench = sub.add_parser("bench", help="run the benchmarks and print their figures")
+    bench.add_argument("names", nargs="*", help="benchmarks to run (default: all)")
+    bench.add_argument("--quick", action="store_true", help="fewer repetitions")
+    bench.add_argument("--json", action="store_true", help="one JSON object per benchmark")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the CLI; returns the exit code (2 for bad input, 1 for a device failure)."""
+    args = _build_parser().parse_args(argv)
+    try:
+        if args.command == "demo":
+            from hil.demo import run_demo
+
+            return run_demo(args.bench, args.device)
+        if args.command == "emulate":
+            from hil.emulate import serve_pulse_card
+
+            return serve_pulse_card(args.axes, args.mode, args.seed)
+        if args.command == "bench":
+            from hil.bench import run_benchmarks
+
+            return run_benchmarks(args.names, args.quick, args.json)
+    except BenchConfigError as exc:
+        print(f"hil {args.command}: {exc}", file=sys.stderr)
+        return 2
+    except DriverError as exc:
+        print(f"hil {args.command}: {exc}", file=sys.stderr)
+        return 2 if isinstance(exc, ConfigError) else 1
+    except KeyboardInterrupt:
+        print(f"hil {args.command}: interrupted", file=sys.stderr)
+        return 130
+    return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""Emulated FPGA pulse card."""

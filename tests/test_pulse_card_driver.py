@@ -1,0 +1,355 @@
+"""The pulse-card driver against the emulated card, through a real pseudo-terminal."""
+
+from __future__ import annotations
+
+import copy
+import time
+from collections.abc import Iterator
+from typing import Any
+
+import numpy as np
+import pytest
+import serial
+
+from drivers import (
+    ConfigError,
+    DeviceDisconnected,
+    DeviceFault,
+    DeviceTimeout,
+    Lifecycle,
+    LifecycleError,
+    TargetOutOfLimits,
+    available_drivers,
+    make_driver,
+)
+from drivers.pulse_card import PulseCardDriver
+from sim_backends.pulse_card import FaultPlan, PulseCardEmulator
+
+TS = 0.02
+
+
+@pytest.fixture
+def emulator() -> Iterator[PulseCardEmulator]:
+    with PulseCardEmulator(n_axes=5, mode="lockstep", seed=1) as emu:
+        yield emu
+
+
+def _driver(entry: dict[str, Any], device: str, **overrides: Any) -> PulseCardDriver:
+    entry = copy.deepcopy(entry)
+    joint_overrides = overrides.pop("joints", {})
+    entry.update(overrides)
+    for joint in entry["joints"]:
+        joint.update(joint_overrides)
+    driver = make_driver(entry, device)
+    assert isinstance(driver, PulseCardDriver)
+    return driver
+
+
+@pytest.fixture
+def active(arm_entry: dict[str, Any], emulator: PulseCardEmulator) -> Iterator[PulseCardDriver]:
+    driver = _driver(arm_entry, emulator.device_path)
+    driver.configure()
+    driver.enable()
+    yield driver
+    driver.close()
+
+
+def _hold(driver: PulseCardDriver, target: np.ndarray, periods: int) -> None:
+    for _ in range(periods):
+        driver.write(target, TS)
+        driver.read()
+
+
+def test_registry_names_the_pulse_card() -> None:
+    assert "pulse_card" in available_drivers()
+
+
+def test_unknown_driver_lists_available(arm_entry: dict[str, Any]) -> None:
+    with pytest.raises(ConfigError, match=r"unknown driver 'steppy'; available: .*pulse_card"):
+        make_driver({**arm_entry, "driver": "steppy"}, "/dev/null")
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        ({"joints": []}, "'joints' must be a non-empty list"),
+        ({"baudrate": "fast"}, "'baudrate' must be an integer"),
+        ({"retries": -1}, r"'retries' = -1 outside"),
+        ({"joints": [{"name": "j", "lower": 1.0, "upper": 0.0}]}, r"joints\[0\].*'lower' \(1.0\) must be below"),
+        ({"joints": [{"name": "j", "lower": -1, "upper": 1, "microsteps": 3}]}, "power of two"),
+        ({"joints": [{"lower": -1, "upper": 1}]}, r"joints\[0\]: missing key 'name'"),
+        ({"joints": [{"name": "j", "lower": -1, "upper": 1, "gear_ratio": [1, 0]}]}, "gear_ratio"),
+    ],
+)
+def test_bad_config_is_named(arm_entry: dict[str, Any], change: dict, message: str) -> None:
+    with pytest.raises(ConfigError, match=message):
+        make_driver({**arm_entry, **change}, "/dev/ttyUSB9")
+
+
+def test_missing_port_gives_clear_error(arm_entry: dict[str, Any]) -> None:
+    driver = make_driver(arm_entry, "/dev/does-not-exist")
+    with pytest.raises(DeviceDisconnected, match="/dev/does-not-exist: cannot open serial port"):
+        driver.open()
+    assert driver.state is Lifecycle.ERROR
+
+
+def test_identity_and_joint_description(active: PulseCardDriver) -> None:
+    info = active.describe()
+    assert info["model"] == "HIL-PULSECARD" and info["lockstep"] is True
+    assert active.joint_names == ("base", "shoulder", "elbow", "wrist_pitch", "wrist_roll")
+    # 200 steps x 8 microsteps x 10:1 gear = 16000 steps per joint turn.
+    assert active.joints[0].resolution == pytest.approx(2 * np.pi / 16000, rel=1e-15)
+
+
+def test_lifecycle_order_is_enforced(arm_entry: dict[str, Any], emulator: PulseCardEmulator) -> None:
+    driver = _driver(arm_entry, emulator.device_path)
+    with pytest.raises(LifecycleError, match="cannot write in state unconfigured"):
+        driver.write(np.zeros(5), TS)
+    driver.configure()
+    assert driver.state is Lifecycle.INACTIVE
+    with pytest.raises(LifecycleError, match="cannot write in state inactive"):
+        driver.write(np.zeros(5), TS)
+    driver.enable()
+    assert driver.state is Lifecycle.ACTIVE
+    driver.disable()
+    assert driver.state is Lifecycle.INACTIVE
+    driver.close()
+    assert driver.state is Lifecycle.CLOSED
+    driver.close()  # idempotent
+
+
+def test_commanded_angle_reached_within_one_step(arm_entry: dict[str, Any], emulator: PulseCardEmulator) -> None:
+    driver = _driver(arm_entry, emulator.device_path, joints={"min_velocity": 0.0})
+    driver.configure()
+    driver.enable()
+    goal = np.radians([12.345, -7.77, 33.3, -45.0, 100.001])
+    for _ in range(150):
+        driver.write(goal, TS)
+        state = driver.read()
+    for i, joint in enumerate(driver.joints):
+        assert abs(state.positions[i] - goal[i]) <= joint.resolution
+        # The measured angle is the card's integer counter times the step angle, exactly.
+        assert state.positions[i] == emulator.card.axes[i].position * joint.resolution
+    assert np.all(np.abs(state.residual) <= np.array([j.resolution for j in driver.joints]) / 2)
+    assert np.all(state.velocities == 0.0)
+    driver.close()
+
+
+def test_rate_below_minimum_is_truncated_and_just_above_moves(active: PulseCardDriver,
+                                                               emulator: PulseCardEmulator) -> None:
+    q = active.joints[0].resolution
+    min_rate = active.config.joints[0].axis_config(0).min_rate  # steps/s
+    below = int(min_rate * TS) - 1 if min_rate * TS == int(min_rate * TS) else int(min_rate * TS)
+    target = np.zeros(5)
+    target[0] = below * q
+    _hold(active, target, 10)
+    assert emulator.card.axes[0].position == 0
+    assert "truncated" in active.read().flags or active.status.flags & 0x10
+    target[0] = (below + 1) * q
+    active.write(target, TS)
+    assert active.read().positions[0] == (below + 1) * q
+    assert emulator.card.axes[0].position == below + 1
+
+
+def test_dropped_request_is_retransmitted_and_moves_once(active: PulseCardDriver,
+                                                         emulator: PulseCardEmulator) -> None:
+    target = np.zeros(5)
+    target[1] = 300 * active.joints[1].resolution
+    emulator.faults.drop_next_rx(1)
+    active.write(target, TS)
+    assert active.counters.retransmits == 1
+    assert emulator.card.axes[1].position == 300
+
+
+def test_lost_reply_is_deduplicated_by_the_card(active: PulseCardDriver, emulator: PulseCardEmulator) -> None:
+    target = np.zeros(5)
+    target[2] = -250 * active.joints[2].resolution
+    emulator.faults.drop_next_tx(1)
+    active.write(target, TS)
+    state = active.read()
+    assert active.counters.retransmits == 1
+    assert active.counters.card_duplicates == 1
+    assert emulator.card.axes[2].position == -250  # executed exactly once
+    assert state.positions[2] == -250 * active.joints[2].resolution
+
+
+def test_corrupted_frames_both_ways_are_absorbed(active: PulseCardDriver, emulator: PulseCardEmulator) -> None:
+    target = np.zeros(5)
+    target[3] = 200 * active.joints[3].resolution
+    emulator.faults.corrupt_next_rx(1)
+    active.write(target, TS)
+    target[3] = 400 * active.joints[3].resolution
+    emulator.faults.corrupt_next_tx(1)
+    active.write(target, TS)
+    active.read()
+    assert emulator.card.axes[3].position == 400
+    assert active.counters.retransmits == 2
+    assert active.counters.card_crc_errors >= 1
+    assert active.counters.host_crc_errors + active.counters.stale_replies >= 0
+
+
+def test_random_corruption_at_a_realistic_rate_is_absorbed(arm_entry: dict[str, Any]) -> None:
+    plan = FaultPlan(corrupt_rx=0.02, corrupt_tx=0.02, drop_rx=0.01, drop_tx=0.01, seed=7)
+    with PulseCardEmulator(n_axes=5, mode="lockstep", seed=7, faults=plan) as emu:
+        driver = _driver(arm_entry, emu.device_path, reply_timeout=0.02)
+        driver.configure()
+        driver.enable()
+        goal = np.radians([10.0, -10.0, 20.0, -20.0, 30.0])
+        start = driver.read().positions
+        for k in range(1, 201):
+            driver.write(start + (goal - start) * min(1.0, k / 150), TS)
+            driver.read()
+        steps = [emu.card.axes[i].position for i in range(5)]
+        expected = [round(g / j.resolution) for g, j in zip(goal, driver.joints, strict=True)]
+        assert steps == expected
+        assert driver.counters.retransmits > 0
+        driver.close()
+
+
+def test_watchdog_latches_and_clear_fault_recovers(arm_entry: dict[str, Any], emulator: PulseCardEmulator) -> None:
+    driver = _driver(arm_entry, emulator.device_path, watchdog=0.1)
+    driver.configure()
+    driver.enable()
+    driver.write(np.full(5, 0.01), TS)
+    time.sleep(0.35)
+    with pytest.raises(DeviceFault, match="watchdog") as info:
+        driver.write(np.full(5, 0.02), TS)
+    assert "watchdog" in info.value.faults
+    assert driver.state is Lifecycle.ERROR
+    assert driver.read().faults == ("watchdog",)
+    driver.recover()
+    assert driver.state is Lifecycle.INACTIVE
+    driver.enable()
+    driver.write(np.full(5, 0.02), TS)
+    assert driver.read().faults == ()
+    driver.close()
+
+
+def test_stalled_axis_is_reported_by_joint_name(active: PulseCardDriver, emulator: PulseCardEmulator) -> None:
+    emulator.stall_axis(2)
+    target = np.zeros(5)
+    with pytest.raises(DeviceFault, match=r"stall \(elbow\)"):
+        for k in range(1, 60):
+            target[2] = k * 0.01
+            active.write(target, TS)
+    assert active.state is Lifecycle.ERROR
+
+
+def test_limit_switch_is_reported(active: PulseCardDriver, emulator: PulseCardEmulator) -> None:
+    emulator.set_limit_switch(0, at_steps=500, direction=+1)
+    target = np.zeros(5)
+    with pytest.raises(DeviceFault, match=r"limit \(base\)"):
+        for k in range(1, 60):
+            target[0] = k * 0.01
+            active.write(target, TS)
+
+
+def test_target_outside_limits_is_refused_without_motion(active: PulseCardDriver,
+                                                         emulator: PulseCardEmulator) -> None:
+    target = np.zeros(5)
+    target[1] = 2.0  # shoulder upper limit is 1.571 rad
+    requests = active.counters.requests
+    with pytest.raises(TargetOutOfLimits, match=r"target 2 rad for joint shoulder outside \[-1.571, 1.571\]"):
+        active.write(target, TS)
+    with pytest.raises(TargetOutOfLimits, match="expected 5 joint targets"):
+        active.write(np.zeros(4), TS)
+    with pytest.raises(TargetOutOfLimits, match="joint base"):
+        active.write(np.array([np.nan, 0, 0, 0, 0]), TS)
+    assert active.counters.requests == requests
+    assert active.state is Lifecycle.ACTIVE
+
+
+def test_emergency_stop_latches_and_recovers(active: PulseCardDriver, emulator: PulseCardEmulator) -> None:
+    active.write(np.full(5, 0.02), TS)
+    active.emergency_stop()
+    assert active.state is Lifecycle.ERROR
+    assert "estop" in active.read().faults
+    active.recover()
+    active.enable()
+    active.write(np.full(5, 0.03), TS)
+    assert active.read().faults == ()
+
+
+def test_controlled_stop_ramps_down_to_rest(active: PulseCardDriver, emulator: PulseCardEmulator) -> None:
+    start = active.read().positions
+    for k in range(1, 40):
+        active.write(start + 0.012 * k, TS)  # 0.6 rad/s on every joint
+        state = active.read()
+    assert np.all(np.abs(state.velocities) > 0.5)
+    active.stop()
+    assert active.state is Lifecycle.INACTIVE
+    state = active.read()
+    assert np.all(state.velocities == 0.0)
+    assert "enabled" not in state.flags
+
+
+def test_unplugged_card_gives_clear_error_quickly(active: PulseCardDriver, emulator: PulseCardEmulator) -> None:
+    emulator.unplug()
+    t0 = time.monotonic()
+    with pytest.raises(DeviceDisconnected, match="unplugged or port closed"):
+        active.write(np.full(5, 0.01), TS)
+    assert time.monotonic() - t0 < 1.0
+    assert active.state is Lifecycle.ERROR
+    active.emergency_stop()  # never raises, even without a card
+    active.close()
+
+
+def test_silent_card_times_out_with_a_bounded_wait(active: PulseCardDriver, emulator: PulseCardEmulator) -> None:
+    emulator.set_silent(True)
+    t0 = time.monotonic()
+    with pytest.raises(DeviceTimeout, match=r"did not answer MOVE \(seq \d+\) after 4 tries of 50 ms"):
+        active.write(np.full(5, 0.01), TS)
+    assert time.monotonic() - t0 < 4 * 2 * 0.05 + 0.5
+
+
+def test_spy_url_traces_the_frames(arm_entry: dict[str, Any], emulator: PulseCardEmulator, tmp_path) -> None:
+    trace = tmp_path / "trace.txt"
+    driver = make_driver(arm_entry, f"spy://{emulator.device_path}?file={trace}")
+    driver.configure()
+    driver.close()
+    text = trace.read_text()
+    assert "7E 02 01 01" in text.upper()  # IDENTIFY, seq 1
+
+
+def test_same_commands_give_identical_runs(arm_entry: dict[str, Any]) -> None:
+    def run() -> list[list[int]]:
+        with PulseCardEmulator(n_axes=5, mode="lockstep", seed=3) as emu:
+            driver = _driver(arm_entry, emu.device_path)
+            driver.configure()
+            driver.enable()
+            history = []
+            for k in range(60):
+                driver.write(np.radians([0.3 * k, -0.2 * k, 0.1 * k, 0.05 * k, 0.4 * k]), TS)
+                driver.read()
+                history.append([emu.card.axes[i].position for i in range(5)])
+            driver.close()
+            return history
+
+    assert run() == run()
+
+
+def test_realtime_card_follows_the_wall_clock(arm_entry: dict[str, Any]) -> None:
+    with PulseCardEmulator(n_axes=5, mode="realtime") as emu:
+        driver = _driver(arm_entry, emu.device_path)
+        driver.configure()
+        driver.enable()
+        goal = np.radians([5.0, 0, 0, 0, 0])
+        t0 = time.monotonic()
+        for k in range(1, 26):
+            driver.write(goal * k / 25, TS)
+            time.sleep(max(0.0, t0 + k * TS - time.monotonic()))
+        time.sleep(0.2)
+        state = driver.read()
+        assert state.positions[0] == pytest.approx(goal[0], abs=driver.joints[0].resolution * 3)
+        assert state.stamp > 0.3
+        driver.close()
+
+
+def test_serial_exception_type_is_wrapped(active: PulseCardDriver, emulator: PulseCardEmulator) -> None:
+    emulator.unplug()
+    try:
+        active.read()
+    except DeviceDisconnected as exc:
+        assert isinstance(exc.__cause__, serial.SerialException | OSError)
+    else:  # pragma: no cover - the read must fail
+        pytest.fail("read after unplug did not fail")
