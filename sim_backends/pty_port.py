@@ -9,6 +9,7 @@ write raises ``serial.SerialException``, as when a USB cable is pulled.
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import os
 import select
@@ -104,10 +105,8 @@ class PtyPort:
                 return
             self._closed = True
             for fd in (self._master, self._slave):
-                try:
+                with contextlib.suppress(OSError):
                     os.close(fd)
-                except OSError:
-                    pass
 
     def __enter__(self) -> PtyPort:
         return self

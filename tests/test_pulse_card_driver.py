@@ -153,39 +153,46 @@ def test_rate_below_minimum_is_truncated_and_just_above_moves(active: PulseCardD
 
 def test_dropped_request_is_retransmitted_and_moves_once(active: PulseCardDriver,
                                                          emulator: PulseCardEmulator) -> None:
+    # 5 steps in 20 ms is above the start rate and within the acceleration limit: one MOVE.
     target = np.zeros(5)
-    target[1] = 300 * active.joints[1].resolution
+    target[1] = 5 * active.joints[1].resolution
     emulator.faults.drop_next_rx(1)
     active.write(target, TS)
     assert active.counters.retransmits == 1
-    assert emulator.card.axes[1].position == 300
+    assert emulator.card.axes[1].position == 5
+    assert emulator.stats.dropped_rx == 1
 
 
 def test_lost_reply_is_deduplicated_by_the_card(active: PulseCardDriver, emulator: PulseCardEmulator) -> None:
     target = np.zeros(5)
-    target[2] = -250 * active.joints[2].resolution
+    target[2] = -4 * active.joints[2].resolution
     emulator.faults.drop_next_tx(1)
     active.write(target, TS)
     state = active.read()
     assert active.counters.retransmits == 1
+    assert emulator.card.axes[2].position == -4  # executed exactly once, not twice
+    assert state.positions[2] == -4 * active.joints[2].resolution
+    active.disable()  # a fresh exchange: its STATUS poll shows the card's duplicate counter
+    active.read()
     assert active.counters.card_duplicates == 1
-    assert emulator.card.axes[2].position == -250  # executed exactly once
-    assert state.positions[2] == -250 * active.joints[2].resolution
 
 
 def test_corrupted_frames_both_ways_are_absorbed(active: PulseCardDriver, emulator: PulseCardEmulator) -> None:
     target = np.zeros(5)
-    target[3] = 200 * active.joints[3].resolution
+    target[3] = 4 * active.joints[3].resolution
     emulator.faults.corrupt_next_rx(1)
     active.write(target, TS)
-    target[3] = 400 * active.joints[3].resolution
+    assert emulator.card.axes[3].position == 4
+    target[3] = 10 * active.joints[3].resolution
     emulator.faults.corrupt_next_tx(1)
     active.write(target, TS)
-    active.read()
-    assert emulator.card.axes[3].position == 400
+    assert emulator.card.axes[3].position == 10
     assert active.counters.retransmits == 2
-    assert active.counters.card_crc_errors >= 1
-    assert active.counters.host_crc_errors + active.counters.stale_replies >= 0
+    active.disable()
+    active.read()
+    assert active.counters.card_crc_errors == 1  # the corrupted request, counted by the card
+    assert active.counters.card_duplicates == 1  # the retransmit after the corrupted reply
+    assert active.counters.host_crc_errors + active.counters.stale_replies >= 1
 
 
 def test_random_corruption_at_a_realistic_rate_is_absorbed(arm_entry: dict[str, Any]) -> None:
@@ -335,10 +342,10 @@ def test_realtime_card_follows_the_wall_clock(arm_entry: dict[str, Any]) -> None
         driver.enable()
         goal = np.radians([5.0, 0, 0, 0, 0])
         t0 = time.monotonic()
-        for k in range(1, 26):
-            driver.write(goal * k / 25, TS)
+        for k in range(1, 41):  # a 25-period ramp, then hold: a late period only delays it
+            driver.write(goal * min(k, 25) / 25, TS)
             time.sleep(max(0.0, t0 + k * TS - time.monotonic()))
-        time.sleep(0.2)
+        time.sleep(0.1)
         state = driver.read()
         assert state.positions[0] == pytest.approx(goal[0], abs=driver.joints[0].resolution * 3)
         assert state.stamp > 0.3

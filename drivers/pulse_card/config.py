@@ -11,6 +11,7 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from fractions import Fraction
+from functools import cached_property
 from typing import Any
 
 from drivers.errors import ConfigError
@@ -40,7 +41,7 @@ class StepperJoint:
         """Microsteps per joint revolution."""
         return self.steps_per_rev * self.microsteps * self.gear
 
-    @property
+    @cached_property
     def step_angle(self) -> float:
         """Joint angle of one step [rad]."""
         return float(2 * math.pi / self.steps_per_joint_rev)

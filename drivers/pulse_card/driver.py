@@ -40,6 +40,7 @@ from drivers.serial_port import open_serial
 
 PROTOCOL_VERSION = 1
 _MAX_RAMP_SEGMENTS = 200
+_STATUS_MAX_AGE = 0.002  # s: a MOVE's STATUS older than this is re-polled on a real-time card
 
 
 @dataclass
@@ -78,6 +79,8 @@ class PulseCardDriver(ArmDriver):
         self._status_host_time = 0.0
         self._last_period_us = 20_000
         self._residual = np.zeros(len(joints))
+        self._step_angle = np.array([j.step_angle for j in config.joints])
+        self._home = np.array([j.home for j in config.joints])
         self._clock_base = 0
         self._clock_last: int | None = None
 
@@ -136,6 +139,7 @@ class PulseCardDriver(ArmDriver):
         if self._port is None:
             raise DeviceDisconnected(self.device, "port is not open")
         tries = 1 + (self.config.retries if retries is None else retries)
+        self._status_fresh = False  # any exchange may change the card's state
         self._seq = (self._seq + 1) & 0xFF
         seq = self._seq
         frame = encode_frame(seq, cmd, payload)
@@ -306,8 +310,7 @@ class PulseCardDriver(ArmDriver):
 
     def step_targets(self, targets: np.ndarray) -> np.ndarray:
         """Absolute step targets for joint targets [rad] (round half to even)."""
-        steps = np.array([j.to_steps(v) for j, v in zip(self.config.joints, targets, strict=True)])
-        return np.rint(steps).astype(np.int64)
+        return np.rint((targets - self._home) / self._step_angle).astype(np.int64)
 
     def _write(self, targets: np.ndarray, period: float) -> None:
         assert self._status is not None
@@ -319,9 +322,7 @@ class PulseCardDriver(ArmDriver):
         counts = n_target - planned
         if np.any(np.abs(counts) > 2**31 - 1):
             raise ProtocolError(self.device, "step count does not fit the card's i32")
-        self._residual = targets - np.array(
-            [j.to_angle(int(n)) for j, n in zip(self.config.joints, n_target, strict=True)]
-        )
+        self._residual = targets - (self._home + n_target * self._step_angle)
         self._last_period_us = period_us
         payload = self._request(Command.MOVE, encode_move(period_us, [int(c) for c in counts]))
         status = self._decode_status(payload, Command.MOVE)
@@ -329,18 +330,21 @@ class PulseCardDriver(ArmDriver):
         self._check_faults(status)
 
     def _read(self) -> JointState:
-        if not self._status_fresh or self._status is None:
+        # The STATUS that came back with this period's MOVE is the measurement, as long as
+        # nothing happened since: no other exchange, and (on a real-time card) still recent.
+        age = time.monotonic() - self._status_host_time
+        lockstep = self.identity is not None and self.identity.lockstep
+        if self._status is None or not self._status_fresh or not (lockstep or age <= _STATUS_MAX_AGE):
             self._poll_status()
         self._status_fresh = False
         status = self._status
         assert status is not None
-        joints = self.config.joints
-        axes = status.axes[: len(joints)]
+        axes = status.axes[: len(self.joints)]
         return JointState(
             stamp=self._clock_base / 1e6,
             host_time=self._status_host_time,
-            positions=np.array([j.to_angle(a.position) for j, a in zip(joints, axes, strict=True)]),
-            velocities=np.array([a.rate * j.step_angle for j, a in zip(joints, axes, strict=True)]),
+            positions=self._home + np.array([a.position for a in axes]) * self._step_angle,
+            velocities=np.array([a.rate for a in axes]) * self._step_angle,
             faults=self._fault_names(status),
             residual=self._residual.copy(),
             flags=bit_names(status.flags, Flag),

@@ -6,6 +6,7 @@ Pure bytes in, bytes out: no I/O here, so every rule of the spec can be tested d
 from __future__ import annotations
 
 import enum
+import functools
 import struct
 from dataclasses import dataclass
 
@@ -76,6 +77,7 @@ class Fault(enum.IntFlag):
     DRIVER = 1 << 4
 
 
+@functools.lru_cache(maxsize=256)
 def bit_names(value: int, kind: type[enum.IntFlag]) -> tuple[str, ...]:
     """Names of the bits set in `value`, lower case, lowest bit first; unknown bits as bitN."""
     names = [m.name.lower() for m in kind if m.name and value & m.value]

@@ -205,6 +205,6 @@ def unpack_move(payload: bytes, n_axes: int) -> tuple[int, tuple[int, ...]]:
     return period_us, tuple(counts)
 
 
-def nak_payload(request_cmd: int, reason: Nak) -> bytes:
+def nak_payload(request_cmd: int, reason: int) -> bytes:
     """NAK payload: ``u8 request_cmd, u8 reason``."""
     return bytes((request_cmd & 0xFF, int(reason)))

@@ -1,0 +1,254 @@
+"""The emulated pulse card served on a real pseudo-terminal, in a daemon thread.
+
+A host opens :attr:`PulseCardEmulator.device_path` with pyserial like ``/dev/ttyUSB0``.
+The thread reads with a ~1 ms timeout, feeds the receiver state machine with
+``time.monotonic()``, passes good frames through the :class:`FaultPlan` to the
+:class:`PulseCard`, sends replies (through the plan too) and runs the card's clock and
+watchdog. A lock guards the card, so tests may inspect ground truth and inject faults
+while the host talks to it.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from dataclasses import dataclass
+from typing import Self
+
+from sim_backends.pty_port import PtyPort
+from sim_backends.pulse_card.card import DEFAULT_MODEL, DEFAULT_SERIAL, PulseCard, parse_mode
+from sim_backends.pulse_card.faults import FaultPlan
+from sim_backends.pulse_card.receiver import Frame, Receiver, encode_frame
+
+_log = logging.getLogger(__name__)
+
+_READ_TIMEOUT_S = 0.001
+_READ_CHUNK = 4096
+
+
+@dataclass(frozen=True, slots=True)
+class EmulatorStats:
+    """A snapshot of the emulator's counters."""
+
+    rx_frames: int
+    """Frames received with a good CRC (before receive faults are injected)."""
+    replies_sent: int
+    """Replies written to the port (after transmit faults)."""
+    crc_errors: int
+    """Frames dropped for a bad CRC, including injected receive corruptions."""
+    framing_errors: int
+    """Frames dropped by the 5 ms inter-byte timeout, including injected ones."""
+    duplicates: int
+    """Retransmits the card recognised."""
+    dropped_rx: int
+    dropped_tx: int
+    corrupted_rx: int
+    corrupted_tx: int
+    ignored_silent: int
+    """Good frames ignored because the card was silent."""
+
+
+class PulseCardEmulator:
+    """A :class:`PulseCard` behind a :class:`PtyPort`; ``with PulseCardEmulator() as emu:``."""
+
+    def __init__(
+        self,
+        *,
+        n_axes: int = 5,
+        mode: str = "lockstep",
+        seed: int = 0,
+        faults: FaultPlan | None = None,
+        serial_number: int = DEFAULT_SERIAL,
+        model: str = DEFAULT_MODEL,
+    ) -> None:
+        """Create the card and its pty (not yet served; see :meth:`start`).
+
+        ``seed`` seeds the default (fault-free) :class:`FaultPlan` when ``faults`` is None;
+        a given plan keeps its own seed. ValueError on a bad ``mode`` or card argument.
+        """
+        parse_mode(mode)
+        self.mode = mode
+        self.card = PulseCard(
+            n_axes, mode=mode, serial_number=serial_number, model=model, epoch=time.monotonic()
+        )
+        self._faults = faults if faults is not None else FaultPlan(seed=seed)
+        self._lock = threading.RLock()
+        self._receiver = Receiver()
+        self._port = PtyPort()
+        self._device_path = self._port.device_path
+        self._thread: threading.Thread | None = None
+        self._stop = threading.Event()
+        self._unplug = threading.Event()
+        self._done = threading.Event()
+        self._rx_frames = 0
+        self._replies_sent = 0
+        self._extra_crc = 0
+        self._extra_framing = 0
+        self._ignored_silent = 0
+        self.error: BaseException | None = None
+        """The exception that ended the server thread, if one did (it is also logged)."""
+
+    # ----------------------------------------------------------------- lifecycle
+
+    @property
+    def device_path(self) -> str:
+        """The pty slave path a host opens with pyserial."""
+        return self._device_path
+
+    @property
+    def faults(self) -> FaultPlan:
+        """The live :class:`FaultPlan`; change its fields while holding :attr:`lock`."""
+        return self._faults
+
+    @faults.setter
+    def faults(self, plan: FaultPlan) -> None:
+        with self._lock:
+            self._faults = plan
+
+    @property
+    def lock(self) -> threading.RLock:
+        """The lock around card and fault state, for multi-step inspection."""
+        return self._lock
+
+    @property
+    def running(self) -> bool:
+        """True while the server thread is serving."""
+        return self._thread is not None and self._thread.is_alive()
+
+    def start(self) -> Self:
+        """Start serving in a daemon thread; returns self. A second call is a no-op."""
+        if self._thread is None and not self._done.is_set():
+            self._thread = threading.Thread(
+                target=self._serve, name=f"pulse-card-emulator {self._device_path}", daemon=True
+            )
+            self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        """Stop serving, join the thread and close the pty. Idempotent."""
+        self._stop.set()
+        if self._thread is not None and self._thread is not threading.current_thread():
+            self._thread.join()
+        self._port.close()
+        self._done.set()
+
+    def unplug(self) -> None:
+        """Hang up the pty, as if the USB cable were pulled; the host's I/O then fails."""
+        self._unplug.set()
+        if self.running and self._thread is not threading.current_thread():
+            self._done.wait()
+        else:
+            self._port.close()
+            self._done.set()
+
+    def wait(self, timeout: float | None = None) -> bool:
+        """Block until the emulator is stopped or unplugged; False on timeout."""
+        return self._done.wait(timeout)
+
+    def __enter__(self) -> Self:
+        return self.start()
+
+    def __exit__(self, *exc_info: object) -> None:
+        self.stop()
+
+    # ----------------------------------------------------------------- fault injection
+
+    def stall_axis(self, axis: int, stalled: bool = True) -> None:
+        """Stall (or free) the motor of ``axis``: pulses counted, motor does not move."""
+        with self._lock:
+            self.card.advance(time.monotonic())
+            self.card.stall_axis(axis, stalled)
+
+    def set_limit_switch(self, axis: int, at_steps: int, direction: int = +1) -> None:
+        """Fit a limit switch on ``axis`` at encoder position ``at_steps`` in ``direction``."""
+        with self._lock:
+            self.card.advance(time.monotonic())
+            self.card.set_limit_switch(axis, at_steps, direction)
+
+    def clear_limit_switch(self, axis: int) -> None:
+        """Remove the limit switch of ``axis``."""
+        with self._lock:
+            self.card.clear_limit_switch(axis)
+
+    def driver_fault(self) -> None:
+        """Latch a DRIVER fault (a stepper driver over-temperature / over-current)."""
+        with self._lock:
+            self.card.advance(time.monotonic())
+            self.card.driver_fault()
+
+    def set_silent(self, silent: bool) -> None:
+        """Make the card ignore every byte (still plugged, watchdog running) or answer again."""
+        with self._lock:
+            self._faults.silent = silent
+
+    @property
+    def stats(self) -> EmulatorStats:
+        """A consistent snapshot of the counters."""
+        with self._lock:
+            rx, plan = self._receiver, self._faults
+            return EmulatorStats(
+                rx_frames=self._rx_frames,
+                replies_sent=self._replies_sent,
+                crc_errors=rx.crc_errors + self._extra_crc,
+                framing_errors=rx.framing_errors + self._extra_framing,
+                duplicates=self.card.duplicates,
+                dropped_rx=plan.dropped_rx,
+                dropped_tx=plan.dropped_tx,
+                corrupted_rx=plan.corrupted_rx,
+                corrupted_tx=plan.corrupted_tx,
+                ignored_silent=self._ignored_silent,
+            )
+
+    # ----------------------------------------------------------------- server thread
+
+    def _serve(self) -> None:
+        try:
+            while not self._stop.is_set() and not self._unplug.is_set():
+                data = self._port.read(_READ_CHUNK, _READ_TIMEOUT_S)
+                replies = self._process(data, time.monotonic())
+                for frame in replies:
+                    self._port.write(frame)
+        except Exception as exc:  # a bug in the card must not vanish with its thread
+            self.error = exc
+            _log.exception("pulse card emulator on %s stopped", self._device_path)
+        finally:
+            if self._unplug.is_set():
+                self._port.close()
+            self._done.set()
+
+    def _process(self, data: bytes, now: float) -> list[bytes]:
+        """Feed received bytes to the card; return the reply frames to send."""
+        replies: list[bytes] = []
+        with self._lock:
+            rx = self._receiver
+            errors_before = rx.crc_errors + rx.framing_errors
+            frames = rx.feed(data, now) if data else rx.poll(now)
+            self.card.count_link_errors(rx.crc_errors + rx.framing_errors - errors_before)
+            for frame in frames:
+                self._rx_frames += 1
+                if self._faults.silent:
+                    self._ignored_silent += 1
+                    continue
+                for good in self._receive_faults(frame, now):
+                    reply = self.card.handle(good.seq, good.cmd, good.payload, now)
+                    wire = self._faults.on_tx(encode_frame(reply.seq, reply.code, reply.payload))
+                    if wire is not None:
+                        replies.append(wire)
+                        self._replies_sent += 1
+            self.card.advance(now)
+        return replies
+
+    def _receive_faults(self, frame: Frame, now: float) -> list[Frame]:
+        """Apply the plan's receive faults; a corrupted frame goes through a fresh receiver."""
+        wire = self._faults.on_rx(frame.raw)
+        if wire is None:
+            return []
+        if wire == frame.raw:
+            return [frame]
+        scratch = Receiver()
+        found = scratch.feed(wire, now) + scratch.poll(now + 1.0)
+        self._extra_crc += scratch.crc_errors
+        self._extra_framing += scratch.framing_errors
+        self.card.count_link_errors(scratch.crc_errors + scratch.framing_errors)
+        return found
