@@ -4,11 +4,19 @@ from __future__ import annotations
 
 import argparse
 import sys
+from importlib import metadata
 from pathlib import Path
 from typing import NoReturn
 
 from drivers.errors import ConfigError, DriverError
 from hil.config_files import BenchConfigError
+
+
+def _version() -> str:
+    try:
+        return metadata.version("visual-servo-hil")
+    except metadata.PackageNotFoundError:
+        return "unknown"
 
 
 class _Parser(argparse.ArgumentParser):
@@ -18,8 +26,19 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
 
 
+def _probability(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not 0.0 <= value <= 1.0:
+        raise argparse.ArgumentTypeError(f"{text} is not a probability in [0, 1]")
+    return value
+
+
 def _build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="hil", description="Visual-servo hardware-in-the-loop bench.")
+    parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True, parser_class=_Parser)
 
     demo = sub.add_parser("demo", help="drive the emulated pulse card through a joint trajectory")
@@ -32,6 +51,10 @@ def _build_parser() -> argparse.ArgumentParser:
     emulate.add_argument("--mode", choices=["lockstep", "realtime"], default="realtime",
                          help="realtime follows the wall clock (default); lockstep integrates each MOVE's period")
     emulate.add_argument("--seed", type=int, default=0, help="seed for injected faults")
+    emulate.add_argument("--corrupt", type=_probability, default=0.0, metavar="P",
+                         help="probability of a flipped bit per frame, each direction (0)")
+    emulate.add_argument("--drop", type=_probability, default=0.0, metavar="P",
+                         help="probability of a lost frame, each direction (0)")
 
     bench = sub.add_parser("bench", help="run the benchmarks and print their figures")
     bench.add_argument("names", nargs="*", help="benchmarks to run (default: all)")
@@ -51,7 +74,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "emulate":
             from hil.emulate import serve_pulse_card
 
-            return serve_pulse_card(args.axes, args.mode, args.seed)
+            return serve_pulse_card(args.axes, args.mode, args.seed, args.corrupt, args.drop)
         if args.command == "bench":
             from hil.bench import run_benchmarks
 

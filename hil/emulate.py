@@ -6,12 +6,18 @@ import signal
 import sys
 from typing import TextIO
 
-from sim_backends.pulse_card import PulseCardEmulator
+from sim_backends.pulse_card import FaultPlan, PulseCardEmulator
 
 
-def serve_pulse_card(axes: int, mode: str, seed: int, out: TextIO = sys.stdout) -> int:
-    """Start the emulated pulse card, print its device path, serve until SIGINT/SIGTERM."""
-    emulator = PulseCardEmulator(n_axes=axes, mode=mode, seed=seed).start()
+def serve_pulse_card(axes: int, mode: str, seed: int, corrupt: float = 0.0, drop: float = 0.0,
+                     out: TextIO = sys.stdout) -> int:
+    """Start the emulated pulse card, print its device path, serve until SIGINT/SIGTERM.
+
+    `corrupt` and `drop` are per-frame probabilities of a flipped bit and of a lost frame,
+    applied to both directions, so a host's retransmission can be exercised by hand.
+    """
+    plan = FaultPlan(seed=seed, corrupt_rx=corrupt, corrupt_tx=corrupt, drop_rx=drop, drop_tx=drop)
+    emulator = PulseCardEmulator(n_axes=axes, mode=mode, faults=plan).start()
 
     def _stop(signum: int, frame: object) -> None:
         emulator.stop()
@@ -26,5 +32,9 @@ def serve_pulse_card(axes: int, mode: str, seed: int, out: TextIO = sys.stdout) 
         emulator.stop()
         for s, handler in previous.items():
             signal.signal(s, handler)
-        print("pulse-card emulator stopped", file=out, flush=True)
+        st = emulator.stats
+        print(f"pulse-card emulator stopped: {st.rx_frames} frames received, {st.replies_sent} replies, "
+              f"{st.crc_errors} CRC errors, {st.duplicates} duplicates, "
+              f"{st.dropped_rx + st.dropped_tx} dropped and {st.corrupted_rx + st.corrupted_tx} corrupted by "
+              "injection", file=out, flush=True)
     return 0

@@ -23,14 +23,14 @@ def _run(*args: str, timeout: float = 120) -> subprocess.CompletedProcess[str]:
 
 
 def test_emulate_serves_a_second_process_until_interrupted(arm_entry: dict[str, Any]) -> None:
-    proc = subprocess.Popen([*HIL, "emulate", "pulse-card", "--mode", "lockstep"], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen([*HIL, "emulate", "pulse-card", "--mode", "lockstep", "--corrupt", "0.05",
+                             "--seed", "4"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         assert proc.stdout is not None
         first = proc.stdout.readline()
         match = re.fullmatch(r"device: (/dev/pts/\d+)\n", first)
         assert match, first
-        driver = make_driver(arm_entry, match.group(1))
+        driver = make_driver({**arm_entry, "reply_timeout": 0.02}, match.group(1))
         driver.configure()
         driver.enable()
         target = np.radians([1.0, 2.0, 3.0, 4.0, 5.0])
@@ -38,11 +38,14 @@ def test_emulate_serves_a_second_process_until_interrupted(arm_entry: dict[str, 
             driver.write(target, 0.02)
         state = driver.read()
         assert np.allclose(state.positions, target, atol=2 * driver.joints[0].resolution + 0.05 * 0.02)
+        retransmits = driver.counters.retransmits
         driver.close()
         proc.send_signal(signal.SIGINT)
         out, err = proc.communicate(timeout=10)
         assert proc.returncode == 0, err
-        assert "pulse-card emulator stopped" in out
+        stopped = re.search(r"pulse-card emulator stopped: (\d+) frames received.* (\d+) corrupted by injection", out)
+        assert stopped, out
+        assert int(stopped.group(2)) > 0 and retransmits > 0  # 5 % corruption was absorbed
     finally:
         if proc.poll() is None:
             proc.kill()
@@ -75,6 +78,7 @@ def test_bench_prints_round_trip_figures() -> None:
     [
         (["emulate", "pulse-card", "--axes", "9"], "argument --axes: invalid choice"),
         (["emulate", "dynamo"], "argument device: invalid choice"),
+        (["emulate", "pulse-card", "--corrupt", "2"], "2 is not a probability in [0, 1]"),
         (["frobnicate"], "invalid choice: 'frobnicate'"),
         (["demo", "--bench", "/nonexistent/bench.toml"], "/nonexistent/bench.toml: no such file"),
         (["bench", "nosuch"], "unknown benchmark nosuch"),

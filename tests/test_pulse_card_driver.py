@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import copy
+import math
+import os
+import threading
 import time
 from collections.abc import Iterator
 from typing import Any
@@ -18,11 +21,14 @@ from drivers import (
     DeviceTimeout,
     Lifecycle,
     LifecycleError,
+    ProtocolError,
     TargetOutOfLimits,
     available_drivers,
     make_driver,
 )
 from drivers.pulse_card import PulseCardDriver
+from drivers.pulse_card.wire import FrameParser, encode_frame
+from sim_backends.pty_port import PtyPort
 from sim_backends.pulse_card import FaultPlan, PulseCardEmulator
 
 TS = 0.02
@@ -138,17 +144,19 @@ def test_commanded_angle_reached_within_one_step(arm_entry: dict[str, Any], emul
 def test_rate_below_minimum_is_truncated_and_just_above_moves(active: PulseCardDriver,
                                                                emulator: PulseCardEmulator) -> None:
     q = active.joints[0].resolution
-    min_rate = active.config.joints[0].axis_config(0).min_rate  # steps/s
-    below = int(min_rate * TS) - 1 if min_rate * TS == int(min_rate * TS) else int(min_rate * TS)
+    min_rate = active.config.joints[0].axis_config(0).min_rate  # steps/s: 0.05 rad/s -> 127
+    just_above = math.ceil(min_rate * TS)  # 3 steps in 20 ms = 150 steps/s
     target = np.zeros(5)
-    target[0] = below * q
+    target[0] = (just_above - 1) * q  # 100 steps/s: below the start rate
     _hold(active, target, 10)
     assert emulator.card.axes[0].position == 0
-    assert "truncated" in active.read().flags or active.status.flags & 0x10
-    target[0] = (below + 1) * q
+    state = active.read()
+    assert state.positions[0] == 0.0 and "truncated" in state.flags
+    target[0] = just_above * q
     active.write(target, TS)
-    assert active.read().positions[0] == (below + 1) * q
-    assert emulator.card.axes[0].position == below + 1
+    state = active.read()
+    assert state.positions[0] == just_above * q and "truncated" not in state.flags
+    assert emulator.card.axes[0].position == just_above
 
 
 def test_dropped_request_is_retransmitted_and_moves_once(active: PulseCardDriver,
@@ -307,6 +315,65 @@ def test_silent_card_times_out_with_a_bounded_wait(active: PulseCardDriver, emul
     with pytest.raises(DeviceTimeout, match=r"did not answer MOVE \(seq \d+\) after 4 tries of 50 ms"):
         active.write(np.full(5, 0.01), TS)
     assert time.monotonic() - t0 < 4 * 2 * 0.05 + 0.5
+
+
+def test_card_with_too_few_axes_is_refused(arm_entry: dict[str, Any]) -> None:
+    with PulseCardEmulator(n_axes=3) as emu:
+        driver = make_driver(arm_entry, emu.device_path)
+        with pytest.raises(ProtocolError, match="card has 3 axes, config names 5 joints"):
+            driver.configure()
+        assert driver.state is Lifecycle.ERROR
+        driver.close()
+
+
+class _ScriptedCard:
+    """A broken card on a real pty: answers every request with `reply(seq, cmd, payload)`."""
+
+    def __init__(self, reply: Any) -> None:
+        self.port = PtyPort()
+        self.reply = reply
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._serve, daemon=True)
+        self._thread.start()
+
+    def _serve(self) -> None:
+        parser = FrameParser()
+        while not self._stop.is_set():
+            for frame in parser.feed(self.port.read(256, 0.005)):
+                self.port.write(self.reply(frame.seq, frame.cmd, frame.payload))
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join()
+        self.port.close()
+
+
+@pytest.mark.parametrize(
+    ("reply", "error", "message"),
+    [
+        (lambda seq, cmd, p: encode_frame(seq, cmd | 0x80, b"short"), ProtocolError, "bad IDENTIFY reply"),
+        (lambda seq, cmd, p: encode_frame(seq, 0x99, b""), ProtocolError, "reply code 0x99 to IDENTIFY"),
+        (lambda seq, cmd, p: encode_frame(seq, 0x7F, bytes([cmd, 1])), ProtocolError,
+         "refused IDENTIFY: UNKNOWN_COMMAND"),
+        (lambda seq, cmd, p: encode_frame(seq, 0x7F, b"\x01"), ProtocolError, "malformed NAK"),
+        (lambda seq, cmd, p: encode_frame((seq + 1) & 0xFF, cmd | 0x80, b""), DeviceTimeout, "did not answer"),
+        (lambda seq, cmd, p: b"\x7e\xff" + bytes(40), DeviceTimeout, "did not answer IDENTIFY"),
+    ],
+    ids=["short-payload", "wrong-code", "nak", "malformed-nak", "wrong-seq", "garbage"],
+)
+def test_protocol_failures_have_clear_errors(arm_entry: dict[str, Any], reply: Any, error: type,
+                                             message: str) -> None:
+    card = _ScriptedCard(reply)
+    try:
+        fds = len(os.listdir("/proc/self/fd"))
+        driver = make_driver({**arm_entry, "reply_timeout": 0.02, "retries": 1}, card.port.device_path)
+        with pytest.raises(error, match=message):
+            driver.open()
+        assert driver.state is Lifecycle.ERROR
+        assert len(os.listdir("/proc/self/fd")) == fds  # the failed open released the port
+        driver.close()
+    finally:
+        card.close()
 
 
 def test_spy_url_traces_the_frames(arm_entry: dict[str, Any], emulator: PulseCardEmulator, tmp_path) -> None:

@@ -224,20 +224,24 @@ class PulseCardDriver(ArmDriver):
         self._port = open_serial(self.device, self.config.baudrate, self.config.reply_timeout)
         try:
             self._port.reset_input_buffer()
-            identity = Identity.decode(self._request(Command.IDENTIFY))
-        except ValueError as exc:
-            raise ProtocolError(self.device, f"bad IDENTIFY reply: {exc}") from exc
+            self.identity = self._identify()
         except BaseException:
             self._port.close()
             self._port = None
             raise
+
+    def _identify(self) -> Identity:
+        try:
+            identity = Identity.decode(self._request(Command.IDENTIFY))
+        except ValueError as exc:
+            raise ProtocolError(self.device, f"bad IDENTIFY reply: {exc}") from exc
         if identity.protocol_version != PROTOCOL_VERSION:
             raise ProtocolError(
                 self.device, f"card speaks protocol v{identity.protocol_version}, driver v{PROTOCOL_VERSION}"
             )
         if identity.n_axes < len(self.joints):
             raise ProtocolError(self.device, f"card has {identity.n_axes} axes, config names {len(self.joints)} joints")
-        self.identity = identity
+        return identity
 
     def _on_configure(self) -> None:
         for axis, joint in enumerate(self.config.joints):
