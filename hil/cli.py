@@ -36,6 +36,19 @@ def _probability(text: str) -> float:
     return value
 
 
+_BAUDRATES = (115_200, 230_400, 460_800, 921_600, 1_000_000, 2_000_000)
+
+
+def _reply_timeout(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not 0.0 < value <= 10.0:
+        raise argparse.ArgumentTypeError(f"{text} s is not a reply timeout in (0, 10]")
+    return value
+
+
 def _build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="hil", description="Visual-servo hardware-in-the-loop bench.")
     parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
@@ -60,6 +73,15 @@ def _build_parser() -> argparse.ArgumentParser:
     bench.add_argument("names", nargs="*", help="benchmarks to run (default: all)")
     bench.add_argument("--quick", action="store_true", help="fewer repetitions")
     bench.add_argument("--json", action="store_true", help="one JSON object per benchmark")
+
+    conformance = sub.add_parser("conformance", help="check that a device implements its protocol (never moves it)")
+    conformance.add_argument("device_kind", choices=["pulse-card"], help="which protocol to check")
+    conformance.add_argument("device", help="serial device or pyserial URL, e.g. /dev/ttyUSB0")
+    conformance.add_argument("--json", action="store_true", help="one JSON object per check")
+    conformance.add_argument("--reply-timeout", type=_reply_timeout, default=0.05, metavar="S",
+                             help="seconds to await each reply (0.05)")
+    conformance.add_argument("--baudrate", type=int, default=1_000_000, choices=_BAUDRATES, metavar="BAUD",
+                             help="serial rate, one of " + ", ".join(map(str, _BAUDRATES)) + " (1000000)")
     return parser
 
 
@@ -79,6 +101,10 @@ def main(argv: list[str] | None = None) -> int:
             from hil.bench import run_benchmarks
 
             return run_benchmarks(args.names, args.quick, args.json)
+        if args.command == "conformance":
+            from hil.conformance import run_cli
+
+            return run_cli(args.device_kind, args.device, args.reply_timeout, args.json, args.baudrate)
     except BenchConfigError as exc:
         print(f"hil {args.command}: {exc}", file=sys.stderr)
         return 2

@@ -10,6 +10,7 @@ from __future__ import annotations
 import contextlib
 import math
 import sys
+import time
 from pathlib import Path
 from typing import TextIO
 
@@ -46,15 +47,20 @@ def run_demo(bench: Path | None = None, device: str | None = None, out: TextIO =
             goal = DEMO_POSE[: len(driver.joints)]
             path_out = min_jerk(start, goal, 2.0, DEMO_PERIOD)
             path_back = min_jerk(goal, start, 2.0, DEMO_PERIOD)
+            # A lockstep card integrates each period as it arrives; a real card (or a real-time
+            # emulator) runs on its own clock, so the host paces its MOVEs at the period.
+            pace = None if info["lockstep"] else Pacer(DEMO_PERIOD)
+            settle = path_back[-1]
             rows = []
-            for k, target in enumerate(np.vstack([path_out, path_back])):
+            for k, target in enumerate(np.vstack([path_out, path_back, np.tile(settle, (10, 1))])):
+                if pace is not None:
+                    pace.wait()
                 driver.write(target, DEMO_PERIOD)
                 state = driver.read()
                 if k % 25 == 24 or k == len(path_out) - 1:
                     rows.append((k + 1, state.stamp, target, state.positions))
-            settle = path_back[-1]
-            for _ in range(5):
-                driver.write(settle, DEMO_PERIOD)
+            if pace is not None:
+                time.sleep(3 * DEMO_PERIOD)  # let the queued segments finish
                 state = driver.read()
             driver.stop()
             _print_table(driver, rows, out)
@@ -68,6 +74,19 @@ def run_demo(bench: Path | None = None, device: str | None = None, out: TextIO =
             print("steps below the card's minimum pulse rate are truncated to zero, so a joint can rest up to "
                   "min_velocity x Ts away from its target (the paper's velocity quantisation).", file=out)
     return 0
+
+
+class Pacer:
+    """Wall-clock pacing at a fixed period: `wait()` returns at t0 + k x period."""
+
+    def __init__(self, period: float) -> None:
+        self.period = period
+        self._next = time.monotonic()
+
+    def wait(self) -> None:
+        """Sleep until the next period boundary (at once if already late)."""
+        self._next += self.period
+        time.sleep(max(0.0, self._next - time.monotonic()))
 
 
 def _print_table(driver: PulseCardDriver, rows: list, out: TextIO) -> None:

@@ -117,3 +117,23 @@ def test_demo_against_missing_device_fails_cleanly() -> None:
     assert result.returncode == 1
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("hil demo: /dev/ttyNOPE: cannot open serial port"), lines
+
+
+def test_demo_on_a_real_time_card_paces_itself() -> None:
+    """A real card runs on its own clock: the demo must pace its MOVEs, not flood the queue."""
+    import io
+
+    from hil.demo import run_demo
+    from sim_backends.pulse_card import PulseCardEmulator
+
+    out = io.StringIO()
+    with PulseCardEmulator(n_axes=5, mode="realtime") as emu:
+        assert run_demo(device=emu.device_path, out=out) == 0
+        counters = [emu.card.axes[i].position for i in range(5)]
+    text = out.getvalue()
+    assert "(real-time)" in text
+    finals = re.findall(r"^\s+(\w+)\s+(-?\d+\.\d+)\s+(-?\d+\.\d+)\s+(-?\d+\.\d+)\s+-$", text, re.M)
+    assert len(finals) == 5
+    for (_name, _cmd, measured, err_steps), counter in zip(finals, counters, strict=True):
+        assert abs(float(err_steps)) <= 3.0
+        assert float(measured) == pytest.approx(counter * 360 / 16000, abs=1e-4)

@@ -7,6 +7,7 @@ will end (`planned`), and gets the card's STATUS back in the same exchange.
 
 from __future__ import annotations
 
+import logging
 import math
 import time
 from collections.abc import Mapping
@@ -38,6 +39,8 @@ from drivers.pulse_card.wire import (
 )
 from drivers.serial_port import open_serial
 
+_log = logging.getLogger(__name__)
+
 PROTOCOL_VERSION = 1
 _MAX_RAMP_SEGMENTS = 200
 _STATUS_MAX_AGE = 0.002  # s: a MOVE's STATUS older than this is re-polled on a real-time card
@@ -52,6 +55,7 @@ class ProtocolCounters:
     naks: int = 0
     host_crc_errors: int = 0
     stale_replies: int = 0
+    queue_underruns: int = 0  # real-time card: a MOVE that found no segment ahead of it
     card_crc_errors: int = 0
     card_duplicates: int = 0
 
@@ -149,6 +153,8 @@ class PulseCardDriver(ArmDriver):
             if attempt:
                 self.counters.retransmits += 1
                 self._parser.reset()
+                _log.debug("%s: no reply to %s seq %d, resending (try %d of %d)",
+                           self.device, cmd.name, seq, attempt + 1, tries)
             self._send(frame)
             reply = self._receive_until(seq, time.monotonic() + self.config.reply_timeout)
             if reply is not None:
@@ -328,8 +334,16 @@ class PulseCardDriver(ArmDriver):
             raise ProtocolError(self.device, "step count does not fit the card's i32")
         self._residual = targets - (self._home + n_target * self._step_angle)
         self._last_period_us = period_us
+        realtime = self.identity is not None and not self.identity.lockstep
+        if realtime and self._status.queue_depth == 0:
+            # A real-time card idles when its queue runs dry, and restarts from rest under its
+            # acceleration limit. Starting from rest, queue one still segment first, so that
+            # every MOVE lands behind the one executing: one period of lead absorbs jitter.
+            self._decode_status(self._request(Command.MOVE, encode_move(period_us, [0] * len(counts))), Command.MOVE)
         payload = self._request(Command.MOVE, encode_move(period_us, [int(c) for c in counts]))
         status = self._decode_status(payload, Command.MOVE)
+        if realtime and status.queue_depth < 2:
+            self.counters.queue_underruns += 1
         self._status_fresh = True
         self._check_faults(status)
 
