@@ -5,15 +5,14 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
-import threading
 import time
 from collections.abc import Callable, Iterator
 
 import pytest
+from scripted_card import ScriptedCard
 
-from drivers.pulse_card.wire import AxisConfig, Command, FrameParser, encode_frame
+from drivers.pulse_card.wire import AxisConfig, Command, encode_frame
 from hil.conformance import CHECK_NAMES, CheckResult, print_results, run_conformance
-from sim_backends.pty_port import PtyPort
 from sim_backends.pulse_card import PulseCard, PulseCardEmulator
 from sim_backends.pulse_card.card import Reply
 
@@ -40,38 +39,6 @@ def _assert_untouched(card: PulseCard) -> None:
     assert card.enabled is False
     assert all(ax.position == 0 and ax.planned == 0 and ax.motor == 0 for ax in card.axes)
     assert not card.queue
-
-
-class _ScriptedCard:
-    """A card on a real pty whose receiver is the host's FrameParser (so: no inter-byte timeout).
-
-    Every good frame goes to `reply(seq, cmd, payload)`, which returns the bytes to send;
-    `link_errors(n)` hears of CRC errors.
-    """
-
-    def __init__(self, reply: Callable[[int, int, bytes], bytes],
-                 link_errors: Callable[[int], None] | None = None) -> None:
-        self.port = PtyPort()
-        self.reply = reply
-        self.link_errors = link_errors
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._serve, daemon=True)
-        self._thread.start()
-
-    def _serve(self) -> None:
-        parser = FrameParser()
-        while not self._stop.is_set():
-            before = parser.crc_errors
-            frames = parser.feed(self.port.read(256, 0.002))
-            if self.link_errors is not None and parser.crc_errors != before:
-                self.link_errors(parser.crc_errors - before)
-            for frame in frames:
-                self.port.write(self.reply(frame.seq, frame.cmd, frame.payload))
-
-    def close(self) -> None:
-        self._stop.set()
-        self._thread.join()
-        self.port.close()
 
 
 # --- (a) the emulator conforms, and nothing moved ------------------------------------------
@@ -140,7 +107,7 @@ def test_card_without_duplicate_detection_fails_that_check(emulator: PulseCardEm
 
 
 def test_card_that_acks_everything_empty_fails_and_reports_the_rest() -> None:
-    scripted = _ScriptedCard(lambda seq, cmd, payload: encode_frame(seq, cmd | 0x80, b""))
+    scripted = ScriptedCard(lambda seq, cmd, payload: encode_frame(seq, cmd | 0x80, b""))
     try:
         results = run_conformance(scripted.port.device_path, TIMEOUT)
     finally:
@@ -168,7 +135,7 @@ def test_card_without_inter_byte_timeout_fails_only_that_check() -> None:
         reply = card.handle(seq, cmd, payload, time.monotonic())
         return encode_frame(reply.seq, reply.code, reply.payload)
 
-    scripted = _ScriptedCard(execute, card.count_link_errors)
+    scripted = ScriptedCard(execute, card.count_link_errors)
     try:
         results = run_conformance(scripted.port.device_path, TIMEOUT)
     finally:

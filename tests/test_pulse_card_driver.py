@@ -5,7 +5,6 @@ from __future__ import annotations
 import copy
 import math
 import os
-import threading
 import time
 from collections.abc import Iterator
 from typing import Any
@@ -13,6 +12,7 @@ from typing import Any
 import numpy as np
 import pytest
 import serial
+from scripted_card import ScriptedCard
 
 from drivers import (
     ConfigError,
@@ -27,8 +27,7 @@ from drivers import (
     make_driver,
 )
 from drivers.pulse_card import PulseCardDriver
-from drivers.pulse_card.wire import FrameParser, encode_frame
-from sim_backends.pty_port import PtyPort
+from drivers.pulse_card.wire import encode_frame
 from sim_backends.pulse_card import FaultPlan, PulseCardEmulator
 
 TS = 0.02
@@ -326,28 +325,6 @@ def test_card_with_too_few_axes_is_refused(arm_entry: dict[str, Any]) -> None:
         driver.close()
 
 
-class _ScriptedCard:
-    """A broken card on a real pty: answers every request with `reply(seq, cmd, payload)`."""
-
-    def __init__(self, reply: Any) -> None:
-        self.port = PtyPort()
-        self.reply = reply
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._serve, daemon=True)
-        self._thread.start()
-
-    def _serve(self) -> None:
-        parser = FrameParser()
-        while not self._stop.is_set():
-            for frame in parser.feed(self.port.read(256, 0.005)):
-                self.port.write(self.reply(frame.seq, frame.cmd, frame.payload))
-
-    def close(self) -> None:
-        self._stop.set()
-        self._thread.join()
-        self.port.close()
-
-
 @pytest.mark.parametrize(
     ("reply", "error", "message"),
     [
@@ -363,7 +340,7 @@ class _ScriptedCard:
 )
 def test_protocol_failures_have_clear_errors(arm_entry: dict[str, Any], reply: Any, error: type,
                                              message: str) -> None:
-    card = _ScriptedCard(reply)
+    card = ScriptedCard(reply)
     try:
         fds = len(os.listdir("/proc/self/fd"))
         driver = make_driver({**arm_entry, "reply_timeout": 0.02, "retries": 1}, card.port.device_path)
