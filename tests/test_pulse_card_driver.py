@@ -404,3 +404,28 @@ def test_serial_exception_type_is_wrapped(active: PulseCardDriver, emulator: Pul
         assert isinstance(exc.__cause__, serial.SerialException | OSError)
     else:  # pragma: no cover - the read must fail
         pytest.fail("read after unplug did not fail")
+
+
+def test_zero_declares_the_home_pose(active: PulseCardDriver, emulator: PulseCardEmulator) -> None:
+    target = np.zeros(5)
+    target[4] = 5 * active.joints[4].resolution
+    _hold(active, target, 3)
+    assert emulator.card.axes[4].position == 5
+    active.disable()  # the card zeroes only stationary axes; disabled is stationary
+    active.zero()
+    assert [emulator.card.axes[i].position for i in range(5)] == [0] * 5
+    assert np.all(active.read().positions == 0.0)
+
+
+def test_home_offset_maps_counter_zero_to_the_home_angle(arm_entry: dict[str, Any],
+                                                         emulator: PulseCardEmulator) -> None:
+    driver = _driver(arm_entry, emulator.device_path, joints={"home": 0.5, "min_velocity": 0.0})
+    driver.configure()
+    driver.enable()
+    assert np.all(driver.read().positions == 0.5)
+    goal = np.full(5, 0.5 + 40 * driver.joints[0].resolution)
+    _hold(driver, goal, 10)
+    assert [emulator.card.axes[i].position for i in range(5)] == [40] * 5
+    state = driver.read()
+    assert np.allclose(state.positions, goal, atol=1e-12)
+    driver.close()
