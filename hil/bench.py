@@ -7,13 +7,22 @@ import sys
 from collections.abc import Callable
 from typing import TextIO
 
-from benchmarks import pulse_card_roundtrip
+from benchmarks import controller_step, kinematics, pulse_card_roundtrip
 
 #: name -> (runner(quick) -> figures, one-line description)
 BENCHMARKS: dict[str, tuple[Callable[[bool], dict[str, float]], str]] = {
     "pulse_card_roundtrip": (
         lambda quick: pulse_card_roundtrip.run(count=100 if quick else 500, repeats=3 if quick else 5),
         "MOVE/STATUS round trips through the pty, driver to emulated card (medians)",
+    ),
+    "kinematics": (
+        lambda quick: kinematics.run(repeats=3 if quick else 5, count=300 if quick else 2000),
+        "FK, Jacobian and IK per call, Tsai 5-DOF and HIWIN RA605 (median us)",
+    ),
+    "controller_step": (
+        lambda quick: controller_step.run(repeats=3 if quick else 5, count=300 if quick else 2000,
+                                          periods=100 if quick else 300),
+        "reactive law + IK per step, and one closed-loop period on the emulated bench (median us)",
     ),
 }
 

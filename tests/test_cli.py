@@ -58,7 +58,7 @@ def test_demo_prints_commanded_measured_and_counters() -> None:
     assert "protocol: requests=" in out and "retransmits=0" in out
     finals = re.findall(r"^\s+(\w+)\s+(-?\d+\.\d+)\s+(-?\d+\.\d+)\s+(-?\d+\.\d+)\s+(-?\d+)$", out, re.M)
     assert [f[0] for f in finals] == ["base", "shoulder", "elbow", "wrist_pitch", "wrist_roll"]
-    q_deg = 360 / 16000
+    q_deg = 360 / 32000
     for _name, _commanded, measured, err_steps, counter in finals:
         # Measured is the card's counter times the step angle; the rest is the start-rate band.
         assert float(measured) == pytest.approx(int(counter) * q_deg, abs=1e-4)
@@ -136,4 +136,4 @@ def test_demo_on_a_real_time_card_paces_itself() -> None:
     assert len(finals) == 5
     for (_name, _cmd, measured, err_steps), counter in zip(finals, counters, strict=True):
         assert abs(float(err_steps)) <= 3.0
-        assert float(measured) == pytest.approx(counter * 360 / 16000, abs=1e-4)
+        assert float(measured) == pytest.approx(counter * 360 / 32000, abs=1e-4)

@@ -102,8 +102,8 @@ def test_identity_and_joint_description(active: PulseCardDriver) -> None:
     info = active.describe()
     assert info["model"] == "HIL-PULSECARD" and info["lockstep"] is True
     assert active.joint_names == ("base", "shoulder", "elbow", "wrist_pitch", "wrist_roll")
-    # 200 steps x 8 microsteps x 10:1 gear = 16000 steps per joint turn.
-    assert active.joints[0].resolution == pytest.approx(2 * np.pi / 16000, rel=1e-15)
+    # 200 steps x 16 microsteps x 10:1 gear = 32000 steps per joint turn.
+    assert active.joints[0].resolution == pytest.approx(2 * np.pi / 32000, rel=1e-15)
 
 
 def test_lifecycle_order_is_enforced(arm_entry: dict[str, Any], emulator: PulseCardEmulator) -> None:

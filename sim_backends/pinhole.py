@@ -1,0 +1,81 @@
+"""Pinhole projection of world points, and the gripper camera's mount on the tool.
+
+The simple camera model of the emulated bench: no rendering, just where a world point
+lands in a 640x480 image. Camera frame convention (OpenCV): x right, y down, z forward
+along the optical axis. The gripper camera looks straight down the tool axis (Assumption
+A1 of Tsai et al.) with its image x axis along the tool's -y axis and its image y axis along
+the tool's +x axis; with the tool pointing down at yaw th this gives, in the world,
+x_c = (-sin th, cos th, 0), y_c = (cos th, sin th, 0), z_c = (0, 0, -1), which is the frame
+in which eq. 8's matrix M(th) turns an image error into the world velocity that removes it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+# Camera axes expressed in the tool frame (columns x_c, y_c, z_c): x_c = -y_tool, y_c = x_tool.
+_TOOL_TO_CAMERA_ROTATION = np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+
+
+@dataclass(frozen=True)
+class PinholeCamera:
+    """Intrinsics of an undistorted pinhole camera [px]."""
+
+    fx: float = 600.0
+    fy: float = 600.0
+    cx: float = 320.0
+    cy: float = 240.0
+    width: int = 640
+    height: int = 480
+
+    def project(self, world_from_camera: np.ndarray, point: np.ndarray) -> np.ndarray | None:
+        """Pixel (u, v) of a world point, or None when it is behind the camera or off the image."""
+        rotation, origin = world_from_camera[:3, :3], world_from_camera[:3, 3]
+        p = rotation.T @ (np.asarray(point, dtype=float) - origin)
+        if p[2] <= 1e-9:
+            return None
+        u = self.cx + self.fx * p[0] / p[2]
+        v = self.cy + self.fy * p[1] / p[2]
+        if not (0.0 <= u < self.width and 0.0 <= v < self.height):
+            return None
+        return np.array([u, v])
+
+
+@dataclass(frozen=True)
+class GripperCameraMount:
+    """Where the gripper camera sits on the tool: `behind` [m] along -x_tool, `above` [m] along -z_tool.
+
+    Mounted behind the tool axis, the camera sees the point under the gripper jaws below its
+    image centre: at `standoff` [m] below the tool point that pixel is v = cy + fy*behind/(above+standoff).
+    """
+
+    behind: float
+    above: float
+
+    @classmethod
+    def for_reference_pixel(cls, camera: PinholeCamera, v_ref: float, above: float,
+                            standoff: float) -> GripperCameraMount:
+        """The mount that puts a point `standoff` below the tool point at image row `v_ref`."""
+        return cls(behind=(v_ref - camera.cy) * (above + standoff) / camera.fy, above=above)
+
+    def camera_pose(self, world_from_tool: np.ndarray) -> np.ndarray:
+        """World pose (4x4) of the camera for a tool pose."""
+        pose = np.eye(4)
+        pose[:3, :3] = world_from_tool[:3, :3] @ _TOOL_TO_CAMERA_ROTATION
+        pose[:3, 3] = world_from_tool[:3, :3] @ np.array([-self.behind, 0.0, -self.above]) + world_from_tool[:3, 3]
+        return pose
+
+
+def image_angle_of_square(object_yaw: float, camera_pose: np.ndarray) -> float:
+    """Orientation in the image [rad] of a square whose edge points along world yaw `object_yaw`.
+
+    Measured counter-clockwise with the image y axis pointing up (Tsai Fig. 5), wrapped to
+    [-pi/4, pi/4) by the square's 90-degree symmetry.
+    """
+    edge = np.array([math.cos(object_yaw), math.sin(object_yaw), 0.0])
+    x_c, y_c = camera_pose[:3, 0], camera_pose[:3, 1]
+    angle = math.atan2(-float(edge @ y_c), float(edge @ x_c))
+    return (angle + math.pi / 4) % (math.pi / 2) - math.pi / 4

@@ -1,0 +1,114 @@
+"""The simple work cell: objects and holes as points with a yaw, a two-jaw gripper, a judge.
+
+Enough world for closed-loop tests of the controller before the rendered work cell exists:
+the gripper camera sees an object's centre as a projected point; closing the gripper at the
+object's grasp point attaches it to the tool; opening releases it, and the judge decides
+whether it went into the hole of its kind (a cube only within an orientation tolerance).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+
+ObjectKind = Literal["sphere", "cube"]
+HoleKind = Literal["round", "square"]
+_HOLE_FOR: dict[str, str] = {"sphere": "round", "cube": "square"}
+
+
+@dataclass
+class PointObject:
+    """An object by its grasp point [m] and yaw [rad] (a cube's edge direction)."""
+
+    name: str
+    kind: ObjectKind
+    position: np.ndarray
+    yaw: float = 0.0
+
+
+@dataclass(frozen=True)
+class PointHole:
+    """A hole by its centre [m] at the placing depth, yaw [rad] of a square hole, and size [m]."""
+
+    name: str
+    kind: HoleKind
+    position: np.ndarray
+    yaw: float = 0.0
+    radius: float = 0.012
+
+
+@dataclass(frozen=True)
+class Placement:
+    """What the judge saw on release."""
+
+    object: str
+    hole: str | None
+    correct: bool
+    reason: str
+
+
+@dataclass
+class PointWorld:
+    """Objects, holes and the gripper; `step()` once per period with the true tool pose."""
+
+    objects: list[PointObject]
+    holes: list[PointHole]
+    grasp_tolerance: float = 0.01
+    yaw_tolerance: float = math.radians(3.0)
+    gripper_periods: int = 3
+    held: PointObject | None = None
+    placements: list[Placement] = field(default_factory=list)
+    _grip: int = 0
+    _held_yaw_offset: float = 0.0
+
+    @property
+    def gripper_closed(self) -> bool:
+        """True once the jaws have closed completely."""
+        return self._grip >= self.gripper_periods
+
+    @property
+    def gripper_open(self) -> bool:
+        """True once the jaws have opened completely."""
+        return self._grip <= 0
+
+    def step(self, tool_point: np.ndarray, tool_yaw: float, gripper: str) -> None:
+        """Advance the jaws by one period toward `gripper` ("open", "close", "hold") and move what is held."""
+        was_closed = self.gripper_closed
+        if gripper == "close":
+            self._grip = min(self.gripper_periods, self._grip + 1)
+        elif gripper == "open":
+            self._grip = max(0, self._grip - 1)
+        if self.gripper_closed and not was_closed and self.held is None:
+            self.held = self._object_at(tool_point)
+            if self.held is not None:
+                self._held_yaw_offset = self.held.yaw - tool_yaw
+        if self.held is not None:
+            self.held.position = np.array(tool_point, dtype=float)
+            self.held.yaw = tool_yaw + self._held_yaw_offset
+            if not self.gripper_closed:
+                self.placements.append(self._judge(self.held))
+                self.held = None
+
+    def _object_at(self, point: np.ndarray) -> PointObject | None:
+        for obj in self.objects:
+            if np.linalg.norm(obj.position - point) <= self.grasp_tolerance:
+                return obj
+        return None
+
+    def _judge(self, obj: PointObject) -> Placement:
+        for hole in self.holes:
+            offset = float(np.linalg.norm(obj.position[:2] - hole.position[:2]))
+            if offset > hole.radius or abs(obj.position[2] - hole.position[2]) > self.grasp_tolerance:
+                continue
+            if hole.kind != _HOLE_FOR[obj.kind]:
+                return Placement(obj.name, hole.name, False, f"a {obj.kind} does not fit the {hole.kind} hole")
+            if obj.kind == "cube":
+                error = (obj.yaw - hole.yaw + math.pi / 4) % (math.pi / 2) - math.pi / 4
+                if abs(error) > self.yaw_tolerance:
+                    return Placement(obj.name, hole.name, False,
+                                     f"cube {math.degrees(error):.1f} deg off the square hole")
+            return Placement(obj.name, hole.name, True, f"in {hole.name}, {offset * 1e3:.1f} mm off centre")
+        return Placement(obj.name, None, False, "released outside every hole")
