@@ -13,10 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from drivers import make_driver
-from drivers.pulse_card import PulseCardDriver
-from hil.config_files import builtin_config, driver_entry, load_toml
-from sim_backends.pulse_card import PulseCardEmulator
+from hil.emulated_arm import emulated_pulse_card_arm
 
 
 def _measure(fn: Any, count: int) -> tuple[float, float]:
@@ -29,36 +26,29 @@ def _measure(fn: Any, count: int) -> tuple[float, float]:
 
 def run(count: int = 500, repeats: int = 5) -> dict[str, float]:
     """Run the benchmark; returns figures by name."""
-    path = builtin_config("pulse_card_5dof.toml")
-    entry = driver_entry(load_toml(path), path)
     status_rate, status_cpu, move_rate, move_cpu = [], [], [], []
-    with PulseCardEmulator(n_axes=len(entry["joints"]), mode="lockstep") as emulator:
-        driver = make_driver(entry, emulator.device_path)
-        assert isinstance(driver, PulseCardDriver)
-        with driver:
-            driver.configure()
-            driver.enable()
-            targets = np.zeros(len(driver.joints))
-            direction = [1.0]
+    with emulated_pulse_card_arm() as (_emulator, driver):
+        targets = np.zeros(len(driver.joints))
+        direction = [1.0]
 
-            def move() -> None:
-                targets[:] += direction[0] * 0.01
-                if abs(targets[0]) > 0.5:
-                    direction[0] = -direction[0]
-                driver.write(targets, 0.02)
-                driver.read()
+        def move() -> None:
+            targets[:] += direction[0] * 0.01
+            if abs(targets[0]) > 0.5:
+                direction[0] = -direction[0]
+            driver.write(targets, 0.02)
+            driver.read()
 
-            def status() -> None:
-                driver.read()
+        def status() -> None:
+            driver.read()
 
-            for _ in range(repeats):
-                r, c = _measure(status, count)
-                status_rate.append(r)
-                status_cpu.append(c)
-                r, c = _measure(move, count)
-                move_rate.append(r)
-                move_cpu.append(c)
-            driver.stop()
+        for _ in range(repeats):
+            r, c = _measure(status, count)
+            status_rate.append(r)
+            status_cpu.append(c)
+            r, c = _measure(move, count)
+            move_rate.append(r)
+            move_cpu.append(c)
+        driver.stop()
     return {
         "status_round_trips_per_s": statistics.median(status_rate),
         "status_host_cpu_us": statistics.median(status_cpu) * 1e6,

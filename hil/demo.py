@@ -18,7 +18,8 @@ import numpy as np
 
 from drivers import make_driver
 from drivers.pulse_card import PulseCardDriver
-from hil.config_files import builtin_config, driver_entry, load_toml
+from hil.config_files import BenchConfigError, builtin_config, driver_entry, load_toml
+from hil.emulated_arm import emulated_pulse_card_arm
 from hil.trajectory import min_jerk
 from sim_backends.pulse_card import PulseCardEmulator
 
@@ -31,48 +32,50 @@ def run_demo(bench: Path | None = None, device: str | None = None, out: TextIO =
     path = bench or builtin_config("pulse_card_5dof.toml")
     entry = driver_entry(load_toml(path), path)
     with contextlib.ExitStack() as stack:
-        emulator = None
+        emulator: PulseCardEmulator | None = None
         if device is None:
-            emulator = stack.enter_context(PulseCardEmulator(n_axes=len(entry.get("joints", [])), mode="lockstep"))
+            emulator, driver = stack.enter_context(emulated_pulse_card_arm(entry))
             device = emulator.device_path
-        driver = make_driver(entry, device)
-        assert isinstance(driver, PulseCardDriver)
-        with driver:
+        else:
+            made = stack.enter_context(make_driver(entry, device))
+            if not isinstance(made, PulseCardDriver):
+                raise BenchConfigError(f"{path}: the demo drives a pulse card, not {type(made).__name__}")
+            driver = made
             driver.configure()
             driver.enable()
-            info = driver.describe()
-            print(f"pulse card {info['model']} s/n {info['serial_number']:#x} fw {info['firmware_version']} "
-                  f"on {device} ({'lockstep' if info['lockstep'] else 'real-time'})", file=out)
-            start = driver.read().positions
-            goal = DEMO_POSE[: len(driver.joints)]
-            path_out = min_jerk(start, goal, 2.0, DEMO_PERIOD)
-            path_back = min_jerk(goal, start, 2.0, DEMO_PERIOD)
-            # A lockstep card integrates each period as it arrives; a real card (or a real-time
-            # emulator) runs on its own clock, so the host paces its MOVEs at the period.
-            pace = None if info["lockstep"] else Pacer(DEMO_PERIOD)
-            settle = path_back[-1]
-            rows = []
-            for k, target in enumerate(np.vstack([path_out, path_back, np.tile(settle, (10, 1))])):
-                if pace is not None:
-                    pace.wait()
-                driver.write(target, DEMO_PERIOD)
-                state = driver.read()
-                if k % 25 == 24 or k == len(path_out) - 1:
-                    rows.append((k + 1, state.stamp, target, state.positions))
+        info = driver.describe()
+        print(f"pulse card {info['model']} s/n {info['serial_number']:#x} fw {info['firmware_version']} "
+              f"on {device} ({'lockstep' if info['lockstep'] else 'real-time'})", file=out)
+        start = driver.read().positions
+        goal = DEMO_POSE[: len(driver.joints)]
+        path_out = min_jerk(start, goal, 2.0, DEMO_PERIOD)
+        path_back = min_jerk(goal, start, 2.0, DEMO_PERIOD)
+        # A lockstep card integrates each period as it arrives; a real card (or a real-time
+        # emulator) runs on its own clock, so the host paces its MOVEs at the period.
+        pace = None if info["lockstep"] else Pacer(DEMO_PERIOD)
+        settle = path_back[-1]
+        rows = []
+        for k, target in enumerate(np.vstack([path_out, path_back, np.tile(settle, (10, 1))])):
             if pace is not None:
-                time.sleep(3 * DEMO_PERIOD)  # let the queued segments finish
-                state = driver.read()
-            driver.stop()
-            _print_table(driver, rows, out)
-            print("final: joint      commanded_deg  measured_deg  error_steps  card_counter", file=out)
-            for i, joint in enumerate(driver.joints):
-                err = (settle[i] - state.positions[i]) / joint.resolution
-                cmd_deg, meas_deg = math.degrees(settle[i]), math.degrees(state.positions[i])
-                counter = str(emulator.card.axes[i].position) if emulator else "-"
-                print(f"       {joint.name:<11}{cmd_deg:>13.4f}{meas_deg:>14.4f}{err:>13.2f}{counter:>14}", file=out)
-            print("protocol: " + ", ".join(f"{k}={v}" for k, v in driver.counters.as_dict().items()), file=out)
-            print("steps below the card's minimum pulse rate are truncated to zero, so a joint can rest up to "
-                  "min_velocity x Ts away from its target (the paper's velocity quantisation).", file=out)
+                pace.wait()
+            driver.write(target, DEMO_PERIOD)
+            state = driver.read()
+            if k % 25 == 24 or k == len(path_out) - 1:
+                rows.append((k + 1, state.stamp, target, state.positions))
+        if pace is not None:
+            time.sleep(3 * DEMO_PERIOD)  # let the queued segments finish
+            state = driver.read()
+        driver.stop()
+        _print_table(driver, rows, out)
+        print("final: joint      commanded_deg  measured_deg  error_steps  card_counter", file=out)
+        for i, joint in enumerate(driver.joints):
+            err = (settle[i] - state.positions[i]) / joint.resolution
+            cmd_deg, meas_deg = math.degrees(settle[i]), math.degrees(state.positions[i])
+            counter = str(emulator.card.axes[i].position) if emulator else "-"
+            print(f"       {joint.name:<11}{cmd_deg:>13.4f}{meas_deg:>14.4f}{err:>13.2f}{counter:>14}", file=out)
+        print("protocol: " + ", ".join(f"{k}={v}" for k, v in driver.counters.as_dict().items()), file=out)
+        print("steps below the card's minimum pulse rate are truncated to zero, so a joint can rest up to "
+              "min_velocity x Ts away from its target (the paper's velocity quantisation).", file=out)
     return 0
 
 

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import copy
 import math
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Any, Literal
@@ -24,9 +24,9 @@ from control.kinematics import TSAI_GEOMETRY, ToolPose, TsaiGeometry, forward, s
 from control.reactive import ReactiveFunction
 from control.reactive_laws import CUBE_PERIOD, DesiredPose, ReactiveStep, ibvs_step
 from control.task import PickPlaceConfig, PickPlaceStateMachine, PickPlaceTask, TaskObservation, TaskState
-from drivers import JointState, make_driver
+from drivers import JointState
 from drivers.pulse_card import PulseCardDriver
-from hil.config_files import builtin_config, driver_entry, load_toml
+from hil.emulated_arm import default_driver_entry, emulated_pulse_card_arm
 from hil.trajectory import min_jerk
 from sim_backends.pinhole import GripperCameraMount, PinholeCamera, image_angle_of_square
 from sim_backends.point_world import PointObject, PointWorld
@@ -142,21 +142,15 @@ class UnreachablePose(Exception):
 
 @contextmanager
 def point_bench(world: PointWorld, config: PointBenchConfig | None = None,
-                bench_file: str | None = None) -> Iterator[PointBench]:
+                entry: Mapping[str, Any] | None = None) -> Iterator[PointBench]:
     """Start the emulated card, open the driver through the pty, yield the bench, tear down."""
     config = config or PointBenchConfig()
-    path = bench_file or builtin_config("pulse_card_5dof.toml")
-    entry: dict[str, Any] = copy.deepcopy(driver_entry(load_toml(path), path))
+    entry = copy.deepcopy(dict(entry) if entry is not None else default_driver_entry())
     if config.min_velocity is not None:
         for joint in entry["joints"]:
             joint["min_velocity"] = config.min_velocity
-    with PulseCardEmulator(n_axes=len(entry["joints"]), mode="lockstep") as emulator:
-        driver = make_driver(entry, emulator.device_path)
-        assert isinstance(driver, PulseCardDriver)
-        with driver:
-            driver.configure()
-            driver.enable()
-            yield PointBench(driver, emulator, world, config)
+    with emulated_pulse_card_arm(entry) as (emulator, driver):
+        yield PointBench(driver, emulator, world, config)
 
 
 def servo_to_point(bench: PointBench, target: PointObject, f1: ReactiveFunction, f3: ReactiveFunction,

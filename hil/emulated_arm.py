@@ -1,0 +1,41 @@
+"""The emulated pulse-card arm in one call: emulator up, driver opened through its pty, torn down."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator, Mapping
+from contextlib import contextmanager
+from typing import Any
+
+from drivers import make_driver
+from drivers.pulse_card import PulseCardDriver
+from hil.config_files import BenchConfigError, builtin_config, driver_entry, load_toml
+from sim_backends.pulse_card import FaultPlan, PulseCardEmulator
+
+DEFAULT_BENCH = "pulse_card_5dof.toml"
+
+
+def default_driver_entry() -> dict[str, Any]:
+    """The [driver] table of the built-in 5-DOF bench file."""
+    path = builtin_config(DEFAULT_BENCH)
+    return driver_entry(load_toml(path), path)
+
+
+@contextmanager
+def emulated_pulse_card_arm(entry: Mapping[str, Any] | None = None, *, mode: str = "lockstep",
+                            faults: FaultPlan | None = None,
+                            enable: bool = True) -> Iterator[tuple[PulseCardEmulator, PulseCardDriver]]:
+    """Start an emulated card with one axis per configured joint and yield it with an ACTIVE driver.
+
+    Everything is closed on every exit path: driver first (it disables the card), then the emulator.
+    """
+    entry = dict(entry) if entry is not None else default_driver_entry()
+    if entry.get("driver") != "pulse_card":
+        raise BenchConfigError(f"the emulated arm needs driver = \"pulse_card\", got {entry.get('driver')!r}")
+    with PulseCardEmulator(n_axes=len(entry.get("joints", [])) or 1, mode=mode, faults=faults) as emulator:
+        driver = make_driver(entry, emulator.device_path)
+        assert isinstance(driver, PulseCardDriver)
+        with driver:
+            driver.configure()
+            if enable:
+                driver.enable()
+            yield emulator, driver
