@@ -7,7 +7,7 @@ import sys
 from collections.abc import Callable
 from typing import TextIO
 
-from benchmarks import controller_step, kinematics, pulse_card_roundtrip
+from benchmarks import controller_step, kinematics, orientation, pulse_card_roundtrip
 
 #: name -> (runner(quick) -> figures, one-line description)
 BENCHMARKS: dict[str, tuple[Callable[[bool], dict[str, float]], str]] = {
@@ -23,6 +23,10 @@ BENCHMARKS: dict[str, tuple[Callable[[bool], dict[str, float]], str]] = {
         lambda quick: controller_step.run(repeats=3 if quick else 5, count=300 if quick else 2000,
                                           periods=100 if quick else 300),
         "reactive law + IK per step, and one closed-loop period on the emulated bench (median us)",
+    ),
+    "orientation": (
+        lambda quick: orientation.run(repeats=3 if quick else 5, count=50 if quick else 200),
+        "orientation estimate of a 100 px square blob: projection width, minAreaRect, moments (median ms)",
     ),
 }
 

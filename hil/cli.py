@@ -82,6 +82,15 @@ def _build_parser() -> argparse.ArgumentParser:
                              help="seconds to await each reply (0.05)")
     conformance.add_argument("--baudrate", type=int, default=1_000_000, choices=_BAUDRATES, metavar="BAUD",
                              help="serial rate, one of " + ", ".join(map(str, _BAUDRATES)) + " (1000000)")
+
+    orient = sub.add_parser("orient", help="orientation of the largest object in each image (Tsai Sec. III)")
+    orient.add_argument("images", nargs="+", metavar="IMAGE", help="image files (PNG, JPEG, ...)")
+    orient.add_argument("--method", choices=["projection", "moments", "minarearect"], default="projection",
+                        help="estimator (projection: Tsai eqs. 1-5)")
+    orient.add_argument("--shape", choices=["square", "rectangle", "polygon"], default="square",
+                        help="square: [-45, 45] deg (eq. 5); rectangle: (-90, 90]; polygon: modulo --symmetry-deg")
+    orient.add_argument("--symmetry-deg", type=float, metavar="DEG", help="a polygon's symmetry, e.g. 45 (180)")
+    orient.add_argument("--json", action="store_true", help="one JSON object per image")
     return parser
 
 
@@ -105,6 +114,10 @@ def main(argv: list[str] | None = None) -> int:
             from hil.conformance import run_cli
 
             return run_cli(args.device_kind, args.device, args.reply_timeout, args.json, args.baudrate)
+        if args.command == "orient":
+            from hil.orient import run_orient
+
+            return run_orient(args.images, args.method, args.shape, args.json, args.symmetry_deg)
     except BenchConfigError as exc:
         print(f"hil {args.command}: {exc}", file=sys.stderr)
         return 2
