@@ -7,7 +7,7 @@ import sys
 from collections.abc import Callable
 from typing import TextIO
 
-from benchmarks import controller_step, kinematics, orientation, pulse_card_roundtrip
+from benchmarks import controller_step, kinematics, orientation, pulse_card_roundtrip, render, vision_pipeline
 
 #: name -> (runner(quick) -> figures, one-line description)
 BENCHMARKS: dict[str, tuple[Callable[[bool], dict[str, float]], str]] = {
@@ -27,6 +27,14 @@ BENCHMARKS: dict[str, tuple[Callable[[bool], dict[str, float]], str]] = {
     "orientation": (
         lambda quick: orientation.run(repeats=3 if quick else 5, count=50 if quick else 200),
         "orientation estimate of a 100 px square blob: projection width, minAreaRect, moments (median ms)",
+    ),
+    "render": (
+        lambda quick: render.run(repeats=3 if quick else 5, count=50 if quick else 200),
+        "rendering the work cell at 640x480, overhead and gripper cameras (median ms, fps)",
+    ),
+    "vision_pipeline": (
+        lambda quick: vision_pipeline.run(repeats=3 if quick else 5, frames=30 if quick else 100),
+        "per-frame vision on one core at 640x480: segment, classify, orient; S-FRA (median ms, fps)",
     ),
 }
 

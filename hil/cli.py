@@ -83,6 +83,14 @@ def _build_parser() -> argparse.ArgumentParser:
     conformance.add_argument("--baudrate", type=int, default=1_000_000, choices=_BAUDRATES, metavar="BAUD",
                              help="serial rate, one of " + ", ".join(map(str, _BAUDRATES)) + " (1000000)")
 
+    train = sub.add_parser("train-shapes", help="train the SVM shape classifier on rendered work cells")
+    train.add_argument("--out", type=Path, metavar="PATH",
+                       help="model file (default: ~/.cache/visual-servo-hil/shapes-LABELS-v1.model)")
+    train.add_argument("--seed", type=int, default=0, help="seed of the scenes (0)")
+    train.add_argument("--scenes", type=int, default=60, metavar="N", help="training scenes, 3 views each (60)")
+    train.add_argument("--labels", choices=["tsai", "pan"], default="tsai",
+                       help="tsai: sphere/cube/round_hole/square_hole; pan: circle/square/triangle/cross (tsai)")
+
     orient = sub.add_parser("orient", help="orientation of the largest object in each image (Tsai Sec. III)")
     orient.add_argument("images", nargs="+", metavar="IMAGE", help="image files (PNG, JPEG, ...)")
     orient.add_argument("--method", choices=["projection", "moments", "minarearect"], default="projection",
@@ -110,6 +118,10 @@ def main(argv: list[str] | None = None) -> int:
             from hil.bench import run_benchmarks
 
             return run_benchmarks(args.names, args.quick, args.json)
+        if args.command == "train-shapes":
+            from hil.train_shapes import train_shapes
+
+            return train_shapes(args.out, args.seed, args.scenes, args.labels)
         if args.command == "conformance":
             from hil.conformance import run_cli
 

@@ -22,7 +22,11 @@ _TOOL_TO_CAMERA_ROTATION = np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.
 
 @dataclass(frozen=True)
 class PinholeCamera:
-    """Intrinsics of an undistorted pinhole camera [px]."""
+    """Intrinsics of a pinhole camera [px], with optional radial distortion k1, k2 (OpenCV model).
+
+    A normalised point (x, y) = (X/Z, Y/Z) lands at u = cx + fx * x * f, v = cy + fy * y * f with
+    f = 1 + k1 r^2 + k2 r^4, r^2 = x^2 + y^2 (OpenCV's distCoeffs (k1, k2, 0, 0)).
+    """
 
     fx: float = 600.0
     fy: float = 600.0
@@ -30,6 +34,40 @@ class PinholeCamera:
     cy: float = 240.0
     width: int = 640
     height: int = 480
+    k1: float = 0.0
+    k2: float = 0.0
+
+    @property
+    def matrix(self) -> np.ndarray:
+        """The 3x3 intrinsic matrix K."""
+        return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
+
+    @property
+    def dist_coeffs(self) -> np.ndarray:
+        """OpenCV distortion coefficients (k1, k2, p1, p2, k3)."""
+        return np.array([self.k1, self.k2, 0.0, 0.0, 0.0])
+
+    @property
+    def distorted(self) -> bool:
+        """True when k1 or k2 is non-zero."""
+        return self.k1 != 0.0 or self.k2 != 0.0
+
+    def normalised_to_pixels(self, xy: np.ndarray) -> np.ndarray:
+        """Pixels (N, 2) of normalised image points (N, 2), distortion applied."""
+        xy = np.asarray(xy, dtype=float)
+        if self.distorted:
+            r2 = np.sum(xy * xy, axis=-1, keepdims=True)
+            xy = xy * (1.0 + self.k1 * r2 + self.k2 * r2 * r2)
+        return np.stack([self.cx + self.fx * xy[..., 0], self.cy + self.fy * xy[..., 1]], axis=-1)
+
+    def project_points(self, world_from_camera: np.ndarray, points: np.ndarray) -> np.ndarray:
+        """Pixels (N, 2) of world points (N, 3), no image bounds check; NaN where behind the camera."""
+        rotation, origin = world_from_camera[:3, :3], world_from_camera[:3, 3]
+        p = (np.asarray(points, dtype=float).reshape(-1, 3) - origin) @ rotation
+        z = p[:, 2:3]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            xy = np.where(z > 1e-9, p[:, :2] / z, np.nan)
+        return self.normalised_to_pixels(xy)
 
     def project(self, world_from_camera: np.ndarray, point: np.ndarray) -> np.ndarray | None:
         """Pixel (u, v) of a world point, or None when it is behind the camera or off the image."""
@@ -37,8 +75,7 @@ class PinholeCamera:
         p = rotation.T @ (np.asarray(point, dtype=float) - origin)
         if p[2] <= 1e-9:
             return None
-        u = self.cx + self.fx * p[0] / p[2]
-        v = self.cy + self.fy * p[1] / p[2]
+        u, v = self.normalised_to_pixels(p[:2] / p[2])
         if not (0.0 <= u < self.width and 0.0 <= v < self.height):
             return None
         return np.array([u, v])

@@ -27,6 +27,8 @@ class PointObject:
     kind: ObjectKind
     position: np.ndarray
     yaw: float = 0.0
+    colour: str | None = None
+    """Optional colour name; when both an object and a hole have one, the judge requires them equal."""
 
 
 @dataclass(frozen=True)
@@ -38,6 +40,7 @@ class PointHole:
     position: np.ndarray
     yaw: float = 0.0
     radius: float = 0.012
+    colour: str | None = None
 
 
 @dataclass(frozen=True)
@@ -105,6 +108,9 @@ class PointWorld:
                 continue
             if hole.kind != _HOLE_FOR[obj.kind]:
                 return Placement(obj.name, hole.name, False, f"a {obj.kind} does not fit the {hole.kind} hole")
+            if obj.colour is not None and hole.colour is not None and obj.colour != hole.colour:
+                return Placement(obj.name, hole.name, False,
+                                 f"a {obj.colour} {obj.kind} does not belong in the {hole.colour} hole")
             if obj.kind == "cube":
                 error = (obj.yaw - hole.yaw + math.pi / 4) % (math.pi / 2) - math.pi / 4
                 if abs(error) > self.yaw_tolerance:

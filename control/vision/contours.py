@@ -1,0 +1,94 @@
+"""Blobs from binary masks: border following, area filter, centroid (Pan et al. 2018, eq. 11).
+
+Contours come from `cv2.findContours`, which implements Suzuki and Abe's border following
+(1985), the algorithm Pan et al. cite. With `holes=True` the two-level hierarchy
+(RETR_CCOMP) also yields the inner borders of each mask component: a dark hole inside a
+coloured box face (Tsai et al.'s round and square holes) becomes a blob of its own, with
+`hole=True`. The centroid is eq. 11: the mean of the region's pixel coordinates, i.e. the
+binary moments m10/m00, m01/m00 of the filled region (pixel centres at integer (u, v)).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+
+@dataclass(frozen=True, eq=False)
+class Blob:
+    """One connected region of a colour mask.
+
+    `contour` is OpenCV's (N, 1, 2) int32 border in image pixels, `area` the region's pixel
+    count, `centroid` (u, v) [px], `bbox` (x, y, w, h) [px], `region` the filled region as a
+    bool array of the bbox's size, `hole` True for an inner border (a hole in the mask).
+    """
+
+    colour: str
+    contour: np.ndarray
+    area: float
+    centroid: tuple[float, float]
+    bbox: tuple[int, int, int, int]
+    region: np.ndarray
+    hole: bool = False
+
+
+def fill_contour(contour: np.ndarray, bbox: tuple[int, int, int, int]) -> np.ndarray:
+    """The filled contour (border included) as a bool array of the bbox's size."""
+    x, y, w, h = bbox
+    roi = np.zeros((h, w), dtype=np.uint8)
+    cv2.drawContours(roi, [contour], 0, 255, thickness=cv2.FILLED, offset=(-x, -y))
+    return roi > 0
+
+
+def region_centroid(region: np.ndarray, bbox: tuple[int, int, int, int]) -> tuple[float, float] | None:
+    """Eq. 11: mean (u, v) of the True pixels of `region` placed at `bbox`; None when empty."""
+    m = cv2.moments(region.astype(np.uint8), binaryImage=True)
+    if m["m00"] <= 0:
+        return None
+    return (bbox[0] + m["m10"] / m["m00"], bbox[1] + m["m01"] / m["m00"])
+
+
+def find_blobs(mask: np.ndarray, colour: str, min_area: float = 60.0, max_area: float = math.inf,
+               holes: bool = True, drop_border: bool = False) -> list[Blob]:
+    """Blobs of one binary mask whose pixel area is in [min_area, max_area] [px^2].
+
+    Outer regions include their holes; a hole blob is the background pixels inside an inner
+    border. `drop_border` discards blobs touching the image edge (cut-off objects).
+    """
+    binary = (mask > 0).astype(np.uint8)
+    mode = cv2.RETR_CCOMP if holes else cv2.RETR_EXTERNAL
+    contours, hierarchy = cv2.findContours(binary, mode, cv2.CHAIN_APPROX_NONE)
+    if hierarchy is None:
+        return []
+    height, width = binary.shape
+    blobs: list[Blob] = []
+    for contour, (_next, _prev, _child, parent) in zip(contours, hierarchy[0], strict=True):
+        is_hole = parent >= 0
+        bbox = tuple(int(b) for b in cv2.boundingRect(contour))
+        x, y, w, h = bbox
+        if w * h < min_area:
+            continue
+        if drop_border and (x <= 0 or y <= 0 or x + w >= width or y + h >= height):
+            continue
+        region = fill_contour(contour, bbox)
+        if is_hole:  # the inner border runs on the mask's pixels: keep only the hole's own
+            region &= binary[y:y + h, x:x + w] == 0
+        area = float(np.count_nonzero(region))
+        if not min_area <= area <= max_area:
+            continue
+        centroid = region_centroid(region, bbox)
+        if centroid is None:
+            continue
+        blobs.append(Blob(colour, contour, area, centroid, bbox, region, is_hole))  # type: ignore[arg-type]
+    return blobs
+
+
+def blobs_from_masks(masks: Mapping[str, np.ndarray], min_area: float = 60.0, max_area: float = math.inf,
+                     holes: bool = True, drop_border: bool = False) -> list[Blob]:
+    """`find_blobs` over every colour's mask, in the masks' order."""
+    return [b for name, mask in masks.items()
+            for b in find_blobs(mask, name, min_area, max_area, holes, drop_border)]

@@ -1,0 +1,159 @@
+"""The per-frame detector (Tsai et al. 2015 Section II-B): segment, find blobs, classify, orient.
+
+image (BGR) -> HSV colour masks -> blobs (outer regions and holes) -> shape features ->
+SVM -> `Detection`s; a cube's detection is cut down to its top face (its brightest face, on
+which its centroid and orientation are defined). A coloured region that carries a hole of its own colour (a box face
+around a round or square hole) is a carrier, not an object: only its hole is classified.
+Orientation is a hook: pass `orientation(blob, label) -> angle [rad] | None` (Tsai Section
+III lives in control/vision/orientation.py); without one, `Detection.angle` is None.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+from control.vision.classifier import ShapeClassifier
+from control.vision.contours import Blob, blobs_from_masks, region_centroid
+from control.vision.features import FEATURE_NAMES, shape_features
+from control.vision.segmentation import DEFAULT_COLOURS, ColourClass, MorphologyParams, segment, to_hsv
+
+#: (blob, predicted label) -> orientation [rad] in the image, or None when undefined (a sphere)
+OrientationFn = Callable[[Blob, str], float | None]
+
+
+@dataclass(frozen=True)
+class DetectorParams:
+    """Colour classes, morphology and blob filters (areas in px^2) of the per-frame detector."""
+
+    colours: tuple[ColourClass, ...] = DEFAULT_COLOURS
+    morphology: MorphologyParams = field(default_factory=MorphologyParams)
+    min_area: float = 80.0
+    max_area: float = 0.25 * 640 * 480
+    holes: bool = True
+    drop_border: bool = True
+    #: a hole at least this fraction of its outer region's area makes that region a carrier
+    carrier_hole_fraction: float = 0.04
+    #: a hole is kept only if its mean value (V) is at least this much (0-1 scale) below its rim's:
+    #: a real hole is dark, a specular highlight or a label printed on an object is not
+    hole_min_darkening: float = 0.15
+    #: labels whose detection is refined to the brightest face (a cube's top, lit head-on; its
+    #: sides are shaded darker): the region's V is split by Otsu when the two sides' mean values
+    #: differ by at least top_face_contrast of the brighter's (else no side is in view)
+    top_face_labels: tuple[str, ...] = ("cube",)
+    top_face_contrast: float = 0.15
+
+
+@dataclass(frozen=True, eq=False)
+class Detection:
+    """One classified object: label, colour name, centroid (u, v) [px], contour, area [px^2], angle [rad]."""
+
+    label: str
+    colour: str
+    centroid: tuple[float, float]
+    contour: np.ndarray
+    area: float
+    angle: float | None = None
+
+
+def _inside(point: tuple[float, float], blob: Blob) -> bool:
+    x, y, w, h = blob.bbox
+    u, v = round(point[0]) - x, round(point[1]) - y
+    return 0 <= u < w and 0 <= v < h and bool(blob.region[v, u])
+
+
+def _darkening(hole: Blob, hsv: np.ndarray) -> float:
+    """How much darker (V, 0-1) a hole's pixels are than the mask pixels just around it."""
+    x, y, w, h = hole.bbox
+    pad = 3
+    x0, y0 = max(x - pad, 0), max(y - pad, 0)
+    x1, y1 = min(x + w + pad, hsv.shape[1]), min(y + h + pad, hsv.shape[0])
+    inside = np.zeros((y1 - y0, x1 - x0), bool)
+    inside[y - y0:y - y0 + h, x - x0:x - x0 + w] = hole.region
+    ring = cv2.dilate(inside.astype(np.uint8), np.ones((2 * pad + 1, 2 * pad + 1), np.uint8)).astype(bool) & ~inside
+    value = hsv[y0:y1, x0:x1, 2]
+    if not ring.any():
+        return 0.0
+    return float(value[ring].mean() - value[inside].mean()) / 255.0
+
+
+def candidate_blobs(image_bgr: np.ndarray, params: DetectorParams = DetectorParams()) -> tuple[list[Blob], np.ndarray]:
+    """The blobs the detector classifies (carriers removed), and the frame's HSV image."""
+    hsv = to_hsv(image_bgr)
+    masks = segment(image_bgr, params.colours, params.morphology)
+    blobs = blobs_from_masks(masks, params.min_area, params.max_area, params.holes, params.drop_border)
+    holes = [b for b in blobs if b.hole and _darkening(b, hsv) >= params.hole_min_darkening]
+    blobs = [b for b in blobs if not b.hole or b in holes]
+    carriers = {id(o) for o in blobs if not o.hole for h in holes
+                if h.colour == o.colour and h.area >= params.carrier_hole_fraction * o.area and _inside(h.centroid, o)}
+    return [b for b in blobs if id(b) not in carriers], hsv
+
+
+def top_face(blob: Blob, hsv: np.ndarray, contrast: float = 0.15) -> Blob | None:
+    """The blob cut down to its brightest face, or None when it shows a single face.
+
+    The region's value (V) is split by Otsu's threshold (the midpoint of a blurred edge between
+    a lit face and a shaded one); the face is the largest connected part above it.
+    """
+    x, y, w, h = blob.bbox
+    value = hsv[y:y + h, x:x + w, 2]
+    inside = value[blob.region]
+    if inside.size < 16:
+        return None
+    threshold, _t = cv2.threshold(inside.reshape(-1, 1), 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
+    high, low = inside[inside > threshold], inside[inside <= threshold]
+    if high.size == 0 or low.size == 0 or float(high.mean() - low.mean()) < contrast * float(high.mean()):
+        return None
+    bright = (blob.region & (value > threshold)).astype(np.uint8)
+    count, components, stats, _c = cv2.connectedComponentsWithStats(bright, connectivity=8)
+    if count < 2:
+        return None
+    face = components == 1 + int(stats[1:, cv2.CC_STAT_AREA].argmax())
+    contours, _h = cv2.findContours(face.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    fx, fy, fw, fh = (int(v) for v in cv2.boundingRect(contours[0]))
+    region = face[fy:fy + fh, fx:fx + fw]
+    centroid = region_centroid(region, (fx + x, fy + y, fw, fh))
+    if centroid is None:
+        return None
+    return Blob(blob.colour, contours[0] + np.array([x, y], np.int32), float(np.count_nonzero(region)), centroid,
+                (fx + x, fy + y, fw, fh), region, blob.hole)
+
+
+def feature_matrix(blobs: list[Blob], hsv: np.ndarray) -> np.ndarray:
+    """(len(blobs), len(FEATURE_NAMES)) features of the blobs in an HSV frame."""
+    if not blobs:
+        return np.zeros((0, len(FEATURE_NAMES)))
+    return np.array([shape_features(b.contour, hsv, b.hole) for b in blobs])
+
+
+def detect(image_bgr: np.ndarray, classifier: ShapeClassifier, params: DetectorParams = DetectorParams(),
+           orientation: OrientationFn | None = None) -> list[Detection]:
+    """Detections of one BGR frame, in the order of the colour classes."""
+    blobs, hsv = candidate_blobs(image_bgr, params)
+    labels = classifier.predict(feature_matrix(blobs, hsv))
+    out = []
+    for blob, label in zip(blobs, labels, strict=True):
+        if label in params.top_face_labels:
+            blob = top_face(blob, hsv, params.top_face_contrast) or blob
+        angle = orientation(blob, label) if orientation is not None else None
+        if angle is not None and not math.isfinite(angle):
+            angle = None
+        out.append(Detection(label, blob.colour, blob.centroid, blob.contour, blob.area, angle))
+    return out
+
+
+@dataclass
+class ShapeDetector:
+    """`detect` bound to a classifier, parameters and an optional orientation hook."""
+
+    classifier: ShapeClassifier
+    params: DetectorParams = field(default_factory=DetectorParams)
+    orientation: OrientationFn | None = None
+
+    def __call__(self, image_bgr: np.ndarray) -> list[Detection]:
+        """Detections of one BGR frame."""
+        return detect(image_bgr, self.classifier, self.params, self.orientation)

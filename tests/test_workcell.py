@@ -1,0 +1,122 @@
+"""The work cell as data: default scene, TOML round trip and errors, seeded random layouts, the judge."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from control.kinematics import TSAI_GEOMETRY, ToolPose, solve_tsai
+from sim_backends.workcell import (
+    COLOURS,
+    WorkCellError,
+    default_workcell,
+    dump_workcell,
+    layout_problems,
+    load_workcell,
+    pan_workcell,
+    random_workcell,
+)
+
+Z_MOVE, Z_PICK = 0.30, 0.0
+
+
+def test_default_cell_is_tsais_scene() -> None:
+    cell = default_workcell()
+    assert len(cell.objects) == 8 and len(cell.boxes) == 4
+    assert {(o.colour, o.kind) for o in cell.objects} == {(c, k) for c in COLOURS for k in ("sphere", "cube")}
+    assert sorted(b.colour for b in cell.boxes) == sorted(COLOURS)
+    assert layout_problems(cell, clearance=0.01) == []
+    for box in cell.boxes:
+        assert box.round_hole_centre()[2] == pytest.approx(0.27)
+        assert box.square_hole_centre()[2] == pytest.approx(0.35)
+    assert len(cell.markers) == 4
+
+
+@pytest.mark.parametrize("cell", [default_workcell(), pan_workcell(True),
+                                  random_workcell(3, targets=True, cables=2, clutter=3)])
+def test_toml_round_trip(cell, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    path = tmp_path / "cell.toml"
+    path.write_text(dump_workcell(cell))
+    assert load_workcell(path) == cell
+
+
+@pytest.mark.parametrize(("text", "message"), [
+    ("[[objects]]\nname = 'a'\nkind = 'pyramid'\ncolour = 'red'\nposition = [0.3, 0.0]\n",
+     "objects[0].kind: must be one of sphere, cube, got 'pyramid'"),
+    ("[[objects]]\nname = 'a'\nkind = 'cube'\ncolour = 'mauve'\nposition = [0.3, 0.0]\n",
+     "objects[0].colour: unknown colour 'mauve'"),
+    ("[[objects]]\nname = 'a'\nkind = 'cube'\ncolour = 'red'\n", "objects[0]: missing key 'position'"),
+    ("[[objects]]\nname = 'a'\nkind = 'cube'\ncolour = 'red'\nposition = [0.3]\n",
+     "objects[0].position: must be a list of 3 numbers [m]"),
+    ("[[boxes]]\nname = 'b'\ncolour = 'red'\nposition = [0.3, 0.0]\nhieght = 0.3\n",
+     "boxes[0]: unknown key 'hieght'"),
+    ("[[boxes]]\nname = 'b'\ncolour = 'red'\nposition = [0.3, 0.0]\nheight = 0.2\n",
+     "boxes[0]: the inclined face"),
+    ("[[objects]]\nname = 'a'\nkind = 'cube'\ncolour = 'red'\nposition = [0.3, 0]\nsize = -1\n",
+     "objects[0].size: must be positive"),
+    ("[[markers]]\nid = 60\nposition = [0.0, 0.4]\n", "markers[0].id: must be an integer marker id"),
+    ("[shelf]\n", "unknown section 'shelf'"),
+    ("[table\n", "not valid TOML"),
+])
+def test_load_errors_name_file_key_and_problem(text: str, message: str, tmp_path: Path) -> None:
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    with pytest.raises(WorkCellError) as info:
+        load_workcell(path)
+    assert str(info.value).startswith(str(path)) and message in str(info.value)
+    assert isinstance(info.value, ValueError)
+
+
+def test_missing_file_is_a_clear_error(tmp_path: Path) -> None:
+    with pytest.raises(WorkCellError, match=r"nope\.toml: cannot read"):
+        load_workcell(tmp_path / "nope.toml")
+
+
+def test_random_cells_are_deterministic_and_differ_by_seed() -> None:
+    assert random_workcell(7, clutter=2, cables=1) == random_workcell(7, clutter=2, cables=1)
+    assert random_workcell(7) != random_workcell(8)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_random_cells_do_not_overlap_and_are_reachable(seed: int) -> None:
+    cell = random_workcell(seed, targets=True, clutter=2)
+    assert layout_problems(cell, clearance=0.01) == []
+    for o in cell.objects:
+        assert o.position[0] > 0.1 and 0.18 <= math.hypot(*o.position[:2]) <= 0.35
+        assert 0.03 <= o.size <= 0.04
+        for z in (Z_MOVE, Z_PICK):
+            assert solve_tsai(TSAI_GEOMETRY, ToolPose(o.position[0], o.position[1], z, 0.0)).ok
+    for b in cell.boxes:
+        for c in (b.round_hole_centre(), b.square_hole_centre()):
+            assert solve_tsai(TSAI_GEOMETRY, ToolPose(c[0], c[1], float(c[2]), b.yaw)).ok
+
+
+def _place(world, obj_name: str, hole_name: str):  # type: ignore[no-untyped-def]
+    obj = next(o for o in world.objects if o.name == obj_name)
+    hole = next(h for h in world.holes if h.name == hole_name)
+    for _ in range(world.gripper_periods):
+        world.step(obj.position.copy(), obj.yaw, "close")
+    for _ in range(world.gripper_periods):
+        world.step(hole.position.copy(), hole.yaw, "open")
+    return world.placements[-1]
+
+
+def test_point_world_judges_colour_and_shape() -> None:
+    cell = default_workcell()
+    right = _place(cell.to_point_world(), "red_cube", "red_box_square")
+    assert right.correct, right.reason
+    wrong_colour = _place(cell.to_point_world(), "red_cube", "blue_box_square")
+    assert not wrong_colour.correct and "red cube does not belong in the blue hole" in wrong_colour.reason
+    wrong_shape = _place(cell.to_point_world(), "green_sphere", "green_box_square")
+    assert not wrong_shape.correct and "does not fit" in wrong_shape.reason
+
+
+def test_moved_objects_come_back_from_the_point_world() -> None:
+    cell = default_workcell()
+    world = cell.to_point_world()
+    world.objects[0].position = np.array([0.3, 0.1, 0.2])
+    moved = cell.with_point_world(world)
+    assert moved.objects[0].position == (0.3, 0.1, 0.2) and moved.objects[1] == cell.objects[1]
