@@ -7,7 +7,16 @@ import sys
 from collections.abc import Callable
 from typing import TextIO
 
-from benchmarks import controller_step, kinematics, orientation, pulse_card_roundtrip, render, vision_pipeline
+from benchmarks import (
+    controller_step,
+    kinematics,
+    orientation,
+    pulse_card_roundtrip,
+    recording,
+    render,
+    replay,
+    vision_pipeline,
+)
 
 #: name -> (runner(quick) -> figures, one-line description)
 BENCHMARKS: dict[str, tuple[Callable[[bool], dict[str, float]], str]] = {
@@ -35,6 +44,14 @@ BENCHMARKS: dict[str, tuple[Callable[[bool], dict[str, float]], str]] = {
     "vision_pipeline": (
         lambda quick: vision_pipeline.run(repeats=3 if quick else 5, frames=30 if quick else 100),
         "per-frame vision on one core at 640x480: segment, classify, orient; S-FRA (median ms, fps)",
+    ),
+    "recording": (
+        lambda quick: recording.run(repeats=3 if quick else 5, seconds=2.0 if quick else 5.0),
+        "MCAP recording: two 640x480 cameras at 30 fps, joints and internals at 50 Hz (throughput, us per period)",
+    ),
+    "replay": (
+        lambda quick: replay.run(repeats=3, seconds=2.0 if quick else 5.0),
+        "MCAP -> Rerun replay conversion speed as a multiple of real time (median)",
     ),
 }
 

@@ -99,6 +99,19 @@ def _build_parser() -> argparse.ArgumentParser:
                         help="square: [-45, 45] deg (eq. 5); rectangle: (-90, 90]; polygon: modulo --symmetry-deg")
     orient.add_argument("--symmetry-deg", type=float, metavar="DEG", help="a polygon's symmetry, e.g. 45 (180)")
     orient.add_argument("--json", action="store_true", help="one JSON object per image")
+
+    inspect = sub.add_parser("inspect", help="channels, counts, rates, duration, metadata and salvage of a recording")
+    inspect.add_argument("recording", type=Path, metavar="RUN.mcap", help="the recording")
+    inspect.add_argument("--json", action="store_true", help="one JSON object")
+
+    recover = sub.add_parser("recover", help="rewrite a truncated recording's readable part as a complete file")
+    recover.add_argument("recording", type=Path, metavar="RUN.mcap", help="the (truncated) recording")
+    recover.add_argument("-o", "--output", type=Path, required=True, metavar="FIXED.mcap", help="the file to write")
+
+    replay = sub.add_parser("replay", help="open a recorded run in the Rerun viewer, or save it as .rrd")
+    replay.add_argument("recording", type=Path, metavar="RUN.mcap", help="the recording")
+    replay.add_argument("--save", type=Path, metavar="RUN.rrd", help="write an .rrd instead of opening the viewer")
+    replay.add_argument("--recover", action="store_true", help="salvage a truncated recording's complete chunks")
     return parser
 
 
@@ -130,6 +143,18 @@ def main(argv: list[str] | None = None) -> int:
             from hil.orient import run_orient
 
             return run_orient(args.images, args.method, args.shape, args.json, args.symmetry_deg)
+        if args.command == "inspect":
+            from hil.recording_cli import run_inspect
+
+            return run_inspect(args.recording, args.json)
+        if args.command == "recover":
+            from hil.recording_cli import run_recover
+
+            return run_recover(args.recording, args.output)
+        if args.command == "replay":
+            from hil.replay import run_replay
+
+            return run_replay(args.recording, args.save, args.recover)
     except BenchConfigError as exc:
         print(f"hil {args.command}: {exc}", file=sys.stderr)
         return 2

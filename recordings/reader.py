@@ -1,0 +1,413 @@
+"""Reading a bench recording back: decoded messages per topic, metadata, attachments, salvage.
+
+A complete file is read with the seeking reader (through its summary section). A file without a
+valid summary (the writer was killed) is read sequentially with mcap's `StreamReader`, the
+machinery under its non-seeking reader, in file order (no log-time sort): every complete chunk
+is kept, a damaged chunk is skipped, and reading stops at the truncated tail. The result says
+what was salvaged in `Recording.salvage` (None for a complete file).
+
+`recover_recording` rewrites whatever could be read as a clean, complete MCAP file.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from mcap.exceptions import McapError
+from mcap.reader import SeekingReader
+from mcap.records import Attachment, Channel, Chunk, Footer, Header, Message, Metadata, Schema
+from mcap.stream_reader import MAGIC_SIZE, StreamReader, breakup_chunk
+from mcap.writer import CompressionType
+from mcap.writer import Writer as McapWriter
+from mcap_protobuf.decoder import DecoderFactory as ProtobufDecoderFactory
+from mcap_ros2.decoder import DecoderFactory as Ros2DecoderFactory
+
+from recordings.errors import RecordingError
+
+_MAGIC = b"\x89MCAP0\r\n"
+
+
+@dataclass(frozen=True)
+class RecordedMessage:
+    """One message read back: its topic, times (ns), sequence (= control period) and decoded value."""
+
+    topic: str
+    log_time_ns: int
+    publish_time_ns: int
+    sequence: int
+    message: Any
+
+    @property
+    def t(self) -> float:
+        """Log time in seconds (the run's clock)."""
+        return self.log_time_ns / 1e9
+
+
+@dataclass(frozen=True)
+class ChannelInfo:
+    """One channel: topic, schema and encodings, and its messages' count and time span (ns)."""
+
+    topic: str
+    schema_name: str
+    schema_encoding: str
+    message_encoding: str
+    count: int
+    first_time_ns: int
+    last_time_ns: int
+
+    @property
+    def rate_hz(self) -> float:
+        """Mean message rate: (count - 1) / span; 0 with fewer than two messages or no span."""
+        span = self.last_time_ns - self.first_time_ns
+        return (self.count - 1) / (span / 1e9) if self.count > 1 and span > 0 else 0.0
+
+
+@dataclass
+class Recording:
+    """A recording read back (see `read_recording`)."""
+
+    path: Path
+    profile: str
+    library: str
+    channels: dict[str, ChannelInfo]
+    messages: dict[str, list[RecordedMessage]]
+    metadata: dict[str, dict[str, str]]
+    attachments: dict[str, bytes]
+    start_ns: int
+    end_ns: int
+    salvage: str | None = None
+    undecodable: int = 0
+
+    @property
+    def counts(self) -> dict[str, int]:
+        """Messages per topic."""
+        return {topic: info.count for topic, info in self.channels.items()}
+
+    @property
+    def rates(self) -> dict[str, float]:
+        """Mean rate per topic, Hz."""
+        return {topic: info.rate_hz for topic, info in self.channels.items()}
+
+    @property
+    def duration_s(self) -> float:
+        """Log-time span of all messages, seconds."""
+        return (self.end_ns - self.start_ns) / 1e9
+
+    @property
+    def message_count(self) -> int:
+        """Messages in the file (all topics)."""
+        return sum(info.count for info in self.channels.values())
+
+    @property
+    def run(self) -> dict[str, str]:
+        """The "run" metadata record (empty if absent)."""
+        return self.metadata.get("run", {})
+
+    @property
+    def summary(self) -> dict[str, str] | None:
+        """The "summary" metadata record the recorder writes on close (None if it never closed)."""
+        return self.metadata.get("summary")
+
+    def text(self, attachment: str) -> str:
+        """An attachment as text (UTF-8)."""
+        return self.attachments[attachment].decode("utf-8", errors="replace")
+
+
+@dataclass
+class _Scan:
+    header: Header | None = None
+    schemas: dict[int, Schema] = field(default_factory=dict)
+    channels: dict[int, Channel] = field(default_factory=dict)
+    messages: list[Message] = field(default_factory=list)
+    metadata: list[Metadata] = field(default_factory=list)
+    attachments: list[Attachment] = field(default_factory=list)
+    complete: bool = True
+    chunks: int = 0
+    notes: list[str] = field(default_factory=list)
+    stopped: str | None = None
+
+
+def _open_checked(path: Path) -> int:
+    """Size of the file, or a RecordingError if it is missing or not MCAP."""
+    try:
+        size = path.stat().st_size
+        with open(path, "rb") as f:
+            magic = f.read(len(_MAGIC))
+    except FileNotFoundError:
+        raise RecordingError(f"{path}: no such file") from None
+    except IsADirectoryError:
+        raise RecordingError(f"{path}: is a directory, not an MCAP file") from None
+    except OSError as exc:
+        raise RecordingError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    if size == 0:
+        raise RecordingError(f"{path}: empty file (0 bytes), not an MCAP file")
+    if magic != _MAGIC:
+        raise RecordingError(f"{path}: not an MCAP file")
+    return size
+
+
+def _scan_complete(path: Path, size: int) -> _Scan | None:
+    """The file through its summary section, or None if it has none (truncated) or it fails."""
+    if size < 2 * MAGIC_SIZE + 40:
+        return None
+    try:
+        with open(path, "rb") as f:
+            reader = SeekingReader(f, validate_crcs=True, record_size_limit=size)
+            summary = reader.get_summary()
+            if summary is None or summary.statistics is None:
+                return None
+            scan = _Scan(header=reader.get_header(), schemas=dict(summary.schemas),
+                         channels=dict(summary.channels), chunks=len(summary.chunk_indexes))
+            scan.messages = [message for _, _, message in reader.iter_messages(log_time_order=False)]
+            scan.metadata = list(reader.iter_metadata())
+            scan.attachments = list(reader.iter_attachments())
+    except Exception:  # any failure of the indexed path: read the file sequentially instead
+        return None
+    if len(scan.messages) != summary.statistics.message_count:
+        return None
+    return scan
+
+
+def _scan_stream(path: Path, size: int) -> _Scan:
+    """Every record that can be read in file order; stops at the first unreadable record."""
+    scan = _Scan(complete=False)
+    with open(path, "rb") as f:
+        reader = StreamReader(f, emit_chunks=True, validate_crcs=False, record_size_limit=size)
+        records = reader.records
+        offset = MAGIC_SIZE
+        while True:
+            try:
+                record = next(records)
+            except StopIteration:
+                break
+            except Exception as exc:  # EndOfFile at the truncated tail, or a damaged record
+                reason = "end of file inside a record" if type(exc).__name__ == "EndOfFile" else (
+                    f"{type(exc).__name__}: {exc}")
+                scan.stopped = f"byte {offset} of {size} ({reason})"
+                break
+            offset = f.tell()
+            if isinstance(record, Chunk):
+                try:
+                    inner = breakup_chunk(record, validate_crc=True)
+                except Exception as exc:
+                    scan.notes.append(f"skipped a damaged chunk ending at byte {offset} ({type(exc).__name__})")
+                    continue
+                scan.chunks += 1
+                for item in inner:
+                    _take(scan, item)
+            elif isinstance(record, Footer):
+                scan.complete = True
+                break
+            else:
+                _take(scan, record)
+    return scan
+
+
+def _take(scan: _Scan, record: Any) -> None:
+    if isinstance(record, Header):
+        scan.header = record
+    elif isinstance(record, Schema):
+        scan.schemas.setdefault(record.id, record)
+    elif isinstance(record, Channel):
+        scan.channels.setdefault(record.id, record)
+    elif isinstance(record, Message):
+        scan.messages.append(record)
+    elif isinstance(record, Metadata):
+        scan.metadata.append(record)
+    elif isinstance(record, Attachment):
+        scan.attachments.append(record)
+
+
+def _scan(path: Path, recover: bool) -> _Scan:
+    size = _open_checked(path)
+    scan = _scan_complete(path, size)
+    if scan is not None:
+        return scan
+    scan = _scan_stream(path, size)
+    if scan.complete and not scan.notes:
+        return scan
+    if not recover:
+        where = scan.stopped or "; ".join(scan.notes) or "no summary section"
+        raise RecordingError(f"{path}: truncated or damaged recording (stopped at {where}); "
+                             "read it with recover (`hil recover`, `hil replay --recover`)")
+    return scan
+
+
+def _decoders(scan: _Scan) -> dict[int, Callable[[bytes], Any] | None]:
+    factories = (ProtobufDecoderFactory(), Ros2DecoderFactory())
+    out: dict[int, Callable[[bytes], Any] | None] = {}
+    for channel_id, channel in scan.channels.items():
+        schema = scan.schemas.get(channel.schema_id)
+        decoder = None
+        for factory in factories:
+            try:
+                decoder = factory.decoder_for(channel.message_encoding, schema)
+            except Exception:
+                decoder = None
+            if decoder is not None:
+                break
+        out[channel_id] = decoder
+    return out
+
+
+def read_recording(path: str | os.PathLike[str], *, recover: bool = False,
+                   topics: Iterable[str] | None = None) -> Recording:
+    """Read a recording: messages decoded per topic (only `topics`, if given), metadata, attachments.
+
+    A truncated or damaged file raises RecordingError unless `recover`, which salvages every
+    complete chunk and describes the loss in `Recording.salvage`. Messages of a channel with no
+    known decoder are kept as bytes.
+    """
+    path = Path(path)
+    scan = _scan(path, recover)
+    wanted = None if topics is None else set(topics)
+    decoders = _decoders(scan)
+    messages: dict[str, list[RecordedMessage]] = {}
+    spans: dict[int, list[int]] = {}
+    orphans = undecodable = 0
+    for record in scan.messages:
+        channel = scan.channels.get(record.channel_id)
+        if channel is None:
+            orphans += 1
+            continue
+        span = spans.get(record.channel_id)
+        if span is None:
+            spans[record.channel_id] = [1, record.log_time, record.log_time]
+        else:
+            span[0] += 1
+            span[1] = min(span[1], record.log_time)
+            span[2] = max(span[2], record.log_time)
+        if wanted is not None and channel.topic not in wanted:
+            continue
+        decoder = decoders[record.channel_id]
+        try:
+            value = decoder(record.data) if decoder is not None else record.data
+        except Exception as exc:
+            if not recover:
+                raise RecordingError(f"{path}: message {record.sequence} on {channel.topic} does not decode: "
+                                     f"{type(exc).__name__}") from None
+            undecodable += 1
+            continue
+        messages.setdefault(channel.topic, []).append(
+            RecordedMessage(channel.topic, record.log_time, record.publish_time, record.sequence, value))
+    for topic_messages in messages.values():
+        topic_messages.sort(key=lambda m: (m.log_time_ns, m.sequence))
+    channels: dict[str, ChannelInfo] = {}
+    for channel_id, (count, first, last) in sorted(spans.items()):
+        channel = scan.channels[channel_id]
+        schema = scan.schemas.get(channel.schema_id)
+        known = channels.get(channel.topic)
+        if known is not None:
+            count, first, last = count + known.count, min(first, known.first_time_ns), max(last, known.last_time_ns)
+        channels[channel.topic] = ChannelInfo(channel.topic, schema.name if schema else "",
+                                              schema.encoding if schema else "", channel.message_encoding,
+                                              count, first, last)
+    start = min((info.first_time_ns for info in channels.values()), default=0)
+    end = max((info.last_time_ns for info in channels.values()), default=0)
+    metadata = {record.name: dict(record.metadata) for record in scan.metadata}
+    attachments = {record.name: bytes(record.data) for record in scan.attachments}
+    salvage = None
+    if not scan.complete or scan.notes or orphans or undecodable:
+        salvage = _salvage_note(scan, metadata, orphans, undecodable)
+    header = scan.header
+    return Recording(path=path, profile=header.profile if header else "", library=header.library if header else "",
+                     channels=channels, messages=messages, metadata=metadata, attachments=attachments,
+                     start_ns=start, end_ns=end, salvage=salvage, undecodable=undecodable)
+
+
+def _salvage_note(scan: _Scan, metadata: dict[str, dict[str, str]], orphans: int, undecodable: int) -> str:
+    parts = []
+    if scan.messages:
+        first = min(m.log_time for m in scan.messages) / 1e9
+        last = max(m.log_time for m in scan.messages) / 1e9
+        last_period = max(m.sequence for m in scan.messages)
+        parts.append(f"recovered {len(scan.messages)} messages in {scan.chunks} complete chunks "
+                     f"(log time {first:.3f}-{last:.3f} s, up to period {last_period})")
+    else:
+        parts.append("recovered no messages")
+    if not scan.complete:
+        parts.append(f"stopped at {scan.stopped}" if scan.stopped else "no footer")
+    parts.extend(scan.notes)
+    if "summary" not in metadata:
+        parts.append("no summary record (the writer did not close the file)")
+    if orphans:
+        parts.append(f"{orphans} messages of unknown channels skipped")
+    if undecodable:
+        parts.append(f"{undecodable} undecodable messages skipped")
+    return "; ".join(parts)
+
+
+@dataclass(frozen=True)
+class RecoveryReport:
+    """What `recover_recording` wrote."""
+
+    source: Path
+    destination: Path
+    messages: int
+    channels: int
+    metadata: int
+    attachments: int
+    salvage: str | None
+
+    def __str__(self) -> str:
+        what = self.salvage or "the source was complete"
+        return (f"{self.destination}: {self.messages} messages on {self.channels} channels, "
+                f"{self.metadata} metadata records, {self.attachments} attachments ({what})")
+
+
+def recover_recording(src: str | os.PathLike[str], dst: str | os.PathLike[str]) -> RecoveryReport:
+    """Write everything readable in `src` to `dst` as a complete MCAP file (same schemas, channels, metadata).
+
+    Adds a "recovery" metadata record naming the source and what was salvaged.
+    """
+    src, dst = Path(src), Path(dst)
+    scan = _scan(src, recover=True)
+    try:
+        if dst.resolve() == src.resolve():
+            raise RecordingError(f"{dst}: the output must not be the input file")
+    except OSError as exc:
+        raise RecordingError(f"{dst}: {exc}") from None
+    recording_note = None
+    if not scan.complete or scan.notes:
+        metadata_names = {record.name: dict(record.metadata) for record in scan.metadata}
+        recording_note = _salvage_note(scan, metadata_names, 0, 0)
+    try:
+        with open(dst, "wb") as f:
+            writer = McapWriter(f, compression=CompressionType.ZSTD)
+            header = scan.header
+            writer.start(profile=header.profile if header else "", library=header.library if header else "")
+            for record in scan.metadata:
+                writer.add_metadata(record.name, dict(record.metadata))
+            writer.add_metadata("recovery", {"source": str(src), "salvage": recording_note or "complete",
+                                             "messages": str(len(scan.messages))})
+            for record in scan.attachments:
+                writer.add_attachment(record.create_time, record.log_time, record.name, record.media_type,
+                                      bytes(record.data))
+            schema_ids: dict[int, int] = {}
+            for schema_id, schema in scan.schemas.items():
+                schema_ids[schema_id] = writer.register_schema(schema.name, schema.encoding, bytes(schema.data))
+            channel_ids: dict[int, int] = {}
+            for channel_id, channel in scan.channels.items():
+                channel_ids[channel_id] = writer.register_channel(
+                    channel.topic, channel.message_encoding, schema_ids.get(channel.schema_id, 0),
+                    dict(channel.metadata))
+            written = 0
+            for message in scan.messages:
+                new_id = channel_ids.get(message.channel_id)
+                if new_id is None:
+                    continue
+                writer.add_message(new_id, message.log_time, bytes(message.data), message.publish_time,
+                                   message.sequence)
+                written += 1
+            writer.finish()
+    except (OSError, McapError) as exc:
+        raise RecordingError(f"{dst}: cannot write the recovered recording: {exc}") from None
+    return RecoveryReport(src, dst, written, len(channel_ids), len(scan.metadata) + 1, len(scan.attachments),
+                          recording_note)
+
+
+__all__ = ["ChannelInfo", "RecordedMessage", "Recording", "RecoveryReport", "read_recording", "recover_recording"]

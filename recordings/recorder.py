@@ -1,0 +1,460 @@
+"""`Recorder`: one bench run to one MCAP file, encoded and written off the control thread.
+
+The control thread only validates its arguments and enqueues references on a bounded queue
+(small arrays are copied, camera images are not: do not write into an image after passing it).
+One writer thread encodes (JPEG/PNG, protobuf, CDR) and writes. If the queue is full the
+message is dropped and counted per topic in `Recorder.lost`; the losses are written into the
+summary metadata and as a final WARNING on /events.
+
+Crash safety: a chunk holds at most `chunk_seconds` of log time (and at most `chunk_bytes`),
+and is written and flushed to the OS as it closes (fsync too with `fsync=True`), so a killed
+process loses at most the chunk in progress and what was still queued.
+
+File layout: header, metadata "run", attachments (bench.toml, scenario.toml, ...), chunks of
+messages, then on close metadata "summary" and the MCAP summary section.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import platform
+import queue
+import subprocess
+import threading
+from collections.abc import Mapping, Sequence
+from datetime import UTC, datetime
+from importlib import metadata
+from pathlib import Path
+from types import TracebackType
+from typing import Any, Final
+
+import cv2
+import numpy as np
+from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
+from foxglove_schemas_protobuf.FrameTransform_pb2 import FrameTransform
+from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
+from foxglove_schemas_protobuf.Log_pb2 import Log
+from google.protobuf.timestamp_pb2 import Timestamp
+from mcap.writer import CompressionType
+from mcap.writer import Writer as McapWriter
+
+from recordings.errors import RecordingError
+from recordings.schemas import (
+    EVENTS_TOPIC,
+    FLOAT64_MULTI_ARRAY,
+    JOINT_STATE,
+    LOG_LEVELS,
+    TF_TOPIC,
+    ChannelRegistry,
+    camera_frame,
+    camera_topic,
+    controller_topic,
+    joint_topic,
+)
+
+_IMAGE: Final = 1
+_TF: Final = 2
+_LOG: Final = 3
+_JOINTS: Final = 4
+_INTERNALS: Final = 5
+_PAUSE: Final = 6
+_CLOSE: Final = 7
+
+CLOCKS = ("lockstep", "realtime")
+LIBRARY = "visual-servo-hil recordings"
+
+
+def _package_version() -> str:
+    try:
+        return metadata.version("visual-servo-hil")
+    except metadata.PackageNotFoundError:
+        return "unknown"
+
+
+def _dist_version(name: str) -> str:
+    try:
+        return metadata.version(name)
+    except metadata.PackageNotFoundError:
+        return "unknown"
+
+
+def _git_describe() -> str | None:
+    try:
+        done = subprocess.run(["git", "-C", str(Path(__file__).resolve().parent), "describe", "--always", "--dirty",
+                               "--tags"], capture_output=True, text=True, timeout=2.0, check=False)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return done.stdout.strip() or None if done.returncode == 0 else None
+
+
+def software_versions() -> dict[str, str]:
+    """Versions written into the "run" metadata: python, numpy, opencv, mcap, this package, git."""
+    versions = {
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "opencv": cv2.__version__,
+        "mcap": _dist_version("mcap"),
+        "visual_servo_hil": _package_version(),
+    }
+    git = _git_describe()
+    if git:
+        versions["git"] = git
+    return versions
+
+
+def _flatten(prefix: str, value: Any, out: dict[str, str]) -> None:
+    if isinstance(value, Mapping):
+        for key, item in value.items():
+            _flatten(f"{prefix}.{key}" if prefix else str(key), item, out)
+    else:
+        out[prefix] = str(value)
+
+
+def _t_ns(t: float) -> int:
+    if not (t >= 0.0 and math.isfinite(t)):
+        raise ValueError(f"time {t!r} s is not a finite non-negative number of seconds")
+    return round(t * 1e9)
+
+
+def _timestamp(t_ns: int) -> Timestamp:
+    return Timestamp(seconds=t_ns // 1_000_000_000, nanos=t_ns % 1_000_000_000)
+
+
+def _quaternion(rotation: np.ndarray) -> tuple[float, float, float, float]:
+    """(x, y, z, w) of a rotation matrix (Shepperd's method, w >= 0)."""
+    m = rotation
+    trace = m[0, 0] + m[1, 1] + m[2, 2]
+    if trace > 0.0:
+        s = 2.0 * math.sqrt(1.0 + trace)
+        q = ((m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s, 0.25 * s)
+    elif m[0, 0] > m[1, 1] and m[0, 0] > m[2, 2]:
+        s = 2.0 * math.sqrt(max(1.0 + m[0, 0] - m[1, 1] - m[2, 2], 1e-300))
+        q = (0.25 * s, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s, (m[2, 1] - m[1, 2]) / s)
+    elif m[1, 1] > m[2, 2]:
+        s = 2.0 * math.sqrt(max(1.0 + m[1, 1] - m[0, 0] - m[2, 2], 1e-300))
+        q = ((m[0, 1] + m[1, 0]) / s, 0.25 * s, (m[1, 2] + m[2, 1]) / s, (m[0, 2] - m[2, 0]) / s)
+    else:
+        s = 2.0 * math.sqrt(max(1.0 + m[2, 2] - m[0, 0] - m[1, 1], 1e-300))
+        q = ((m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, 0.25 * s, (m[1, 0] - m[0, 1]) / s)
+    norm = math.sqrt(sum(c * c for c in q))
+    sign = -1.0 if q[3] < 0.0 else 1.0
+    return (sign * q[0] / norm, sign * q[1] / norm, sign * q[2] / norm, sign * q[3] / norm)
+
+
+def _vector(values: Sequence[float] | np.ndarray | None, n: int, what: str) -> np.ndarray:
+    if values is None:
+        return np.empty(0)
+    array = np.array(values, dtype=np.float64).reshape(-1)
+    if array.size != n:
+        raise ValueError(f"{what}: {array.size} values for {n} names")
+    return array
+
+
+class Recorder:
+    """Records one run to an MCAP file (see the module docstring); a context manager."""
+
+    def __init__(self, path: str | os.PathLike[str], *, run_info: Mapping[str, Any],
+                 attachments: Mapping[str, str] | None = None, chunk_seconds: float = 1.0,
+                 queue_size: int = 4096, jpeg_quality: int = 90, image_format: str = "jpeg",
+                 chunk_bytes: int = 8 * 2**20, fsync: bool = False) -> None:
+        if not chunk_seconds > 0.0:
+            raise ValueError(f"chunk_seconds {chunk_seconds} must be positive")
+        if queue_size < 1:
+            raise ValueError(f"queue_size {queue_size} must be at least 1")
+        if not 0 <= jpeg_quality <= 100:
+            raise ValueError(f"jpeg_quality {jpeg_quality} is not in [0, 100]")
+        if image_format not in ("jpeg", "png"):
+            raise ValueError(f"image_format {image_format!r}: choose jpeg or png")
+        clock = run_info.get("clock")
+        if clock is not None and clock not in CLOCKS:
+            raise ValueError(f"run_info clock {clock!r}: choose from {', '.join(CLOCKS)}")
+        self.path = Path(path)
+        self.image_format = image_format
+        self._chunk_ns = round(chunk_seconds * 1e9)
+        self._fsync = fsync
+        self._jpeg_params = [cv2.IMWRITE_JPEG_QUALITY, int(jpeg_quality)]
+        self._queue: queue.Queue[tuple[Any, ...]] = queue.Queue(maxsize=queue_size)
+        self._lost: dict[str, int] = {}
+        self._lost_lock = threading.Lock()
+        self._groups: dict[str, tuple[str, ...] | None] = {}
+        self._closed = False
+        self._summary: dict[str, str] | None = None
+        # writer-thread state
+        self._written: dict[str, int] = {}
+        self._errors: list[str] = []
+        self._fatal: str | None = None
+        self._chunk_start: int | None = None
+        self._first: tuple[int, int] | None = None  # (period, t_ns)
+        self._last: tuple[int, int] = (0, 0)
+
+        try:
+            self._file = open(self.path, "wb")  # noqa: SIM115 - closed by the writer thread
+        except OSError as exc:
+            raise RecordingError(f"{self.path}: cannot create the recording: {exc.strerror or exc}") from exc
+        self._writer = McapWriter(self._file, chunk_size=chunk_bytes, compression=CompressionType.ZSTD)
+        self._writer.start(profile="", library=f"{LIBRARY} {_package_version()}")
+        self._channels = ChannelRegistry(self._writer)
+        run: dict[str, str] = {}
+        _flatten("", dict(run_info), run)
+        run.setdefault("start_time", datetime.now(UTC).isoformat(timespec="milliseconds").replace("+00:00", "Z"))
+        for name, version in software_versions().items():
+            run.setdefault(f"version.{name}", version)
+        run.setdefault("recorder.chunk_seconds", str(chunk_seconds))
+        run.setdefault("recorder.image_format", image_format)
+        self._writer.add_metadata("run", run)
+        for name, text in (attachments or {}).items():
+            media_type = "application/toml" if name.endswith(".toml") else "text/plain"
+            self._writer.add_attachment(0, 0, name, media_type, text.encode())
+        self._writer.flush()
+        self._thread = threading.Thread(target=self._run, name=f"recorder {self.path.name}", daemon=True)
+        self._thread.start()
+
+    # ----------------------------------------------------------------- control thread
+
+    @property
+    def lost(self) -> dict[str, int]:
+        """Messages dropped so far (queue full or not encodable), by topic."""
+        with self._lost_lock:
+            return dict(self._lost)
+
+    @property
+    def closed(self) -> bool:
+        """True once `close` was called."""
+        return self._closed
+
+    def _put(self, item: tuple[Any, ...]) -> None:
+        if self._closed:
+            raise RecordingError(f"{self.path}: the recorder is closed")
+        try:
+            self._queue.put_nowait(item)
+        except queue.Full:
+            self._count_lost(item[1])
+
+    def _count_lost(self, topic: str) -> None:
+        with self._lost_lock:
+            self._lost[topic] = self._lost.get(topic, 0) + 1
+
+    def image(self, topic_or_camera: str, period: int, t: float, image_bgr: np.ndarray) -> None:
+        """One camera frame (BGR or grey uint8), encoded in the writer thread (not copied: don't mutate it)."""
+        topic = camera_topic(topic_or_camera)
+        if not isinstance(image_bgr, np.ndarray) or image_bgr.dtype != np.uint8 or not (
+                image_bgr.ndim == 2 or (image_bgr.ndim == 3 and image_bgr.shape[2] in (1, 3, 4))):
+            raise ValueError(f"{topic}: an image must be a HxW or HxWx3 uint8 array")
+        self._put((_IMAGE, topic, int(period), _t_ns(t), image_bgr))
+
+    def transforms(self, period: int, t: float,
+                   transforms: Sequence[tuple[str, str, np.ndarray]]) -> None:
+        """Frame poses as (parent, child, 4x4 homogeneous transform of child in parent), metres."""
+        copied = []
+        for parent, child, matrix in transforms:
+            m = np.array(matrix, dtype=np.float64)
+            if m.shape != (4, 4):
+                raise ValueError(f"transform {parent} -> {child}: shape {m.shape} is not 4x4")
+            copied.append((str(parent), str(child), m))
+        self._put((_TF, TF_TOPIC, int(period), _t_ns(t), copied))
+
+    def log(self, period: int, t: float, level: str, source: str, message: str) -> None:
+        """An event on /events: level INFO, WARNING or ERROR (DEBUG, FATAL too), its source and text."""
+        if level not in LOG_LEVELS:
+            raise ValueError(f"log level {level!r}: choose from {', '.join(LOG_LEVELS)}")
+        self._put((_LOG, EVENTS_TOPIC, int(period), _t_ns(t), level, str(source), str(message)))
+
+    def joint_state(self, topic: str, period: int, t: float, names: Sequence[str],
+                    positions: Sequence[float] | np.ndarray,
+                    velocities: Sequence[float] | np.ndarray | None = None) -> None:
+        """A joint state ("commanded", "measured", "target" or its /joints/ topic): rad and rad/s."""
+        full = joint_topic(topic)
+        names_t = tuple(str(n) for n in names)
+        q = _vector(positions, len(names_t), f"{full} positions")
+        dq = _vector(velocities, len(names_t), f"{full} velocities")
+        self._put((_JOINTS, full, int(period), _t_ns(t), names_t, q, dq))
+
+    def internals(self, group: str, period: int, t: float, names: Sequence[str] | None,
+                  values: Sequence[float] | np.ndarray) -> None:
+        """Controller internals on /controller/<group>; names are fixed at the group's first use.
+
+        `names=None` makes a variable-length group (e.g. ibvs_singular_values), its elements
+        labelled "0", "1", ... per message.
+        """
+        topic = controller_topic(group)
+        names_t = None if names is None else tuple(str(n) for n in names)
+        known = self._groups.get(group, False)
+        if known is False:
+            self._groups[group] = names_t
+        elif known != names_t:
+            raise ValueError(f"{topic}: names {names_t} differ from the group's names {known}")
+        if names_t is None:
+            array = np.array(values, dtype=np.float64).reshape(-1)
+        else:
+            array = _vector(values, len(names_t), topic)
+        self._put((_INTERNALS, topic, int(period), _t_ns(t), names_t, array))
+
+    def close(self, summary: Mapping[str, Any] | None = None) -> dict[str, str]:
+        """Flush, write the summary metadata and finish the file (idempotent); returns the summary."""
+        if self._closed:
+            return dict(self._summary or {})
+        self._closed = True
+        item = (_CLOSE, "", dict(summary or {}))
+        while self._thread.is_alive():
+            try:
+                self._queue.put(item, timeout=0.1)
+                break
+            except queue.Full:
+                continue
+        self._thread.join()
+        if self._fatal is not None:
+            raise RecordingError(f"{self.path}: {self._fatal}")
+        return dict(self._summary or {})
+
+    def __enter__(self) -> Recorder:
+        return self
+
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        self.close({"aborted": exc_type.__name__} if exc_type is not None else None)
+
+    def _pause_writer(self) -> threading.Event:
+        """Test hook: park the writer thread with the queue drained; set the returned event to resume."""
+        reached, resume = threading.Event(), threading.Event()
+        self._queue.put((_PAUSE, "", reached, resume))
+        if not reached.wait(10.0):
+            raise RecordingError(f"{self.path}: the writer thread did not pause")
+        return resume
+
+    # ------------------------------------------------------------------ writer thread
+
+    def _run(self) -> None:
+        while True:
+            item = self._queue.get()
+            kind = item[0]
+            if kind == _CLOSE:
+                self._finish(item[2])
+                return
+            if kind == _PAUSE:
+                item[2].set()
+                item[3].wait()
+                continue
+            if self._fatal is not None:
+                self._count_lost(item[1])
+                continue
+            try:
+                self._write(item)
+            except OSError as exc:
+                self._fatal = f"writing failed: {exc.strerror or exc}"
+                self._count_lost(item[1])
+            except Exception as exc:
+                self._errors.append(f"{item[1]}: {type(exc).__name__}: {exc}")
+                self._count_lost(item[1])
+
+    def _write(self, item: tuple[Any, ...]) -> None:
+        kind, topic, period, t_ns = item[:4]
+        if kind == _IMAGE:
+            channel = self._channels.protobuf(topic, CompressedImage)
+            if self.image_format == "jpeg":
+                ok, data = cv2.imencode(".jpg", item[4], self._jpeg_params)
+            else:
+                ok, data = cv2.imencode(".png", item[4])
+            if not ok:
+                raise ValueError(f"{self.image_format} encoding failed")
+            message: Any = CompressedImage(timestamp=_timestamp(t_ns), frame_id=camera_frame(topic),
+                                           data=data.tobytes(), format=self.image_format)
+        elif kind == _TF:
+            channel = self._channels.protobuf(topic, FrameTransforms)
+            stamp = _timestamp(t_ns)
+            message = FrameTransforms()
+            for parent, child, m in item[4]:
+                x, y, z, w = _quaternion(m[:3, :3])
+                tf: FrameTransform = message.transforms.add()
+                tf.timestamp.CopyFrom(stamp)
+                tf.parent_frame_id = parent
+                tf.child_frame_id = child
+                tf.translation.x, tf.translation.y, tf.translation.z = (float(v) for v in m[:3, 3])
+                tf.rotation.x, tf.rotation.y, tf.rotation.z, tf.rotation.w = x, y, z, w
+        elif kind == _LOG:
+            channel = self._channels.protobuf(topic, Log)
+            message = Log(timestamp=_timestamp(t_ns), level=LOG_LEVELS[item[4]], name=item[5], message=item[6])
+        elif kind == _JOINTS:
+            channel = self._channels.ros2(topic, JOINT_STATE)
+            message = {
+                "header": {"stamp": {"sec": t_ns // 1_000_000_000, "nanosec": t_ns % 1_000_000_000}, "frame_id": ""},
+                "name": list(item[4]), "position": item[5].tolist(), "velocity": item[6].tolist(), "effort": [],
+            }
+        else:
+            channel = self._channels.ros2(topic, FLOAT64_MULTI_ARRAY)
+            names, values = item[4], item[5]
+            label = ",".join(names if names is not None else (str(i) for i in range(values.size)))
+            message = {"layout": {"dim": [{"label": label, "size": values.size, "stride": values.size}],
+                                  "data_offset": 0},
+                       "data": values.tolist()}
+        self._add(channel.channel_id, topic, period, t_ns, channel.encode(message))
+
+    def _add(self, channel_id: int, topic: str, period: int, t_ns: int, data: bytes) -> None:
+        if self._chunk_start is not None and abs(t_ns - self._chunk_start) >= self._chunk_ns:
+            self._flush_chunk()
+        if self._chunk_start is None:
+            self._chunk_start = t_ns
+        self._writer.add_message(channel_id=channel_id, log_time=t_ns, data=data, publish_time=t_ns,
+                                 sequence=period)
+        self._written[topic] = self._written.get(topic, 0) + 1
+        if self._first is None:
+            self._first = (period, t_ns)
+        self._last = (max(self._last[0], period), max(self._last[1], t_ns))
+
+    def _flush_chunk(self) -> None:
+        self._writer.flush()
+        if self._fsync:
+            os.fsync(self._file.fileno())
+        self._chunk_start = None
+
+    def _finish(self, caller_summary: dict[str, Any]) -> None:
+        try:
+            if self._fatal is None:
+                lost = self.lost
+                total_lost = sum(lost.values())
+                if total_lost:
+                    detail = ", ".join(f"{topic} {n}" for topic, n in sorted(lost.items()))
+                    text = f"recorder lost {total_lost} messages (queue full or not encodable): {detail}"
+                    if self._errors:
+                        text += f"; first error: {self._errors[0]}"
+                    self._write((_LOG, EVENTS_TOPIC, self._last[0], self._last[1], "WARNING", "recorder", text))
+                summary = self._summary_record(caller_summary, lost)
+                self._writer.flush()
+                self._writer.add_metadata("summary", summary)
+                self._writer.finish()
+                self._summary = summary
+        except OSError as exc:
+            self._fatal = f"finishing failed: {exc.strerror or exc}"
+        finally:
+            try:
+                self._file.flush()
+                if self._fsync:
+                    os.fsync(self._file.fileno())
+            except OSError as exc:
+                self._fatal = self._fatal or f"finishing failed: {exc.strerror or exc}"
+            self._file.close()
+
+    def _summary_record(self, caller: dict[str, Any], lost: dict[str, int]) -> dict[str, str]:
+        first_period, first_t = self._first if self._first is not None else (0, 0)
+        periods = self._last[0] - first_period + 1 if self._first is not None else 0
+        record = {
+            "periods": str(periods),
+            "duration_s": f"{(self._last[1] - first_t) / 1e9:.9g}",
+            "messages_total": str(sum(self._written.values())),
+            "lost_total": str(sum(lost.values())),
+        }
+        for topic, n in sorted(self._written.items()):
+            record[f"messages.{topic}"] = str(n)
+        for topic, n in sorted(lost.items()):
+            record[f"lost.{topic}"] = str(n)
+        if self._errors:
+            record["errors"] = str(len(self._errors))
+            record["first_error"] = self._errors[0]
+        flat: dict[str, str] = {}
+        _flatten("", caller, flat)
+        for key, value in flat.items():
+            record[f"result.{key}" if key in record else key] = value
+        return record
+
+
+__all__ = ["CLOCKS", "Recorder", "software_versions"]
