@@ -15,7 +15,7 @@ import math
 from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
 
@@ -202,5 +202,3 @@ def pick_and_place(bench: PointBench, obj: PointObject, task: PickPlaceTask,
         bench.command(command.pose, command.gripper)
     return PickPlaceRun(machine.state, max_periods, list(machine.history), list(bench.world.placements))
 
-
-ReactiveKind = Literal["ideal", "hardware_aware"]
