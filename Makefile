@@ -15,7 +15,8 @@ $(STAMP): pyproject.toml | $(BIN)/python
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/hil demo
+	$(BIN)/hil run --out run.mcap --summary run.json
+	@echo "summary: run.json; replay: $(BIN)/hil replay run.mcap (or --save run.rrd without a display)"
 
 test: $(STAMP)
 	$(BIN)/ruff check .

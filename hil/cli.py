@@ -58,6 +58,17 @@ def _build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--bench", type=Path, help="bench TOML with a [driver] table (default: built-in 5-DOF arm)")
     demo.add_argument("--device", help="a real card's serial device or pyserial URL (default: start the emulator)")
 
+    run = sub.add_parser("run", help="the pick-and-place run (default: the 8 objects on the emulated bench)")
+    run.add_argument("scenario", nargs="?", type=Path, metavar="SCENARIO",
+                     help="scenario TOML (default: built-in pick-and-place of the 8 objects)")
+    run.add_argument("--bench", type=Path, help="bench TOML (default: built-in emulated 5-DOF pulse-card bench)")
+    run.add_argument("--out", type=Path, metavar="RUN.mcap", help="recording to write (run.mcap)")
+    run.add_argument("--seed", type=int, help="seed (default: the scenario's)")
+    run.add_argument("--realtime", action="store_true", help="fixed period on the wall clock (default: lockstep)")
+    run.add_argument("--summary", type=Path, metavar="RUN.json", help="also write the summary JSON here")
+
+    sub.add_parser("devices", help="list serial ports and CAN interfaces this machine has")
+
     emulate = sub.add_parser("emulate", help="serve an emulated device on a pseudo-terminal")
     emulate.add_argument("device", choices=["pulse-card"], help="which device to emulate")
     emulate.add_argument("--axes", type=int, default=5, choices=range(1, 9), metavar="N", help="axes 1-8 (5)")
@@ -123,6 +134,14 @@ def main(argv: list[str] | None = None) -> int:
             from hil.demo import run_demo
 
             return run_demo(args.bench, args.device)
+        if args.command == "run":
+            from hil.run import run_cli as run_pick_place
+
+            return run_pick_place(args.scenario, args.bench, args.out, args.seed, args.realtime, args.summary)
+        if args.command == "devices":
+            from hil.devices import list_devices
+
+            return list_devices()
         if args.command == "emulate":
             from hil.emulate import serve_pulse_card
 

@@ -1,0 +1,481 @@
+"""`hil run`: the bench's main job, Tsai et al.'s pick-and-place, on the emulated (or a physical) bench.
+
+`run_bench` is the one place that assembles the bench (emulator, driver, cameras, detector,
+calibration, controller, supervisor, recorder, clock), runs it, and tears it all down on every
+exit path. One control period = sense (cameras -> vision), decide (one PickPlaceStateMachine per
+object, in task order), supervise (hil/supervisor.py), act (driver.write, driver.read, the
+simulated world's period), record (the recordings channel contract), as ../shared/DESIGN.md lays out.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import math
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, TextIO
+
+import cv2
+import numpy as np
+
+from control.kinematics import TSAI_GEOMETRY, ToolPose, forward, solve_tsai, tool_pose, tsai_arm
+from control.task import PickPlaceConfig, PickPlaceStateMachine, PickPlaceTask, TaskObservation, TaskState
+from control.vision.calibration import TableCalibration, calibrate_table
+from control.vision.classifier import ModelError, ShapeClassifier
+from control.vision.contours import Blob
+from control.vision.orientation import estimate_orientation_projection
+from control.vision.pipeline import Detection, ShapeDetector
+from drivers import JointState
+from drivers.errors import DriverError
+from hil.config import BenchConfig, ScenarioConfig
+from hil.config_files import BenchConfigError
+from hil.emulated_arm import emulated_pulse_card_arm
+from hil.point_bench import READY_POSE
+from hil.supervisor import SafetyStop, Supervisor
+from hil.synthetic_camera import SyntheticCamera
+from hil.trajectory import min_jerk
+from recordings import Recorder
+from sim_backends.pinhole import GripperCameraMount, PinholeCamera
+from sim_backends.pulse_card import FaultPlan, PulseCardEmulator
+from sim_backends.workcell import WorkCell, default_workcell, random_workcell
+from sim_backends.workcell.layout import load_workcell
+from sim_backends.workcell.render import overhead_camera_pose
+
+_HOLE_KIND = {"sphere": "round", "cube": "square"}
+_STATES = list(TaskState)
+
+#: a test hook: called at the start of every period with (period, emulator or None)
+Injector = Callable[[int, "PulseCardEmulator | None"], None]
+
+
+class RunError(BenchConfigError):
+    """The scenario cannot start (an object or hole the overhead camera does not see, say)."""
+
+
+@dataclass
+class Fault:
+    """A fault that ended (or marked) the run."""
+
+    device: str
+    cause: str
+    period: int
+
+
+class LockstepClock:
+    """Simulated time: each period advances it by Ts; nothing waits."""
+
+    name = "lockstep"
+
+    def __init__(self, ts: float) -> None:
+        self.ts = ts
+        self.periods = 0
+
+    def now(self) -> float:
+        """Bench time of the current period [s]."""
+        return self.periods * self.ts
+
+    def tick(self) -> None:
+        """End of a period."""
+        self.periods += 1
+
+    def stats(self) -> dict[str, float]:
+        """No jitter in simulated time."""
+        return {}
+
+
+class RealtimeClock(LockstepClock):
+    """A fixed period on the wall clock; counts overruns and records each period's start lateness."""
+
+    name = "realtime"
+
+    def __init__(self, ts: float) -> None:
+        super().__init__(ts)
+        self.t0 = time.perf_counter()
+        self.lateness: list[float] = []
+        self.overruns = 0
+
+    def tick(self) -> None:
+        """Sleep to the next period boundary (or count an overrun)."""
+        super().tick()
+        deadline = self.t0 + self.periods * self.ts
+        now = time.perf_counter()
+        if now > deadline:
+            self.overruns += 1
+        else:
+            time.sleep(deadline - now)
+        self.lateness.append(max(0.0, time.perf_counter() - deadline))
+
+    def stats(self) -> dict[str, float]:
+        """Overruns and jitter (start lateness) p50, p99 and max [ms]."""
+        late = np.array(self.lateness or [0.0]) * 1e3
+        return {"overruns": float(self.overruns), "jitter_p50_ms": float(np.percentile(late, 50)),
+                "jitter_p99_ms": float(np.percentile(late, 99)), "jitter_max_ms": float(late.max())}
+
+
+def _cube_angle(blob: Blob, label: str) -> float | None:
+    """Tsai's projection-width orientation of a cube's top face in the image (Fig. 5 convention)."""
+    if label != "cube":
+        return None
+    pts = blob.contour.reshape(-1, 2).astype(float)
+    if len(pts) < 5:
+        return None
+    tsai = np.column_stack([pts[:, 0], 479.0 - pts[:, 1]])
+    return estimate_orientation_projection(tsai, "square").angle_rad
+
+
+def load_detector(bench: BenchConfig, err: TextIO) -> ShapeDetector:
+    """The Tsai shape model; an emulated bench trains a missing one once, a physical one refuses."""
+    from hil.train_shapes import default_model_path, train_shapes
+
+    path = bench.model or default_model_path("tsai")
+    try:
+        model = ShapeClassifier.load(path, "tsai")
+    except ModelError:
+        if not bench.emulated:
+            raise
+        print(f"hil run: no usable shape model at {path}; training one now with `hil train-shapes` "
+              "(once, about a minute)", file=err)
+        with contextlib.redirect_stdout(err):
+            if train_shapes(path, 0, 60, "tsai") != 0:
+                raise
+        model = ShapeClassifier.load(path, "tsai")
+    return ShapeDetector(model, orientation=_cube_angle)
+
+
+def make_workcell(scenario: ScenarioConfig, seed: int) -> WorkCell:
+    """The scenario's work cell."""
+    if scenario.workcell == "default":
+        return default_workcell()
+    if scenario.workcell == "random":
+        return random_workcell(seed)
+    return load_workcell(scenario.workcell)
+
+
+def _square_hole_yaw(det: Detection, calib: TableCalibration, z: float) -> float:
+    """World yaw [rad] of a square hole's edges from its contour mapped onto the plane at z."""
+    world = np.array([calib.pixel_to_world(p, z)[:2] for p in det.contour.reshape(-1, 2).astype(float)])
+    (_c, _s, angle) = cv2.minAreaRect((world * 1e4).astype(np.float32))
+    a = math.radians(angle)
+    return (a + math.pi / 4) % (math.pi / 2) - math.pi / 4
+
+
+def plan_tasks(cell: WorkCell, names: tuple[str, ...], detections: list[Detection],
+               calib: TableCalibration) -> list[tuple[str, PickPlaceTask]]:
+    """One PickPlaceTask per named object, from the overhead camera's detections via the calibration."""
+    seen = {f"{d.colour}_{d.label}": d for d in detections}
+    objects = {o.name: o for o in cell.objects}
+    boxes = {b.colour: b for b in cell.boxes}
+    out = []
+    for name in names:
+        obj = objects.get(name)
+        if obj is None:
+            raise RunError(f"scenario task {name!r}: no such object (objects: {', '.join(objects)})")
+        det = seen.get(f"{obj.colour}_{obj.kind}")
+        hole_kind = _HOLE_KIND[obj.kind]
+        hole = seen.get(f"{obj.colour}_{hole_kind}_hole")
+        box = boxes.get(obj.colour)
+        if det is None or hole is None or box is None:
+            missing = name if det is None else f"the {obj.colour} {hole_kind} hole"
+            raise RunError(f"overhead camera: {missing} not found")
+        centre = box.round_hole_centre() if hole_kind == "round" else box.square_hole_centre()
+        xy = calib.pixel_to_world(np.array(det.centroid), obj.position[2] + obj.visible_height)[:2]
+        hxy = calib.pixel_to_world(np.array(hole.centroid), float(centre[2]))[:2]
+        theta = _square_hole_yaw(hole, calib, float(centre[2])) if obj.kind == "cube" else None
+        out.append((name, PickPlaceTask(obj.kind, (float(xy[0]), float(xy[1])), (float(hxy[0]), float(hxy[1])),
+                                        hole_theta=theta)))
+    return out
+
+
+@dataclass
+class RunResult:
+    """The summary of one run (its JSON form is a contract: see `summary`)."""
+
+    objects_total: int
+    placements: list[dict[str, Any]] = field(default_factory=list)
+    faults: list[Fault] = field(default_factory=list)
+    periods: int = 0
+    sim_time_s: float = 0.0
+    wall_time_s: float = 0.0
+    recording: str = ""
+    controller: str = "hardware_aware"
+    seed: int = 0
+    clock: str = "lockstep"
+    object_states: dict[str, str] = field(default_factory=dict)
+    clock_stats: dict[str, float] = field(default_factory=dict)
+    min_placed: int = -1
+
+    @property
+    def objects_placed(self) -> int:
+        """Objects released into their own hole."""
+        return sum(1 for p in self.placements if p["correct"])
+
+    @property
+    def success(self) -> bool:
+        """No fault and at least `min_placed` (default: every task) objects placed correctly."""
+        need = self.objects_total if self.min_placed < 0 else self.min_placed
+        return not self.faults and self.objects_placed >= need
+
+    def summary(self) -> dict[str, Any]:
+        """The summary JSON (keys objects_total ... recording are a contract)."""
+        return {"objects_total": self.objects_total, "objects_placed": self.objects_placed,
+                "placements": self.placements, "sim_time_s": round(self.sim_time_s, 6),
+                "wall_time_s": round(self.wall_time_s, 3), "periods": self.periods,
+                "faults": [{"device": f.device, "cause": f.cause, "period": f.period} for f in self.faults],
+                "recording": self.recording, "success": self.success, "controller": self.controller,
+                "seed": self.seed, "clock": self.clock, "object_states": self.object_states,
+                "speed_vs_real_time": round(self.sim_time_s / self.wall_time_s, 2) if self.wall_time_s > 0 else 0.0,
+                **({"clock_stats": self.clock_stats} if self.clock_stats else {})}
+
+
+class _Bench:
+    """The assembled bench, stepped one period at a time."""
+
+    def __init__(self, bench: BenchConfig, scenario: ScenarioConfig, seed: int, emulator: PulseCardEmulator,
+                 driver: Any, recorder: Recorder, clock: LockstepClock, detector: ShapeDetector,
+                 result: RunResult, inject: Injector | None, progress: Callable[[], None] | None) -> None:
+        self.bench, self.scenario, self.emulator, self.driver = bench, scenario, emulator, driver
+        self.recorder, self.clock, self.detector, self.result = recorder, clock, detector, result
+        self.inject, self.progress = inject, progress
+        self.geometry = TSAI_GEOMETRY
+        self.arm = tsai_arm(self.geometry)
+        self.cell = make_workcell(scenario, seed)
+        self.world = self.cell.to_point_world()
+        self.camera = PinholeCamera()
+        self.config = PickPlaceConfig.table_v(scenario.controller,  # type: ignore[arg-type]
+                                              state_timeout_periods=scenario.state_timeout_periods)
+        top = max((o.visible_height for o in self.cell.objects), default=0.035)
+        self.mount = GripperCameraMount.for_reference_pixel(self.camera, self.config.x_ref[1], bench.gripper_above,
+                                                            self.config.z_move - top)
+        self.overhead_pose = overhead_camera_pose(bench.overhead_height, bench.overhead_above)
+        joints = driver.config.joints
+        self.names = tuple(j.name for j in joints)
+        self.supervisor = Supervisor(self.names, np.array([j.lower for j in joints]),
+                                     np.array([j.upper for j in joints]), bench.max_joint_step, self.geometry,
+                                     bench.table_margin, bench.stale_after_s)
+        self.overhead = SyntheticCamera.of_workcell(self.scene, lambda: self.overhead_pose, clock.now,
+                                                    self.camera, seed=seed, source="overhead")
+        self.gripper = SyntheticCamera.of_workcell(self.scene, self.gripper_pose, clock.now, self.camera,
+                                                   seed=seed + 1, source="gripper")
+        self.state: JointState = driver.read()
+        self.q_cmd = self.state.positions.copy()
+        self.obj_name = ""
+
+    # --- the simulated world's view ----------------------------------------------------------
+    def scene(self) -> WorkCell:
+        """The work cell with the objects where the world has them now."""
+        return self.cell.with_point_world(self.world)
+
+    def true_q(self) -> np.ndarray:
+        """The emulated motors' real joint angles [rad]."""
+        joints = self.driver.config.joints
+        with self.emulator.lock:
+            steps = [self.emulator.card.axes[i].encoder for i in range(len(joints))]
+        return np.array([j.to_angle(s) for j, s in zip(joints, steps, strict=True)])
+
+    def gripper_pose(self) -> np.ndarray:
+        """The gripper camera's world pose from FK of the TRUE joint angles."""
+        return self.mount.camera_pose(forward(self.arm, self.true_q()))
+
+    # --- one period ----------------------------------------------------------------------------
+    def log(self, level: str, source: str, message: str) -> None:
+        """An /events entry stamped with the current period."""
+        self.recorder.log(self.clock.periods, self.clock.now(), level, source, message)
+
+    def act(self, q_target: np.ndarray, gripper: str = "hold") -> None:
+        """Supervise, write, read, advance the world, record, tick the clock."""
+        period, t = self.clock.periods, self.clock.now()
+        if self.inject is not None:
+            self.inject(period, self.emulator)
+        q_cmd, _limited = self.supervisor.joints(q_target, self.state.positions)
+        self.q_cmd = q_cmd
+        self.driver.write(q_cmd, self.bench.period_s)
+        self.state = self.driver.read()
+        true = forward(self.arm, self.true_q())
+        self.world.step(true[:3, 3], math.atan2(true[1, 0], true[0, 0]), gripper)
+        rec = self.recorder
+        rec.joint_state("commanded", period, t, self.names, q_cmd)
+        rec.joint_state("target", period, t, self.names, q_target)
+        rec.joint_state("measured", period, t, self.names, self.state.positions, self.state.velocities)
+        rec.transforms(period, t, [("world", "tool", true), ("world", "camera_gripper", self.mount.camera_pose(true)),
+                                   ("world", "camera_overhead", self.overhead_pose)])
+        if period % self.bench.record_every == 0:
+            rec.image("gripper", period, t, self.gripper.read().image)
+            if period % (self.bench.record_every * 10) == 0:
+                rec.image("overhead", period, t, self.overhead.read().image)
+        self.clock.tick()
+        if self.progress is not None and self.clock.periods % 250 == 0:
+            self.progress()
+        if self.clock.periods >= self.scenario.max_periods:
+            raise SafetyStop("bench/clock", f"scenario.max_periods {self.scenario.max_periods} reached")
+
+    def move_to(self, pose: ToolPose, duration: float = 2.0) -> None:
+        """Joint-space minimum-jerk move (the approach to the ready pose)."""
+        ik = solve_tsai(self.geometry, pose, q_current=self.state.positions)
+        if not ik.ok or ik.q is None:
+            raise SafetyStop("controller", f"ready pose unreachable: {ik.reason}")
+        for q in min_jerk(self.state.positions, ik.q, duration, self.bench.period_s):
+            self.act(q)
+        for _ in range(10):
+            self.act(ik.q)
+
+    def observe(self, obj_colour: str, kind: str) -> tuple[np.ndarray | None, float | None]:
+        """The object's pixel and cube angle in the gripper camera: same colour and label, nearest X_ref."""
+        frame = self.gripper.read()
+        self.supervisor.camera("gripper", frame.stamp, self.clock.now())
+        dets = [d for d in self.detector(frame.image) if d.colour == obj_colour and d.label == kind]
+        if not dets:
+            return None, None
+        x_ref = np.array(self.config.x_ref)
+        best = min(dets, key=lambda d: float(np.hypot(*(np.array(d.centroid) - x_ref))))
+        return np.array(best.centroid), best.angle
+
+    def pick_and_place(self, name: str, task: PickPlaceTask) -> TaskState:
+        """One object, one state machine, to DONE or FAILED."""
+        obj = next(o for o in self.cell.objects if o.name == name)
+        self.obj_name = name
+        machine = PickPlaceStateMachine(task, self.config)
+        self.log("INFO", "task", f"{name}: start ({task.kind} at ({task.object_xy[0]:.3f}, {task.object_xy[1]:.3f}) m "
+                 f"to the hole at ({task.hole_xy[0]:.3f}, {task.hole_xy[1]:.3f}) m)")
+        while True:
+            pixel, angle = (self.observe(obj.colour, obj.kind) if machine.state is TaskState.ALIGN_OBJECT
+                            else (None, None))
+            tool = tool_pose(self.geometry, self.state.positions)
+            obs = TaskObservation(x_e=tool.position, theta_e=tool.yaw,
+                                  stationary=bool(np.all(self.state.velocities == 0.0)), object_pixel=pixel,
+                                  object_angle=angle, gripper_closed=self.world.gripper_closed,
+                                  gripper_open=self.world.gripper_open)
+            command = machine.step(obs, self.bench.period_s)
+            if command.transition is not None:
+                tr = command.transition
+                level = "ERROR" if tr.to_state is TaskState.FAILED else "INFO"
+                self.log(level, "task", f"{name}: {tr.from_state.name} -> {tr.to_state.name}: {tr.reason}")
+            st = command.internals
+            err = st.reactive.position_error_norm if st.reactive is not None else 0.0
+            self.recorder.internals("task", self.clock.periods, self.clock.now(),
+                                    ["state", "stationary_count", "periods_in_state", "object_seen", "error"],
+                                    [_STATES.index(st.state), st.stationary_count, st.periods_in_state,
+                                     float(st.object_seen), float(err)])
+            if machine.state.terminal:
+                return machine.state
+            pose = command.pose
+            ik = solve_tsai(self.geometry, ToolPose(pose.x, pose.y, pose.z, pose.yaw), q_current=self.state.positions)
+            if not ik.ok or ik.q is None:
+                raise SafetyStop("controller", f"{name} in {machine.state.name}: desired pose ({pose.x:.3f}, "
+                                 f"{pose.y:.3f}, {pose.z:.3f}) m unreachable: {ik.reason}")
+            self.act(ik.q, command.gripper)
+
+
+def run_bench(bench: BenchConfig, scenario: ScenarioConfig, out: Path, *, seed: int | None = None,
+              realtime: bool | None = None, faults: FaultPlan | None = None, inject: Injector | None = None,
+              progress: TextIO | None = None) -> RunResult:
+    """Assemble the bench, run the scenario's tasks, tear everything down; the run's result.
+
+    Driver errors and supervisor stops end the run in a controlled stop (an emergency stop when the
+    driver is no longer ACTIVE), a /events ERROR naming device and cause, and a closed recording;
+    the fault is in `RunResult.faults`. Ctrl-C stops the arm, closes the recording and re-raises.
+    """
+    seed = scenario.seed if seed is None else seed
+    use_realtime = bench.clock == "realtime" if realtime is None else realtime
+    if not bench.emulated:
+        load_detector(bench, progress or sys.stderr)
+        raise BenchConfigError(f"{bench.path}: bench.kind = \"physical\": camera devices are not wired into "
+                               "`hil run` yet; run `hil conformance pulse-card DEVICE` to check the card")
+    detector = load_detector(bench, progress or sys.stderr)
+    cell = make_workcell(scenario, seed)
+    names = scenario.tasks or tuple(o.name for o in cell.objects)
+    clock: LockstepClock = RealtimeClock(bench.period_s) if use_realtime else LockstepClock(bench.period_s)
+    result = RunResult(objects_total=len(names), recording=str(out), controller=scenario.controller, seed=seed,
+                       clock=clock.name, min_placed=scenario.min_placed)
+    wall0 = time.perf_counter()
+    run_info = {"clock": clock.name, "seed": seed, "driver": bench.driver.get("driver", ""),
+                "device": "emulated pulse card (pty)", "scenario": str(scenario.path), "bench": str(bench.path),
+                "controller": scenario.controller}
+    attachments = {"bench.toml": bench.path.read_text(), "scenario.toml": scenario.path.read_text()}
+    with contextlib.ExitStack() as stack:
+        recorder = Recorder(out, run_info=run_info, attachments=attachments)
+        stack.callback(lambda: recorder.close(result.summary()))
+        emulator, driver = stack.enter_context(
+            emulated_pulse_card_arm(bench.driver, mode="realtime" if use_realtime else "lockstep", faults=faults))
+
+        def show() -> None:
+            if progress is not None:
+                wall = time.perf_counter() - wall0
+                speed = clock.now() / wall if wall > 0 else 0.0
+                print(f"\rhil run: {result.objects_placed}/{result.objects_total} placed, "
+                      f"sim {clock.now():7.1f} s, {speed:5.1f}x real time", end="", file=progress, flush=True)
+
+        b = _Bench(bench, scenario, seed, emulator, driver, recorder, clock, detector, result, inject, show)
+        try:
+            b.log("INFO", "bench", f"run start: {len(names)} objects, controller {scenario.controller}, "
+                  f"clock {clock.name}, seed {seed}")
+            b.move_to(READY_POSE)
+            image = b.overhead.read().image
+            recorder.image("overhead", clock.periods, clock.now(), image)
+            calib = calibrate_table(image, cell.marker_corners(), b.camera.matrix, b.camera.dist_coeffs)
+            b.log("INFO", "calibration", f"overhead camera: {len(calib.marker_ids)} markers, rms {calib.rms_px:.2f} px")
+            for name, task in plan_tasks(cell, names, b.detector(image), calib):
+                state = b.pick_and_place(name, task)
+                result.object_states[name] = state.name
+                for p in b.world.placements[len(result.placements):]:
+                    result.placements.append({"object": p.object, "hole": p.hole, "correct": p.correct})
+                    b.log("INFO" if p.correct else "WARNING", "judge", f"{p.object}: {p.reason}")
+                show()
+            b.driver.stop()
+            b.log("INFO", "bench", f"run end: {result.objects_placed}/{result.objects_total} placed")
+        except (DriverError, SafetyStop) as exc:
+            result.faults.append(Fault(exc.device, exc.cause, clock.periods))
+            action = _stop(b.driver)
+            b.log("ERROR", exc.device, f"{exc.cause}; {action}")
+        except KeyboardInterrupt:
+            action = _stop(b.driver)
+            result.faults.append(Fault("operator", "interrupted (Ctrl-C)", clock.periods))
+            b.log("ERROR", "operator", f"interrupted (Ctrl-C); {action}")
+            raise
+        finally:
+            result.periods = clock.periods
+            result.sim_time_s = clock.now()
+            result.clock_stats = clock.stats()
+            result.wall_time_s = time.perf_counter() - wall0
+            if progress is not None:
+                print(file=progress)
+    return result
+
+
+def _stop(driver: Any) -> str:
+    """Controlled stop when the driver is still ACTIVE, else an emergency stop; what was done."""
+    try:
+        driver.stop()
+        return "controlled stop"
+    except Exception:  # the driver is in ERROR or the link is gone: cut motion
+        driver.emergency_stop()
+        return "emergency stop"
+
+
+def run_cli(scenario: Path | None, bench_path: Path | None, out: Path | None, seed: int | None, realtime: bool,
+            summary: Path | None) -> int:
+    """`hil run`: exit 0 on success, 1 on a fault or unmet success criteria, 2 on bad input."""
+    from hil.config import load_bench, load_scenario
+
+    bench = load_bench(bench_path)
+    sc = load_scenario(scenario)
+    if seed is not None and seed < 0:
+        raise BenchConfigError(f"--seed must be >= 0, got {seed}")
+    out = out or Path("run.mcap")
+    if not out.parent.is_dir():
+        raise BenchConfigError(f"--out {out}: no such directory {out.parent}")
+    try:
+        result = run_bench(bench, sc, out, seed=seed, realtime=realtime or None, progress=sys.stderr)
+    except ModelError as exc:
+        print(f"hil run: {exc}", file=sys.stderr)
+        return 2
+    text = json.dumps(result.summary(), indent=2)
+    if summary is not None:
+        summary.write_text(text + "\n")
+    print(text)
+    for f in result.faults:
+        print(f"hil run: stopped at period {f.period}: {f.device}: {f.cause}", file=sys.stderr)
+    return 0 if result.success else 1

@@ -1,0 +1,61 @@
+"""The safety supervisor between the controller and the driver (one check per period).
+
+Joint limits and the maximum joint step (control/joint_safety), the workspace bound (no tool
+point below the table plane minus a margin), and a stale-camera check. A violation raises
+`SafetyStop`, which the loop turns into a controlled stop naming the device and the cause.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from control.joint_safety import clamp_to_limits, limit_step
+from control.kinematics import TsaiGeometry, tool_pose
+
+
+class SafetyStop(Exception):
+    """The supervisor refused a command: `device` (what tripped) and `cause` (why, with numbers)."""
+
+    def __init__(self, device: str, cause: str) -> None:
+        super().__init__(f"{device}: {cause}")
+        self.device = device
+        self.cause = cause
+
+
+@dataclass
+class Supervisor:
+    """Checks every joint command before it reaches the driver."""
+
+    names: tuple[str, ...]
+    lower: np.ndarray
+    upper: np.ndarray
+    max_step: float
+    geometry: TsaiGeometry
+    table_margin: float
+    stale_after_s: float
+    limit_tolerance: float = 1e-6
+
+    def joints(self, q_target: np.ndarray, q_measured: np.ndarray) -> tuple[np.ndarray, bool]:
+        """The command to send: inside the limits, at most `max_step` per joint; (q, step limited)."""
+        clamped, violations = clamp_to_limits(q_target, self.lower, self.upper, self.names)
+        worst = [v for v in violations if abs(v.value - v.limit) > self.limit_tolerance]
+        if worst:
+            raise SafetyStop("supervisor/joint_limits", f"target outside the joint limits: {worst[0]}")
+        q_cmd, limited = limit_step(clamped, q_measured, self.max_step)
+        z = tool_pose(self.geometry, q_cmd).position[2]
+        if z < -self.table_margin:
+            raise SafetyStop("supervisor/workspace",
+                             f"tool point {z * 1e3:.1f} mm is below the table plane "
+                             f"minus {self.table_margin * 1e3:.0f} mm")
+        return q_cmd, limited
+
+    def camera(self, name: str, frame_stamp: float | None, now: float) -> None:
+        """Refuse to servo on a frame older than `stale_after_s` (or on none at all)."""
+        if frame_stamp is None:
+            raise SafetyStop(f"camera/{name}", "no frame")
+        age = now - frame_stamp
+        if age > self.stale_after_s:
+            raise SafetyStop(f"camera/{name}",
+                             f"stale frame: {age * 1e3:.0f} ms old > {self.stale_after_s * 1e3:.0f} ms")
