@@ -2,14 +2,13 @@
 
 `segment_ms`: HSV colour masks + morphology; `detect_ms`: the whole detector (segmentation,
 blobs, features, SVM, cube top faces); `detect_orient_ms`: the same with Tsai's projection
-orientation (control/vision/orientation.py, when present) on each cube and square hole;
+orientation (`projection_orientation`) on each cube and square hole;
 `sfra_ms` / `svm_fra_ms`: Pan's recognisers on his targets. Frames are rendered beforehand and
 the classifiers trained on a few rendered scenes; neither is timed. cv2.setNumThreads(1).
 """
 
 from __future__ import annotations
 
-import importlib.util
 import statistics
 import time
 from collections.abc import Callable
@@ -18,26 +17,12 @@ import cv2
 import numpy as np
 
 from control.vision.classifier import ShapeClassifier
-from control.vision.contours import Blob
-from control.vision.pipeline import OrientationFn, detect
+from control.vision.pipeline import detect, projection_orientation
 from control.vision.segmentation import segment
 from control.vision.sfra import sfra, svm_fra
+from hil.shape_dataset import generate, random_render_params, random_view
 from sim_backends.workcell import pan_workcell, random_workcell
-from sim_backends.workcell.dataset import generate, random_render_params, random_view
 from sim_backends.workcell.render import render
-
-
-def _orientation_hook() -> OrientationFn | None:
-    if importlib.util.find_spec("control.vision.orientation") is None:
-        return None
-    from control.vision.orientation import estimate_orientation_projection
-
-    def orient(blob: Blob, label: str) -> float | None:
-        if label not in ("cube", "square_hole"):
-            return None
-        return estimate_orientation_projection(blob.region.astype(np.float64), "square").angle_rad
-
-    return orient
 
 
 def _frames(label_set: str, count: int, seed: int) -> list[np.ndarray]:
@@ -76,18 +61,15 @@ def run(repeats: int = 5, frames: int = 100) -> dict[str, float]:
         pan = ShapeClassifier("pan").fit(pan_data.features, pan_data.labels)
         tsai_frames = _frames("tsai", frames, 100)
         pan_frames = _frames("pan", frames, 200)
-        orient = _orientation_hook()
         figures = {
             "segment_ms": _median_ms(segment, tsai_frames, repeats),
             "detect_ms": _median_ms(lambda f: detect(f, tsai), tsai_frames, repeats),
+            "detect_orient_ms": _median_ms(lambda f: detect(f, tsai, orientation=projection_orientation),
+                                           tsai_frames, repeats),
         }
-        if orient is not None:
-            figures["detect_orient_ms"] = _median_ms(lambda f: detect(f, tsai, orientation=orient), tsai_frames,
-                                                     repeats)
         figures["sfra_ms"] = _median_ms(lambda f: sfra(f, pan), pan_frames, repeats)
         figures["svm_fra_ms"] = _median_ms(lambda f: svm_fra(f, pan), pan_frames, repeats)
-        slowest = figures.get("detect_orient_ms", figures["detect_ms"])
-        figures["pipeline_fps"] = 1e3 / slowest
+        figures["pipeline_fps"] = 1e3 / figures["detect_orient_ms"]
         return figures
     finally:
         cv2.setNumThreads(threads)

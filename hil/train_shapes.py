@@ -3,7 +3,7 @@
 The model file (format "visual-servo-hil/shape-model" v1, see control/vision/classifier.py)
 goes by default to `default_model_path(label_set)`:
 $XDG_CACHE_HOME/visual-servo-hil/shapes-<labels>-v1.model (~/.cache when XDG_CACHE_HOME is
-unset), the path the bench looks in unless its config names another.
+unset); `ShapeClassifier.load(default_model_path(labels))` reads it back.
 """
 
 from __future__ import annotations
@@ -20,14 +20,14 @@ from control.vision.features import FEATURE_VERSION
 
 
 def default_model_path(label_set: str = "tsai") -> Path:
-    """Where `hil train-shapes` writes, and the bench reads, the model of a label set."""
+    """Where `hil train-shapes` writes the model of a label set by default."""
     cache = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
     return Path(cache) / "visual-servo-hil" / f"shapes-{label_set}-v{MODEL_VERSION}.model"
 
 
 def train_shapes(out: Path | None, seed: int, scenes: int, label_set: str) -> int:
     """Render `scenes` training cells (and a third as many held-out ones), train, report, save; exit code."""
-    from sim_backends.workcell.dataset import generate
+    from hil.shape_dataset import generate
 
     if label_set not in LABEL_SETS:
         print(f"hil train-shapes: unknown label set {label_set!r}; choose from {', '.join(LABEL_SETS)}",

@@ -11,6 +11,8 @@ what was salvaged in `Recording.salvage` (None for a complete file).
 
 from __future__ import annotations
 
+import contextlib
+import io
 import os
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
@@ -172,11 +174,32 @@ def _scan_complete(path: Path, size: int) -> _Scan | None:
     return scan
 
 
+class _BoundedReads:
+    """A file whose read(n) never asks for more than what is left of it.
+
+    mcap's records read their inner length fields (a chunk's data length, a string's length) as
+    given, and BufferedReader.read(n) allocates n bytes before reading: a damaged length of
+    2**40 would allocate that much. Capped, memory stays within the file's size.
+    """
+
+    def __init__(self, f: io.BufferedReader, size: int) -> None:
+        self._f, self._size = f, size
+
+    def read(self, n: int = -1) -> bytes:
+        left = max(0, self._size - self._f.tell())
+        return self._f.read(left if n is None or n < 0 else min(n, left))
+
+
 def _scan_stream(path: Path, size: int) -> _Scan:
-    """Every record that can be read in file order; stops at the first unreadable record."""
+    """Every record that can be read in file order; stops at the first unreadable record.
+
+    StreamReader(emit_chunks=True) + breakup_chunk rather than NonSeekingReader: the latter stops
+    at the first damaged chunk; taking chunks one by one lets the salvage skip it and read on.
+    """
     scan = _Scan(complete=False)
     with open(path, "rb") as f:
-        reader = StreamReader(f, emit_chunks=True, validate_crcs=False, record_size_limit=size)
+        reader = StreamReader(_BoundedReads(f, size), emit_chunks=True, validate_crcs=False,
+                              record_size_limit=size)
         records = reader.records
         offset = MAGIC_SIZE
         while True:
@@ -245,7 +268,9 @@ def _decoders(scan: _Scan) -> dict[int, Callable[[bytes], Any] | None]:
         decoder = None
         for factory in factories:
             try:
-                decoder = factory.decoder_for(channel.message_encoding, schema)
+                # mcap_ros2's vendored msg parser prints "Error with: ..." on a damaged schema
+                with contextlib.redirect_stderr(io.StringIO()):
+                    decoder = factory.decoder_for(channel.message_encoding, schema)
             except Exception:
                 decoder = None
             if decoder is not None:

@@ -8,7 +8,9 @@ summary metadata and as a final WARNING on /events.
 
 Crash safety: a chunk holds at most `chunk_seconds` of log time (and at most `chunk_bytes`),
 and is written and flushed to the OS as it closes (fsync too with `fsync=True`), so a killed
-process loses at most the chunk in progress and what was still queued.
+process loses at most the chunk in progress and what was still queued. A chunk that gets no new
+message for `chunk_seconds` of wall time (a stalled loop) is closed and flushed too. A recorder
+still open at interpreter exit is closed then (summary "aborted": "interpreter exit").
 
 File layout: header, metadata "run", attachments (bench.toml, scenario.toml, ...), chunks of
 messages, then on close metadata "summary" and the MCAP summary section.
@@ -16,12 +18,18 @@ messages, then on close metadata "summary" and the MCAP summary section.
 
 from __future__ import annotations
 
+import atexit
+import contextlib
+import functools
 import math
+import operator
 import os
 import platform
 import queue
 import subprocess
+import sys
 import threading
+import weakref
 from collections.abc import Mapping, Sequence
 from datetime import UTC, datetime
 from importlib import metadata
@@ -63,29 +71,28 @@ _CLOSE: Final = 7
 
 CLOCKS = ("lockstep", "realtime")
 LIBRARY = "visual-servo-hil recordings"
+_UINT32: Final = 2**32  # MCAP sequence is a uint32
+_UINT64: Final = 2**64  # MCAP log_time / publish_time are uint64 ns
 
 
-def _package_version() -> str:
-    try:
-        return metadata.version("visual-servo-hil")
-    except metadata.PackageNotFoundError:
-        return "unknown"
-
-
-def _dist_version(name: str) -> str:
+def _dist_version(name: str = "visual-servo-hil") -> str:
     try:
         return metadata.version(name)
     except metadata.PackageNotFoundError:
         return "unknown"
 
 
+@functools.cache
 def _git_describe() -> str | None:
+    """`git describe` of this checkout, once per process (it spawns git)."""
     try:
         done = subprocess.run(["git", "-C", str(Path(__file__).resolve().parent), "describe", "--always", "--dirty",
                                "--tags"], capture_output=True, text=True, timeout=2.0, check=False)
     except (OSError, subprocess.SubprocessError):
         return None
-    return done.stdout.strip() or None if done.returncode == 0 else None
+    if done.returncode != 0:
+        return None
+    return done.stdout.strip() or None
 
 
 def software_versions() -> dict[str, str]:
@@ -95,7 +102,7 @@ def software_versions() -> dict[str, str]:
         "numpy": np.__version__,
         "opencv": cv2.__version__,
         "mcap": _dist_version("mcap"),
-        "visual_servo_hil": _package_version(),
+        "visual_servo_hil": _dist_version(),
     }
     git = _git_describe()
     if git:
@@ -112,9 +119,37 @@ def _flatten(prefix: str, value: Any, out: dict[str, str]) -> None:
 
 
 def _t_ns(t: float) -> int:
-    if not (t >= 0.0 and math.isfinite(t)):
+    if not (t >= 0.0 and math.isfinite(t)) or round(t * 1e9) >= _UINT64:
         raise ValueError(f"time {t!r} s is not a finite non-negative number of seconds")
     return round(t * 1e9)
+
+
+def _period(period: int) -> int:
+    """The control period index as MCAP's uint32 sequence (checked here: a bad one would corrupt a chunk)."""
+    try:
+        value = operator.index(period)
+    except TypeError:
+        raise ValueError(f"period {period!r} is not an integer") from None
+    if not 0 <= value < _UINT32:
+        raise ValueError(f"period {value} is outside 0..{_UINT32 - 1} (MCAP sequence is a uint32)")
+    return value
+
+
+def _one_line(text: str) -> str:
+    return " ".join(text.split())
+
+
+#: recorders not yet closed, closed at interpreter exit (their writer threads are daemons)
+_OPEN: weakref.WeakSet[Recorder] = weakref.WeakSet()
+
+
+@atexit.register
+def _close_open_recorders() -> None:
+    for recorder in list(_OPEN):
+        try:
+            recorder.close({"aborted": "interpreter exit"})
+        except RecordingError as exc:
+            print(f"recorder: {exc}", file=sys.stderr)
 
 
 def _timestamp(t_ns: int) -> Timestamp:
@@ -172,6 +207,7 @@ class Recorder:
         self.path = Path(path)
         self.image_format = image_format
         self._chunk_ns = round(chunk_seconds * 1e9)
+        self._chunk_seconds = float(chunk_seconds)
         self._fsync = fsync
         self._jpeg_params = [cv2.IMWRITE_JPEG_QUALITY, int(jpeg_quality)]
         self._queue: queue.Queue[tuple[Any, ...]] = queue.Queue(maxsize=queue_size)
@@ -179,6 +215,7 @@ class Recorder:
         self._lost_lock = threading.Lock()
         self._groups: dict[str, tuple[str, ...] | None] = {}
         self._closed = False
+        self._close_lock = threading.Lock()
         self._summary: dict[str, str] | None = None
         # writer-thread state
         self._written: dict[str, int] = {}
@@ -193,7 +230,7 @@ class Recorder:
         except OSError as exc:
             raise RecordingError(f"{self.path}: cannot create the recording: {exc.strerror or exc}") from exc
         self._writer = McapWriter(self._file, chunk_size=chunk_bytes, compression=CompressionType.ZSTD)
-        self._writer.start(profile="", library=f"{LIBRARY} {_package_version()}")
+        self._writer.start(profile="", library=f"{LIBRARY} {_dist_version()}")
         self._channels = ChannelRegistry(self._writer)
         run: dict[str, str] = {}
         _flatten("", dict(run_info), run)
@@ -209,6 +246,7 @@ class Recorder:
         self._writer.flush()
         self._thread = threading.Thread(target=self._run, name=f"recorder {self.path.name}", daemon=True)
         self._thread.start()
+        _OPEN.add(self)
 
     # ----------------------------------------------------------------- control thread
 
@@ -238,10 +276,10 @@ class Recorder:
     def image(self, topic_or_camera: str, period: int, t: float, image_bgr: np.ndarray) -> None:
         """One camera frame (BGR or grey uint8), encoded in the writer thread (not copied: don't mutate it)."""
         topic = camera_topic(topic_or_camera)
-        if not isinstance(image_bgr, np.ndarray) or image_bgr.dtype != np.uint8 or not (
+        if not isinstance(image_bgr, np.ndarray) or image_bgr.dtype != np.uint8 or image_bgr.size == 0 or not (
                 image_bgr.ndim == 2 or (image_bgr.ndim == 3 and image_bgr.shape[2] in (1, 3, 4))):
-            raise ValueError(f"{topic}: an image must be a HxW or HxWx3 uint8 array")
-        self._put((_IMAGE, topic, int(period), _t_ns(t), image_bgr))
+            raise ValueError(f"{topic}: an image must be a non-empty HxW or HxWxC (C = 1, 3, 4) uint8 array")
+        self._put((_IMAGE, topic, _period(period), _t_ns(t), image_bgr))
 
     def transforms(self, period: int, t: float,
                    transforms: Sequence[tuple[str, str, np.ndarray]]) -> None:
@@ -252,13 +290,13 @@ class Recorder:
             if m.shape != (4, 4):
                 raise ValueError(f"transform {parent} -> {child}: shape {m.shape} is not 4x4")
             copied.append((str(parent), str(child), m))
-        self._put((_TF, TF_TOPIC, int(period), _t_ns(t), copied))
+        self._put((_TF, TF_TOPIC, _period(period), _t_ns(t), copied))
 
     def log(self, period: int, t: float, level: str, source: str, message: str) -> None:
         """An event on /events: level INFO, WARNING or ERROR (DEBUG, FATAL too), its source and text."""
         if level not in LOG_LEVELS:
             raise ValueError(f"log level {level!r}: choose from {', '.join(LOG_LEVELS)}")
-        self._put((_LOG, EVENTS_TOPIC, int(period), _t_ns(t), level, str(source), str(message)))
+        self._put((_LOG, EVENTS_TOPIC, _period(period), _t_ns(t), level, str(source), str(message)))
 
     def joint_state(self, topic: str, period: int, t: float, names: Sequence[str],
                     positions: Sequence[float] | np.ndarray,
@@ -268,7 +306,7 @@ class Recorder:
         names_t = tuple(str(n) for n in names)
         q = _vector(positions, len(names_t), f"{full} positions")
         dq = _vector(velocities, len(names_t), f"{full} velocities")
-        self._put((_JOINTS, full, int(period), _t_ns(t), names_t, q, dq))
+        self._put((_JOINTS, full, _period(period), _t_ns(t), names_t, q, dq))
 
     def internals(self, group: str, period: int, t: float, names: Sequence[str] | None,
                   values: Sequence[float] | np.ndarray) -> None:
@@ -278,6 +316,7 @@ class Recorder:
         labelled "0", "1", ... per message.
         """
         topic = controller_topic(group)
+        period, t_ns = _period(period), _t_ns(t)
         names_t = None if names is None else tuple(str(n) for n in names)
         known = self._groups.get(group, False)
         if known is False:
@@ -288,21 +327,28 @@ class Recorder:
             array = np.array(values, dtype=np.float64).reshape(-1)
         else:
             array = _vector(values, len(names_t), topic)
-        self._put((_INTERNALS, topic, int(period), _t_ns(t), names_t, array))
+        self._put((_INTERNALS, topic, period, t_ns, names_t, array))
 
     def close(self, summary: Mapping[str, Any] | None = None) -> dict[str, str]:
-        """Flush, write the summary metadata and finish the file (idempotent); returns the summary."""
-        if self._closed:
-            return dict(self._summary or {})
-        self._closed = True
-        item = (_CLOSE, "", dict(summary or {}))
-        while self._thread.is_alive():
-            try:
-                self._queue.put(item, timeout=0.1)
-                break
-            except queue.Full:
-                continue
-        self._thread.join()
+        """Flush, write the summary metadata and finish the file; returns the summary.
+
+        Idempotent and safe from any thread: a second call waits for the first and returns the
+        same summary (or raises the same RecordingError if writing failed).
+        """
+        with self._close_lock:
+            if not self._closed:
+                self._closed = True
+                _OPEN.discard(self)
+                item = (_CLOSE, "", dict(summary or {}))
+                while self._thread.is_alive():
+                    try:
+                        self._queue.put(item, timeout=0.1)
+                        break
+                    except queue.Full:
+                        continue
+                self._thread.join()
+                if self._fatal is None and self._summary is None:
+                    self._fatal = "the writer thread stopped before finishing the file"
         if self._fatal is not None:
             raise RecordingError(f"{self.path}: {self._fatal}")
         return dict(self._summary or {})
@@ -312,7 +358,15 @@ class Recorder:
 
     def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
                  tb: TracebackType | None) -> None:
-        self.close({"aborted": exc_type.__name__} if exc_type is not None else None)
+        if exc is None:
+            self.close()
+            return
+        # The exception in flight (a device fault, say) is the news: a recording that could not
+        # be finished is added to it as a note instead of replacing it.
+        try:
+            self.close({"aborted": f"{exc_type.__name__ if exc_type else 'error'}: {_one_line(str(exc))}"})
+        except RecordingError as failed:
+            exc.add_note(f"and the recording failed: {failed}")
 
     def _pause_writer(self) -> threading.Event:
         """Test hook: park the writer thread with the queue drained; set the returned event to resume."""
@@ -325,8 +379,29 @@ class Recorder:
     # ------------------------------------------------------------------ writer thread
 
     def _run(self) -> None:
+        try:
+            self._loop()
+        except BaseException as exc:  # a bug here must not leave close() waiting or the file open
+            self._fatal = self._fatal or f"the writer thread failed: {type(exc).__name__}: {_one_line(str(exc))}"
+            with contextlib.suppress(OSError):
+                self._file.close()
+            raise
+
+    def _loop(self) -> None:
         while True:
-            item = self._queue.get()
+            if self._chunk_start is None:
+                item = self._queue.get()
+            else:
+                try:
+                    item = self._queue.get(timeout=self._chunk_seconds)
+                except queue.Empty:  # the loop stalled: put the open chunk on disk now
+                    if self._fatal is None:
+                        try:
+                            self._flush_chunk()
+                        except OSError as exc:
+                            self._fatal = f"writing failed: {exc.strerror or exc}"
+                    self._chunk_start = None
+                    continue
             kind = item[0]
             if kind == _CLOSE:
                 self._finish(item[2])
@@ -344,7 +419,7 @@ class Recorder:
                 self._fatal = f"writing failed: {exc.strerror or exc}"
                 self._count_lost(item[1])
             except Exception as exc:
-                self._errors.append(f"{item[1]}: {type(exc).__name__}: {exc}")
+                self._errors.append(f"{item[1]}: {type(exc).__name__}: {_one_line(str(exc))}")
                 self._count_lost(item[1])
 
     def _write(self, item: tuple[Any, ...]) -> None:
@@ -425,6 +500,8 @@ class Recorder:
                 self._summary = summary
         except OSError as exc:
             self._fatal = f"finishing failed: {exc.strerror or exc}"
+        except Exception as exc:
+            self._fatal = f"finishing failed: {type(exc).__name__}: {_one_line(str(exc))}"
         finally:
             try:
                 self._file.flush()

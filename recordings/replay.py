@@ -94,10 +94,9 @@ def as_session(recording: Recording | Session) -> Session:
     """What replay needs of a Recording: messages per topic in log-time order, metadata, salvage."""
     if isinstance(recording, Session):
         return recording
-    topics = {
-        topic: sorted((Message(m.log_time_ns, m.sequence, m.message) for m in msgs), key=lambda m: m.log_time)
-        for topic, msgs in recording.messages.items()
-    }
+    # read_recording already orders each topic by (log time, sequence)
+    topics = {topic: [Message(m.log_time_ns, m.sequence, m.message) for m in msgs]
+              for topic, msgs in recording.messages.items()}
     return Session(topics, dict(recording.metadata), dict(recording.attachments), recording.salvage, recording.path)
 
 

@@ -25,13 +25,11 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
-from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
 from foxglove_schemas_protobuf.Log_pb2 import Log
 from mcap.well_known import MessageEncoding, SchemaEncoding
 from mcap.writer import Writer as McapWriter
 from mcap_protobuf.schema import build_file_descriptor_set
-from mcap_ros2._dynamic import serialize_dynamic
+from mcap_ros2._dynamic import serialize_dynamic  # private on purpose: see ChannelRegistry.ros2
 
 #: camera name -> image topic, and the frame its images are in
 CAMERAS: dict[str, str] = {"overhead": "/camera/overhead/image", "gripper": "/camera/gripper/image"}
@@ -153,10 +151,6 @@ class ChannelRegistry:
         self._ros2_encoders: dict[str, Callable[[Any], bytes]] = {}
         self._channels: dict[str, Channel] = {}
 
-    def get(self, topic: str) -> Channel | None:
-        """The channel of a topic, if registered."""
-        return self._channels.get(topic)
-
     def protobuf(self, topic: str, message_class: Any) -> Channel:
         """The protobuf channel of a topic, registering its schema and channel on first use."""
         schema_name: str = message_class.DESCRIPTOR.full_name
@@ -176,6 +170,10 @@ class ChannelRegistry:
 
     def ros2(self, topic: str, datatype: str) -> Channel:
         """The ROS 2 (CDR) channel of a topic for one of ROS2_MSGDEFS' datatypes."""
+        # mcap_ros2._dynamic is private, on purpose: the public mcap_ros2.writer.Writer owns its
+        # own mcap Writer (profile "ros2") and has no flush, so it cannot share one file with the
+        # protobuf channels nor close chunks by log time. serialize_dynamic is the encoder that
+        # writer itself uses; the round-trip tests fail if a release of mcap-ros2-support changes it.
         channel = self._channels.get(topic)
         if channel is None:
             schema_id = self._schema_ids.get(datatype)
@@ -191,6 +189,3 @@ class ChannelRegistry:
             raise ValueError(f"topic {topic} carries {channel.schema_name}, not {datatype}")
         return channel
 
-
-#: protobuf message classes of the contract, by topic kind
-PROTOBUF_TYPES: dict[str, Any] = {"image": CompressedImage, "tf": FrameTransforms, "log": Log}

@@ -71,12 +71,8 @@ class PinholeCamera:
 
     def project(self, world_from_camera: np.ndarray, point: np.ndarray) -> np.ndarray | None:
         """Pixel (u, v) of a world point, or None when it is behind the camera or off the image."""
-        rotation, origin = world_from_camera[:3, :3], world_from_camera[:3, 3]
-        p = rotation.T @ (np.asarray(point, dtype=float) - origin)
-        if p[2] <= 1e-9:
-            return None
-        u, v = self.normalised_to_pixels(p[:2] / p[2])
-        if not (0.0 <= u < self.width and 0.0 <= v < self.height):
+        u, v = self.project_points(world_from_camera, point)[0]
+        if not (0.0 <= u < self.width and 0.0 <= v < self.height):  # also False for NaN (behind)
             return None
         return np.array([u, v])
 

@@ -3,7 +3,8 @@
 Enough world for closed-loop tests of the controller before the rendered work cell exists:
 the gripper camera sees an object's centre as a projected point; closing the gripper at the
 object's grasp point attaches it to the tool; opening releases it, and the judge decides
-whether it went into the hole of its kind (a cube only within an orientation tolerance).
+whether it went into the hole of its kind (a cube only within an orientation tolerance); an object
+released outside every hole drops onto the table.
 """
 
 from __future__ import annotations
@@ -92,7 +93,10 @@ class PointWorld:
             self.held.position = np.array(tool_point, dtype=float)
             self.held.yaw = tool_yaw + self._held_yaw_offset
             if not self.gripper_closed:
-                self.placements.append(self._judge(self.held))
+                placement = self._judge(self.held)
+                self.placements.append(placement)
+                if placement.hole is None:  # released over the table: it drops onto it (z = 0)
+                    self.held.position = np.array([*self.held.position[:2], 0.0])
                 self.held = None
 
     def _object_at(self, point: np.ndarray) -> PointObject | None:

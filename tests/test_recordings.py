@@ -404,3 +404,118 @@ def test_inspect_and_recover_cli(session: Session, tmp_path: Path) -> None:
         failed = _hil(*args)
         assert failed.returncode == 2 and failed.stdout == ""
         assert len(failed.stderr.strip().splitlines()) == 1, failed.stderr
+
+
+def test_a_bad_period_time_or_image_is_refused_on_the_callers_thread(tmp_path: Path) -> None:
+    """Checked at the call: out of MCAP's uint32 sequence, a bad value once corrupted a whole chunk."""
+    path = tmp_path / "bad.mcap"
+    rec = Recorder(path, run_info={})
+    rec.joint_state("measured", 0, 0.0, ["a"], [0.0])
+    for period in (2**32, -1, 1.5):
+        with pytest.raises(ValueError, match="period"):
+            rec.joint_state("measured", period, 0.01, ["a"], [1.0])  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="time"):
+        rec.internals("task_state", 1, 1e12, ["state_index"], [1.0])  # 1e21 ns > uint64
+    with pytest.raises(ValueError, match="non-empty"):
+        rec.image("overhead", 1, 0.01, np.zeros((0, 64, 3), np.uint8))
+    rec.log(1, 0.02, "INFO", "task", "after the refusals")
+    summary = rec.close()
+    assert summary["lost_total"] == "0" and "errors" not in summary
+    recording = read_recording(path)
+    assert recording.salvage is None and recording.undecodable == 0
+    assert recording.counts == {"/joints/measured": 1, EVENTS_TOPIC: 1}
+
+
+def test_a_stalled_loop_still_puts_the_open_chunk_on_disk(tmp_path: Path) -> None:
+    """No new message for chunk_seconds of wall time: the open chunk is flushed (what a kill would lose)."""
+    import time
+
+    path = tmp_path / "stalled.mcap"
+    rec = Recorder(path, run_info={}, chunk_seconds=0.2)
+    for p in range(5):
+        rec.joint_state("measured", p, p * 0.01, ["a"], [float(p)])
+    deadline = time.monotonic() + 5.0
+    count = 0
+    while time.monotonic() < deadline and count < 5:
+        time.sleep(0.1)
+        count = read_recording(path, recover=True).counts.get("/joints/measured", 0)
+    assert count == 5
+    rec.close()
+    assert read_recording(path).counts["/joints/measured"] == 5
+
+
+def test_a_recorder_left_open_is_finished_at_interpreter_exit(tmp_path: Path) -> None:
+    path = tmp_path / "left_open.mcap"
+    child = textwrap.dedent("""
+        import sys
+        from recordings import Recorder
+        rec = Recorder(sys.argv[1], run_info={"bench": "exit"})
+        for p in range(30):
+            rec.joint_state("measured", p, p * 0.01, ["j1"], [float(p)])
+        raise SystemExit(3)  # no close()
+    """)
+    done = subprocess.run([sys.executable, "-c", child, str(path)], capture_output=True, text=True, timeout=60,
+                          env=_env(), cwd=REPO)
+    assert done.returncode == 3, done.stderr
+    recording = read_recording(path)  # complete, no recover needed
+    assert recording.counts == {"/joints/measured": 30}
+    assert recording.summary is not None and recording.summary["aborted"] == "interpreter exit"
+
+
+def test_a_fault_in_flight_is_not_replaced_by_a_failing_recording(tmp_path: Path) -> None:
+    def disk_full() -> None:
+        raise OSError(28, "No space left on device")
+
+    with pytest.raises(RuntimeError, match="following error") as caught, \
+            Recorder(tmp_path / "fault.mcap", run_info={}) as rec:
+        rec.joint_state("measured", 0, 0.0, ["a"], [0.0])
+        rec._writer.finish = disk_full  # type: ignore[method-assign]
+        raise RuntimeError("pulse_card: following error on joint 2")
+    notes = getattr(caught.value, "__notes__", [])
+    assert len(notes) == 1 and "recording failed" in notes[0] and "No space left on device" in notes[0]
+
+    rec = Recorder(tmp_path / "plain.mcap", run_info={})
+    rec._writer.finish = disk_full  # type: ignore[method-assign]
+    with pytest.raises(RecordingError, match=r"finishing failed: No space left on device$"):
+        rec.close()
+    with pytest.raises(RecordingError, match="finishing failed"):
+        rec.close()  # a second close says the same, it does not pretend success
+
+
+def test_an_unexpected_error_in_the_writer_thread_is_reported_by_close(tmp_path: Path) -> None:
+    rec = Recorder(tmp_path / "bug.mcap", run_info={})
+    rec.joint_state("measured", 0, 0.0, ["a"], [0.0])
+
+    def broken(name: str, data: dict[str, str]) -> None:
+        raise TypeError("metadata values must be str")
+
+    rec._writer.add_metadata = broken  # type: ignore[method-assign]
+    with pytest.raises(RecordingError, match="finishing failed: TypeError: metadata values must be str"):
+        rec.close()
+
+
+def test_salvage_memory_stays_within_the_file_on_a_huge_inner_length(session: Session, tmp_path: Path) -> None:
+    """A damaged chunk claiming 1 GiB of data must not make the reader allocate 1 GiB."""
+    import struct
+    import tracemalloc
+
+    from mcap.reader import make_reader
+
+    data = bytearray(session.path.read_bytes())
+    with open(session.path, "rb") as f:
+        summary = make_reader(f).get_summary()
+    assert summary is not None
+    chunk = summary.chunk_indexes[1]
+    at = chunk.chunk_start_offset + 1 + 8 + 8 + 8 + 8 + 4  # opcode, length, start, end, size, crc
+    compression_length = struct.unpack_from("<I", data, at)[0]
+    struct.pack_into("<Q", data, at + 4 + compression_length, 2**30)  # the chunk's data length
+    cut = tmp_path / "huge.mcap"
+    cut.write_bytes(bytes(data[: summary.chunk_indexes[3].chunk_start_offset]))
+    tracemalloc.start()
+    try:
+        recording = read_recording(cut, recover=True, topics=())
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert recording.salvage is not None and recording.message_count > 0
+    assert peak < 4 * len(data) + 64 * 2**20, peak

@@ -5,7 +5,6 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -172,12 +171,8 @@ def test_replay_of_a_session_without_cameras_or_tf(tmp_path: Path) -> None:
     assert build_blueprint(stats.entities) is not None
 
 
-def test_replay_runs_well_faster_than_real_time(session: tuple[Path, int], tmp_path: Path) -> None:
-    start = time.perf_counter()
-    stats = replay_to_rerun(load_recording(session[0]), save=tmp_path / "speed.rrd")
-    wall = time.perf_counter() - start
-    multiple = SECONDS / wall
-    print(f"replay of a {SECONDS:.0f} s, {RATE:.0f} Hz, 2-camera session ({stats.messages} messages): "
-          f"{wall * 1e3:.0f} ms, {multiple:.0f}x real time")
+def test_replay_covers_the_whole_session(session: tuple[Path, int], tmp_path: Path) -> None:
+    # Speed is a benchmark figure (`hil bench replay`), not a timed test.
+    stats = replay_to_rerun(load_recording(session[0]), save=tmp_path / "whole.rrd")
     assert stats.duration_s == pytest.approx(SECONDS - 1 / RATE)
-    assert multiple > 5.0
+    assert stats.messages == session[1]

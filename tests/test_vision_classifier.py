@@ -121,3 +121,11 @@ def test_fit_and_save_check_their_input(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="untrained"):
         ShapeClassifier("tsai").save(tmp_path / "m")
     assert classifier_module.MODEL_VERSION == 1
+
+
+def test_an_untrained_model_or_wrong_feature_width_is_a_value_error() -> None:
+    with pytest.raises(ValueError, match="untrained shape classifier"):
+        ShapeClassifier("tsai").predict(np.zeros((1, len(FEATURE_NAMES))))
+    model = ShapeClassifier("tsai").fit(*_toy("tsai"))
+    with pytest.raises(ValueError, match="features must be"):
+        model.predict_scored(np.zeros((2, 3)))

@@ -11,8 +11,8 @@ from control.vision.classifier import ShapeClassifier
 from control.vision.contours import Blob
 from control.vision.pipeline import Detection, DetectorParams, ShapeDetector, detect
 from control.vision.sfra import precision, sfra, svm_fra
+from hil.shape_dataset import PAN_SHAPE_LABELS, generate, item_labels, random_render_params
 from sim_backends.workcell import WorkCell, default_workcell, pan_workcell, random_workcell
-from sim_backends.workcell.dataset import PAN_SHAPE_LABELS, generate, item_labels, random_render_params
 from sim_backends.workcell.render import RenderParams, overhead_camera_pose, project_centroids, render
 
 NOMINAL_STANDOFF = 0.35  # m from the camera down to the object's top or the hole
@@ -159,3 +159,43 @@ def test_with_interference_sfra_stays_precise_and_svm_fra_does_not(pan_model: Sh
     assert tp_s >= 0.9 * counts["in_view"][0], counts
     assert p_sfra >= 0.98, counts
     assert fp_v > 0 and p_svm <= p_sfra - 0.05, counts
+
+
+def test_gripper_camera_cube_angle_matches_the_bench_convention(tsai_model: ShapeClassifier) -> None:
+    """Renderer -> detector -> `projection_orientation` gives `image_angle_of_square`, the angle the
+    reactive law's orientation_error_ibvs takes (object yaw minus tool yaw, modulo 90 deg)."""
+    from control.kinematics import TSAI_GEOMETRY, ToolPose, forward, solve_tsai, tsai_arm
+    from control.vision.pipeline import projection_orientation
+    from hil.point_bench import PointBenchConfig
+    from sim_backends.pinhole import image_angle_of_square
+
+    cell = default_workcell()
+    for name, tool_yaw in (("yellow_cube", -0.6), ("green_cube", 0.35), ("blue_cube", 1.0), ("red_cube", 0.0)):
+        obj = next(o for o in cell.objects if o.name == name)
+        ik = solve_tsai(TSAI_GEOMETRY, ToolPose(obj.position[0], obj.position[1], 0.30, tool_yaw))
+        assert ik.q is not None
+        pose = PointBenchConfig().mount(object_z=obj.visible_height).camera_pose(forward(tsai_arm(TSAI_GEOMETRY), ik.q))
+        found, error = _nearest(detect(render(cell, pose), tsai_model, orientation=projection_orientation),
+                                project_centroids(cell, pose)[name])
+        assert error < 1.0 and found.label == "cube" and found.angle is not None, name
+        expected = image_angle_of_square(obj.yaw, pose)
+        assert abs((found.angle - expected + math.pi / 4) % (math.pi / 2) - math.pi / 4) < math.radians(1.0), name
+        assert abs((expected - (obj.yaw - tool_yaw) + math.pi / 4) % (math.pi / 2) - math.pi / 4) < 1e-9
+
+
+@pytest.mark.parametrize("image", [np.zeros((0, 0, 3), np.uint8), np.zeros((20, 20), np.uint8),
+                                   np.zeros((20, 20, 3), np.float32), np.zeros((20, 20, 4), np.uint8)],
+                         ids=["empty", "grey", "float", "bgra"])
+def test_bad_frames_are_one_value_error_not_an_opencv_assertion(image: np.ndarray,
+                                                                pan_model: ShapeClassifier) -> None:
+    from control.vision.calibration import detect_markers
+    from control.vision.sfra import SfraParams
+
+    with pytest.raises(ValueError, match="image"):
+        detect(image, pan_model)
+    for channel in ("grey", "ink"):
+        with pytest.raises(ValueError, match="BGR uint8"):
+            sfra(image, pan_model, params=SfraParams(channel=channel))
+    if image.ndim != 2:
+        with pytest.raises(ValueError, match="uint8"):
+            detect_markers(image)

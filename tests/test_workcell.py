@@ -120,3 +120,16 @@ def test_moved_objects_come_back_from_the_point_world() -> None:
     world.objects[0].position = np.array([0.3, 0.1, 0.2])
     moved = cell.with_point_world(world)
     assert moved.objects[0].position == (0.3, 0.1, 0.2) and moved.objects[1] == cell.objects[1]
+
+
+def test_an_object_released_over_the_table_drops_onto_it() -> None:
+    world = default_workcell().to_point_world()
+    obj = next(o for o in world.objects if o.name == "red_cube")
+    for _ in range(world.gripper_periods):
+        world.step(obj.position.copy(), obj.yaw, "close")
+    assert world.held is obj
+    lifted = np.array([0.2, 0.05, 0.30])
+    for _ in range(world.gripper_periods):
+        world.step(lifted, 0.0, "open")
+    assert world.held is None and world.placements[-1].hole is None
+    assert np.allclose(obj.position, [0.2, 0.05, 0.0])

@@ -8,9 +8,11 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-#: BGR of each colour's paint, and of the table
-PAINT = {"red": (40, 40, 210), "green": (60, 170, 40), "blue": (200, 90, 30), "yellow": (40, 210, 230)}
-TABLE = (170, 190, 205)
+from sim_backends.workcell.layout import COLOURS, PALETTE
+
+#: BGR of each colour's paint, and of the table: the work cell's (one colour table)
+PAINT = {c: PALETTE[c] for c in COLOURS}
+TABLE = PALETTE["table"]
 SIZE = (480, 640)
 
 
@@ -60,7 +62,8 @@ def draw(image: np.ndarray, kind: str, colour: str | tuple[int, int, int], centr
     return mask > 0
 
 
-def blank(rng: np.random.Generator | None = None, noise: float = 0.0) -> np.ndarray:
+def blank() -> np.ndarray:
+    """A plain table-coloured 640x480 BGR image."""
     image = np.empty((*SIZE, 3), np.uint8)
     image[:] = TABLE
     return image

@@ -23,10 +23,13 @@ class CalibrationError(ValueError):
 
 def detect_markers(image: np.ndarray) -> dict[int, np.ndarray]:
     """ArUco DICT_4X4_50 markers in a BGR or grey image: id -> corner pixels (4, 2) (TL, TR, BR, BL)."""
+    arr = np.asarray(image)
+    if arr.dtype != np.uint8 or arr.size == 0 or not (arr.ndim == 2 or (arr.ndim == 3 and arr.shape[2] == 3)):
+        raise ValueError(f"expected a non-empty uint8 BGR (HxWx3) or grey (HxW) image, got {arr.dtype} {arr.shape}")
     params = cv2.aruco.DetectorParameters()
     params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX
     detector = cv2.aruco.ArucoDetector(cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_4X4_50), params)
-    corners, ids, _ = detector.detectMarkers(image)
+    corners, ids, _ = detector.detectMarkers(arr)
     if ids is None:
         return {}
     return {int(i): c.reshape(4, 2).astype(float) for i, c in zip(ids.ravel(), corners, strict=True)}
@@ -96,8 +99,8 @@ def fit_table_calibration(pixel_corners: Mapping[int, np.ndarray], table_corners
     if len(ids) < min_markers:
         raise CalibrationError(f"found {len(ids)} of the calibration markers {sorted(table_corners)} "
                                f"(ids seen: {sorted(pixel_corners)}); need at least {min_markers}")
-    if 4 * len(ids) < 4:
-        raise CalibrationError(f"{4 * len(ids)} calibration points; need at least 4")
+    if not ids:
+        raise CalibrationError("0 calibration points; need at least 4 (one marker)")
     pix = np.concatenate([np.asarray(pixel_corners[i], dtype=float).reshape(4, 2) for i in ids])
     table = np.concatenate([np.asarray(table_corners[i], dtype=float).reshape(4, 2) for i in ids])
     k = np.asarray(camera_matrix, dtype=float)

@@ -80,19 +80,28 @@ class ShapeClassifier:
         self._fitted = True
         return self
 
-    def predict(self, features: np.ndarray) -> list[str]:
-        """Labels of an (n, len(FEATURE_NAMES)) array (an empty list for n = 0)."""
+    def _inputs(self, features: np.ndarray) -> np.ndarray | None:
+        """The SVM's columns of an (n, len(FEATURE_NAMES)) array; None for n = 0."""
+        if not self._fitted:
+            raise ValueError("untrained shape classifier: fit it, or load a model written by `hil train-shapes`")
         x = np.atleast_2d(np.asarray(features, dtype=float))
         if x.size == 0:
-            return []
-        return [str(v) for v in self.pipeline.predict(x[:, self._columns])]
+            return None
+        if x.ndim != 2 or x.shape[1] != len(FEATURE_NAMES):
+            raise ValueError(f"features must be (n, {len(FEATURE_NAMES)}), got {x.shape}")
+        return x[:, self._columns]
+
+    def predict(self, features: np.ndarray) -> list[str]:
+        """Labels of an (n, len(FEATURE_NAMES)) array (an empty list for n = 0)."""
+        x = self._inputs(features)
+        return [] if x is None else [str(v) for v in self.pipeline.predict(x)]
 
     def predict_scored(self, features: np.ndarray) -> list[tuple[str, float]]:
         """(label, score) per row; the score is the winning class's one-vs-rest decision value."""
-        x = np.atleast_2d(np.asarray(features, dtype=float))
-        if x.size == 0:
+        x = self._inputs(features)
+        if x is None:
             return []
-        scores = np.atleast_2d(self.pipeline.decision_function(x[:, self._columns]))
+        scores = np.atleast_2d(self.pipeline.decision_function(x))
         classes = self.pipeline.classes_
         if scores.shape[1] == 1:  # two classes: sklearn returns one column
             scores = np.hstack([-scores, scores])

@@ -52,6 +52,12 @@ def region_centroid(region: np.ndarray, bbox: tuple[int, int, int, int]) -> tupl
     return (bbox[0] + m["m10"] / m["m00"], bbox[1] + m["m01"] / m["m00"])
 
 
+def touches_border(bbox: tuple[int, int, int, int], shape: tuple[int, ...]) -> bool:
+    """True when the bbox (x, y, w, h) [px] reaches the edge of an image of `shape` (H, W, ...)."""
+    x, y, w, h = bbox
+    return x <= 0 or y <= 0 or x + w >= shape[1] or y + h >= shape[0]
+
+
 def find_blobs(mask: np.ndarray, colour: str, min_area: float = 60.0, max_area: float = math.inf,
                holes: bool = True, drop_border: bool = False) -> list[Blob]:
     """Blobs of one binary mask whose pixel area is in [min_area, max_area] [px^2].
@@ -64,7 +70,6 @@ def find_blobs(mask: np.ndarray, colour: str, min_area: float = 60.0, max_area: 
     contours, hierarchy = cv2.findContours(binary, mode, cv2.CHAIN_APPROX_NONE)
     if hierarchy is None:
         return []
-    height, width = binary.shape
     blobs: list[Blob] = []
     for contour, (_next, _prev, _child, parent) in zip(contours, hierarchy[0], strict=True):
         is_hole = parent >= 0
@@ -72,7 +77,7 @@ def find_blobs(mask: np.ndarray, colour: str, min_area: float = 60.0, max_area: 
         x, y, w, h = bbox
         if w * h < min_area:
             continue
-        if drop_border and (x <= 0 or y <= 0 or x + w >= width or y + h >= height):
+        if drop_border and touches_border(bbox, binary.shape):  # type: ignore[arg-type]
             continue
         region = fill_contour(contour, bbox)
         if is_hole:  # the inner border runs on the mask's pixels: keep only the hole's own

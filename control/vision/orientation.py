@@ -140,7 +140,11 @@ def projection_width(points: np.ndarray, theta: float) -> float:
     pts = _as_points(points)
     if pts.shape[0] == 0:
         raise ValueError("points must not be empty")
-    proj = pts @ np.array([math.cos(theta), math.sin(theta)])
+    return _width(pts, theta)
+
+
+def _width(points: np.ndarray, theta: float) -> float:
+    proj = points @ np.array([math.cos(theta), math.sin(theta)])
     return float(proj.max() - proj.min())
 
 
@@ -244,9 +248,9 @@ def estimate_orientation_projection(source: np.ndarray, shape: Shape = "square",
     step = math.pi / count
     thetas = -math.pi / 2 + step * np.arange(count)
     k = int(np.argmin(_widths(hull, thetas)))
-    theta_hat, iterations = _golden_section(lambda t: float(_widths(hull, np.array([t]))[0]),
+    theta_hat, iterations = _golden_section(lambda t: _width(hull, t),
                                             float(thetas[k]) - step, float(thetas[k]) + step, tol_rad)
-    d_min = float(_widths(hull, np.array([theta_hat]))[0])
+    d_min = _width(hull, theta_hat)
     return OrientationEstimate(_reduce(theta_hat, shape, period), "projection", d_min, iterations)
 
 

@@ -4,8 +4,9 @@ image (BGR) -> HSV colour masks -> blobs (outer regions and holes) -> shape feat
 SVM -> `Detection`s; a cube's detection is cut down to its top face (its brightest face, on
 which its centroid and orientation are defined). A coloured region that carries a hole of its own colour (a box face
 around a round or square hole) is a carrier, not an object: only its hole is classified.
-Orientation is a hook: pass `orientation(blob, label) -> angle [rad] | None` (Tsai Section
-III lives in control/vision/orientation.py); without one, `Detection.angle` is None.
+Orientation is a hook: pass `orientation(blob, label) -> angle [rad] | None`, normally
+`projection_orientation` (Tsai Section III, control/vision/orientation.py, on cubes and square
+holes); without one, `Detection.angle` is None.
 """
 
 from __future__ import annotations
@@ -20,7 +21,8 @@ import numpy as np
 from control.vision.classifier import ShapeClassifier
 from control.vision.contours import Blob, blobs_from_masks, region_centroid
 from control.vision.features import FEATURE_NAMES, shape_features
-from control.vision.segmentation import DEFAULT_COLOURS, ColourClass, MorphologyParams, segment, to_hsv
+from control.vision.orientation import estimate_orientation_projection
+from control.vision.segmentation import DEFAULT_COLOURS, ColourClass, MorphologyParams, segment_hsv, to_hsv
 
 #: (blob, predicted label) -> orientation [rad] in the image, or None when undefined (a sphere)
 OrientationFn = Callable[[Blob, str], float | None]
@@ -84,7 +86,7 @@ def _darkening(hole: Blob, hsv: np.ndarray) -> float:
 def candidate_blobs(image_bgr: np.ndarray, params: DetectorParams = DetectorParams()) -> tuple[list[Blob], np.ndarray]:
     """The blobs the detector classifies (carriers removed), and the frame's HSV image."""
     hsv = to_hsv(image_bgr)
-    masks = segment(image_bgr, params.colours, params.morphology)
+    masks = segment_hsv(hsv, params.colours, params.morphology)
     blobs = blobs_from_masks(masks, params.min_area, params.max_area, params.holes, params.drop_border)
     holes = [b for b in blobs if b.hole and _darkening(b, hsv) >= params.hole_min_darkening]
     blobs = [b for b in blobs if not b.hole or b in holes]
@@ -144,6 +146,21 @@ def detect(image_bgr: np.ndarray, classifier: ShapeClassifier, params: DetectorP
             angle = None
         out.append(Detection(label, blob.colour, blob.centroid, blob.contour, blob.area, angle))
     return out
+
+
+#: the labels `projection_orientation` orients: square outlines, reported in [-45, 45] deg by eq. 5
+SQUARE_LABELS: tuple[str, ...] = ("cube", "square_hole")
+
+
+def projection_orientation(blob: Blob, label: str) -> float | None:
+    """The standard orientation hook: Tsai's projection method (eq. 5) on a cube's top face or a
+    square hole [rad, Tsai Fig. 5: counter-clockwise, image y up]; None for round things."""
+    if label not in SQUARE_LABELS:
+        return None
+    try:
+        return estimate_orientation_projection(blob.region, "square").angle_rad
+    except ValueError:  # a degenerate region (too thin to have a boundary)
+        return None
 
 
 @dataclass

@@ -54,11 +54,17 @@ class MorphologyParams:
     close_px: int = 5
 
 
+def check_bgr(image_bgr: np.ndarray) -> np.ndarray:
+    """`image_bgr` as an array if it is a non-empty BGR uint8 HxWx3 image, else ValueError (one line)."""
+    arr = np.asarray(image_bgr)
+    if arr.ndim != 3 or arr.shape[2] != 3 or arr.dtype != np.uint8 or arr.size == 0:
+        raise ValueError(f"expected a non-empty BGR uint8 HxWx3 image, got {arr.dtype} {arr.shape}")
+    return arr
+
+
 def to_hsv(image_bgr: np.ndarray) -> np.ndarray:
     """BGR uint8 image -> HSV uint8 (OpenCV scales: H 0-179, S and V 0-255)."""
-    if image_bgr.ndim != 3 or image_bgr.shape[2] != 3 or image_bgr.dtype != np.uint8:
-        raise ValueError(f"expected a BGR uint8 HxWx3 image, got {image_bgr.dtype} {image_bgr.shape}")
-    return cv2.cvtColor(image_bgr, cv2.COLOR_BGR2HSV)
+    return cv2.cvtColor(check_bgr(image_bgr), cv2.COLOR_BGR2HSV)
 
 
 def colour_mask(hsv: np.ndarray, colour: ColourClass, morphology: MorphologyParams = MorphologyParams()) -> np.ndarray:
@@ -75,8 +81,13 @@ def colour_mask(hsv: np.ndarray, colour: ColourClass, morphology: MorphologyPara
     return mask
 
 
+def segment_hsv(hsv: np.ndarray, classes: Sequence[ColourClass] = DEFAULT_COLOURS,
+                morphology: MorphologyParams = MorphologyParams()) -> dict[str, np.ndarray]:
+    """Per-colour binary masks (uint8 0/255, image-sized) of an HSV image (from `to_hsv`), keyed by class name."""
+    return {c.name: colour_mask(hsv, c, morphology) for c in classes}
+
+
 def segment(image_bgr: np.ndarray, classes: Sequence[ColourClass] = DEFAULT_COLOURS,
             morphology: MorphologyParams = MorphologyParams()) -> dict[str, np.ndarray]:
     """Per-colour binary masks (uint8 0/255, image-sized) of a BGR image, keyed by class name."""
-    hsv = to_hsv(image_bgr)
-    return {c.name: colour_mask(hsv, c, morphology) for c in classes}
+    return segment_hsv(to_hsv(image_bgr), classes, morphology)

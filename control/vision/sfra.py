@@ -18,9 +18,19 @@ import cv2
 import numpy as np
 
 from control.vision.classifier import ShapeClassifier
-from control.vision.contours import fill_contour, region_centroid
+from control.vision.contours import fill_contour, region_centroid, touches_border
 from control.vision.features import shape_features
-from control.vision.segmentation import BLUE, DEFAULT_COLOURS, GREEN, RED, YELLOW, ColourClass, colour_mask, to_hsv
+from control.vision.segmentation import (
+    BLUE,
+    DEFAULT_COLOURS,
+    GREEN,
+    RED,
+    YELLOW,
+    ColourClass,
+    check_bgr,
+    colour_mask,
+    to_hsv,
+)
 
 #: Pan's four feature points, one colour each, as the work cell paints them (configurable per call)
 PAN_EXPECTED_COLOURS: dict[str, ColourClass] = {"triangle": RED, "circle": GREEN, "cross": BLUE, "square": YELLOW}
@@ -65,11 +75,9 @@ class SfraDetection:
     score: float
 
 
-def threshold_channel(image_bgr: np.ndarray, channel: str) -> np.ndarray:
-    """The single-channel uint8 image Otsu thresholds: "grey", "saturation" or "ink" (see SfraParams)."""
+def _channel(image_bgr: np.ndarray, hsv: np.ndarray, channel: str) -> np.ndarray:
     if channel == "grey":
         return cv2.cvtColor(image_bgr, cv2.COLOR_BGR2GRAY)
-    hsv = to_hsv(image_bgr)
     if channel == "saturation":
         return hsv[..., 1]
     if channel == "ink":
@@ -77,57 +85,70 @@ def threshold_channel(image_bgr: np.ndarray, channel: str) -> np.ndarray:
     raise ValueError(f"channel must be grey, saturation or ink, not {channel!r}")
 
 
-def otsu_foreground(image_bgr: np.ndarray, params: SfraParams = SfraParams()) -> np.ndarray:
-    """Binary foreground (uint8 0/255) by Otsu's threshold of the params' channel."""
-    grey = threshold_channel(image_bgr, params.channel)
+def threshold_channel(image_bgr: np.ndarray, channel: str) -> np.ndarray:
+    """The single-channel uint8 image Otsu thresholds: "grey", "saturation" or "ink" (see SfraParams)."""
+    return _channel(check_bgr(image_bgr), to_hsv(image_bgr), channel)
+
+
+def _foreground(image_bgr: np.ndarray, hsv: np.ndarray, params: SfraParams) -> np.ndarray:
+    if params.polarity not in ("dark", "bright", "auto"):
+        raise ValueError(f"polarity must be dark, bright or auto, not {params.polarity!r}")
+    grey = _channel(image_bgr, hsv, params.channel)
     if params.blur_px > 1:
         k = params.blur_px | 1
         grey = cv2.GaussianBlur(grey, (k, k), 0)
-    if params.polarity not in ("dark", "bright", "auto"):
-        raise ValueError(f"polarity must be dark, bright or auto, not {params.polarity!r}")
     _t, bright = cv2.threshold(grey, 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
     dark = params.polarity == "dark" or (params.polarity == "auto" and np.count_nonzero(bright) > bright.size / 2)
     return cv2.bitwise_not(bright) if dark else bright
 
 
+def otsu_foreground(image_bgr: np.ndarray, params: SfraParams = SfraParams()) -> np.ndarray:
+    """Binary foreground (uint8 0/255) by Otsu's threshold of the params' channel."""
+    return _foreground(image_bgr, to_hsv(image_bgr), params)
+
+
 def _borders(foreground: np.ndarray, params: SfraParams) -> list[np.ndarray]:
     contours, _h = cv2.findContours(foreground, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
-    height, width = foreground.shape
-    kept = []
-    for c in contours:
-        if not params.min_area <= cv2.contourArea(c) <= params.max_area:
-            continue
-        x, y, w, h = cv2.boundingRect(c)
-        if params.drop_border and (x <= 0 or y <= 0 or x + w >= width or y + h >= height):
-            continue
-        kept.append(c)
-    return kept
+    shape = foreground.shape
+    return [c for c in contours if params.min_area <= cv2.contourArea(c) <= params.max_area
+            and not (params.drop_border and touches_border(cv2.boundingRect(c), shape))]
+
+
+def _candidates(image_bgr: np.ndarray, hsv: np.ndarray, params: SfraParams,
+                colours: Iterable[ColourClass] | None) -> list[np.ndarray]:
+    foreground = _foreground(image_bgr, hsv, params)
+    if colours is None:
+        return _borders(foreground, params)
+    unique = {c.name: c for c in colours}.values()
+    return [c for colour in unique for c in _borders(foreground & colour_mask(hsv, colour), params)]
 
 
 def otsu_contours(image_bgr: np.ndarray, params: SfraParams = SfraParams()) -> list[np.ndarray]:
     """Outer borders of the Otsu foreground whose area is within the params' bounds."""
-    return _borders(otsu_foreground(image_bgr, params), params)
+    return _candidates(image_bgr, to_hsv(image_bgr), params, None)
 
 
 def colour_candidate_contours(image_bgr: np.ndarray, colours: Iterable[ColourClass],
                               params: SfraParams = SfraParams()) -> list[np.ndarray]:
     """Outer borders of the Otsu foreground within each colour class's candidate region."""
-    foreground = otsu_foreground(image_bgr, params)
-    hsv = to_hsv(image_bgr)
-    unique = {c.name: c for c in colours}.values()
-    return [c for colour in unique for c in _borders(foreground & colour_mask(hsv, colour), params)]
+    return _candidates(image_bgr, to_hsv(image_bgr), params, colours)
 
 
-def mean_colour_hsv(image_bgr: np.ndarray, contour: np.ndarray) -> tuple[float, float, float] | None:
-    """Eq. 12's colour set Q: the mean (B, G, R) of the contour's pixels, converted to HSV."""
-    x, y, w, h = cv2.boundingRect(contour)
-    inside = fill_contour(contour, (x, y, w, h))
+def _mean_colour(image_bgr: np.ndarray, inside: np.ndarray,
+                 bbox: tuple[int, int, int, int]) -> tuple[float, float, float] | None:
+    x, y, w, h = bbox
     if not inside.any():
         return None
     mean_bgr = image_bgr[y:y + h, x:x + w][inside].mean(axis=0)
     pixel = np.clip(np.round(mean_bgr), 0, 255).astype(np.uint8).reshape(1, 1, 3)
     hsv = cv2.cvtColor(pixel, cv2.COLOR_BGR2HSV)[0, 0]
     return (float(hsv[0]), float(hsv[1]), float(hsv[2]))
+
+
+def mean_colour_hsv(image_bgr: np.ndarray, contour: np.ndarray) -> tuple[float, float, float] | None:
+    """Eq. 12's colour set Q: the mean (B, G, R) of the contour's pixels, converted to HSV."""
+    bbox = tuple(int(v) for v in cv2.boundingRect(contour))
+    return _mean_colour(image_bgr, fill_contour(contour, bbox), bbox)  # type: ignore[arg-type]
 
 
 def _hue_gap(hue: float, lo: float, hi: float) -> float:
@@ -151,34 +172,32 @@ def closest_colour(hsv: tuple[float, float, float], classes: tuple[ColourClass, 
     return next((c.name for c in classes if colour_matches(hsv, c, params)), None)
 
 
-_Scored = tuple[np.ndarray, str, float, tuple[float, float], float]
+_Scored = tuple[np.ndarray, str, float, tuple[float, float], float, np.ndarray, tuple[int, int, int, int]]
 
 
 def _classify(image_bgr: np.ndarray, classifier: ShapeClassifier, params: SfraParams,
               colours: Iterable[ColourClass] | None = None) -> list[_Scored]:
-    if colours is None:
-        contours = otsu_contours(image_bgr, params)
-    else:
-        contours = colour_candidate_contours(image_bgr, colours, params)
+    """(contour, label, score, centroid, area, filled region, bbox) of each candidate contour."""
+    hsv = to_hsv(image_bgr)  # the frame's only BGR -> HSV conversion
+    contours = _candidates(image_bgr, hsv, params, colours)
     if not contours:
         return []
-    hsv = to_hsv(image_bgr)
     scored = classifier.predict_scored(np.array([shape_features(c, hsv) for c in contours]))
     out = []
     for contour, (label, score) in zip(contours, scored, strict=True):
-        bbox = cv2.boundingRect(contour)
-        region = fill_contour(contour, bbox)
-        centroid = region_centroid(region, bbox)
+        bbox = tuple(int(v) for v in cv2.boundingRect(contour))
+        region = fill_contour(contour, bbox)  # type: ignore[arg-type]
+        centroid = region_centroid(region, bbox)  # type: ignore[arg-type]
         if centroid is not None:
-            out.append((contour, label, score, centroid, float(np.count_nonzero(region))))
-    return out
+            out.append((contour, label, score, centroid, float(np.count_nonzero(region)), region, bbox))
+    return out  # type: ignore[return-value]
 
 
 def svm_fra(image_bgr: np.ndarray, classifier: ShapeClassifier,
             params: SfraParams = SfraParams()) -> list[SfraDetection]:
     """Pan's SVM-FRA: every Otsu contour, labelled by the SVM, no colour verification."""
     return [SfraDetection(label, None, centroid, contour, area, score)
-            for contour, label, score, centroid, area in _classify(image_bgr, classifier, params)]
+            for contour, label, score, centroid, area, _r, _b in _classify(image_bgr, classifier, params)]
 
 
 def sfra(image_bgr: np.ndarray, classifier: ShapeClassifier,
@@ -187,9 +206,9 @@ def sfra(image_bgr: np.ndarray, classifier: ShapeClassifier,
     expected = PAN_EXPECTED_COLOURS if expected is None else expected
     kept = []
     colours = expected.values() if params.split_by_colour else None
-    for contour, label, score, centroid, area in _classify(image_bgr, classifier, params, colours):
+    for contour, label, score, centroid, area, region, bbox in _classify(image_bgr, classifier, params, colours):
         colour = expected.get(label)
-        hsv = mean_colour_hsv(image_bgr, contour)
+        hsv = _mean_colour(image_bgr, region, bbox)
         if colour is None or hsv is None or not colour_matches(hsv, colour, params):
             continue
         kept.append(SfraDetection(label, colour.name, centroid, contour, area, score))

@@ -29,6 +29,8 @@ ObjectKind = Literal["sphere", "cube"]
 TargetShape = Literal["triangle", "circle", "cross", "rectangle"]
 COLOURS: tuple[str, ...] = ("red", "green", "blue", "yellow")
 TARGET_SHAPES: tuple[str, ...] = ("triangle", "circle", "cross", "rectangle")
+TARGET_COLOURS: dict[str, str] = {"triangle": "red", "circle": "green", "cross": "blue", "rectangle": "yellow"}
+"""The paint of each of Pan's targets (one colour per shape, what S-FRA's eq. 12 expects)."""
 
 PALETTE: dict[str, tuple[int, int, int]] = {
     "red": (40, 40, 210),
@@ -296,9 +298,9 @@ def default_workcell() -> WorkCell:
 def pan_workcell(interference: bool = False) -> WorkCell:
     """Pan et al.'s scene: four planar targets near (0.30, 0); with `interference` a cable, the table's
     far edge in view (a shorter table) and stray clutter blobs."""
-    specs = (("triangle", "red", (0.27, -0.035)), ("circle", "green", (0.27, 0.035)),
-             ("cross", "blue", (0.33, -0.035)), ("rectangle", "yellow", (0.33, 0.035)))
-    targets = tuple(Target(f"{c}_{s}", s, c, p, 0.03) for s, c, p in specs)  # type: ignore[arg-type]
+    spots = {"triangle": (0.27, -0.035), "circle": (0.27, 0.035), "cross": (0.33, -0.035), "rectangle": (0.33, 0.035)}
+    targets = tuple(Target(f"{TARGET_COLOURS[s]}_{s}", s, TARGET_COLOURS[s], p, 0.03)  # type: ignore[arg-type]
+                    for s, p in spots.items())
     if not interference:
         return WorkCell(targets=targets)
     table = Table(centre=(0.20, 0.0), size=(0.7, 1.0))
@@ -435,8 +437,7 @@ def random_workcell(seed: int, *, colours: Sequence[str] = COLOURS, kinds: Seque
     objects = tuple(place(f"{c}_{k}", lambda c=c, k=k: make_object(c, k)) for k in kinds for c in colours)
     target_list: tuple[Target, ...] = ()
     if targets:
-        target_list = tuple(place(f"{c}_{s}", lambda s=s, c=c: make_target(s, c))
-                            for s, c in zip(TARGET_SHAPES, COLOURS, strict=True))
+        target_list = tuple(place(f"{c}_{s}", lambda s=s, c=c: make_target(s, c)) for s, c in TARGET_COLOURS.items())
     blobs = tuple(place(f"clutter{i}", lambda i=i: make_clutter(i)) for i in range(clutter))
     cable_list = []
     for _ in range(cables):

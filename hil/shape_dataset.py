@@ -8,6 +8,8 @@ split by colour, for Pan's) takes the label of the work-cell item that covers mo
 pixels in `render_labels`, if it also holds most of that item's view (an object half hidden
 behind a box, or cut by the image edge, is a fragment); candidates that are mostly something
 else (clutter, a cable, the floor) and fragments are counted and skipped. The same seed gives the same samples.
+
+It lives in hil/ because it joins the sim_backends renderer to the control/vision detector.
 """
 
 from __future__ import annotations
