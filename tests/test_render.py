@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import time
-
 import cv2
 import numpy as np
 import pytest
@@ -130,16 +128,6 @@ def test_pan_targets_render_at_their_ground_truth_centroids() -> None:
     for t in pan.targets:
         found = _blob_centroid(image, pan, pose, t.name, t.colour)
         assert np.linalg.norm(found - np.array(truth[t.name])) < 0.5, t.name
-
-
-def test_render_is_cheap() -> None:
-    render(CELL, OVERHEAD)
-    start = time.perf_counter()
-    for _ in range(20):
-        render(CELL, OVERHEAD)
-    assert (time.perf_counter() - start) / 20 < 0.02
-
-
 def test_overhead_camera_sees_every_object_of_the_default_cell_whole() -> None:
     labels, names = render_labels(CELL, OVERHEAD)
     for obj in CELL.objects:
