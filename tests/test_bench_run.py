@@ -7,6 +7,7 @@ from pathlib import Path
 
 import pytest
 
+from control.task import TaskState
 from hil.cli import main
 from hil.config import ConfigFileError, load_bench, load_scenario
 from hil.run import RunResult, run_bench
@@ -51,15 +52,53 @@ def test_another_seed_places_all_8(tmp_path: Path) -> None:
     assert summary["objects_placed"] == 8 and summary["success"], summary
 
 
-@pytest.mark.skip(reason="not finished: the ideal run does not yet end as asserted")
+def _task_internals(path: Path) -> list[tuple[float, ...]]:
+    """(state, stationary_count, periods_in_state, object_seen, error) per period of /controller/task."""
+    return [tuple(m.message.data) for m in read_recording(path).messages["/controller/task"]]
+
+
 @pytest.mark.timeout(120)
 def test_ideal_s_function_stalls_where_the_hardware_aware_one_completes(tmp_path: Path) -> None:
-    ideal = _run(tmp_path, "ideal", _scenario(tmp_path, ["green_cube"], "ideal", timeout=300)).summary()
-    aware = _run(tmp_path, "aware", _scenario(tmp_path, ["green_cube"], "hardware_aware", timeout=300)).summary()
-    assert ideal["objects_placed"] == 0 and ideal["object_states"] == {"green_cube": "FAILED"}
-    assert aware["objects_placed"] == 1 and aware["object_states"] == {"green_cube": "DONE"}
+    """Figs. 12/13 in the full bench (rendered cameras, detector, card start rate 0.02 rad/s).
+
+    The ideal S-functions (eq. 6) command speeds that fall under the card's start rate as the
+    error shrinks; the card truncates them to zero and the arm stands still short of the
+    tolerance. In the full bench this happens first in the PBVS approach (f2), before IBVS starts:
+    MOVE_ABOVE_OBJECT times out 5-10 mm from the target. The hardware-aware ones (eq. 7) finish it.
+    """
+    timeout = 300
+    ideal = _run(tmp_path, "ideal", _scenario(tmp_path, ["red_sphere"], "ideal", timeout=timeout)).summary()
+    aware = _run(tmp_path, "aware", _scenario(tmp_path, ["red_sphere"], "hardware_aware", timeout=timeout)).summary()
+    assert ideal["objects_placed"] == 0 and ideal["object_states"] == {"red_sphere": "FAILED"}, ideal
+    assert not ideal["faults"] and not ideal["success"]
+    assert aware["objects_placed"] == 1 and aware["object_states"] == {"red_sphere": "DONE"}, aware
+    assert aware["success"] and not aware["faults"]
+
     events = [m.message for m in read_recording(tmp_path / "ideal.mcap").messages["/events"]]
-    assert any(e.level == 4 or "-> FAILED" in e.message for e in events)
+    failed = [e for e in events if "-> FAILED" in e.message]
+    assert len(failed) == 1 and failed[0].level == 4  # ERROR
+    assert "MOVE_ABOVE_OBJECT -> FAILED: timeout" in failed[0].message
+    assert f"after {timeout} periods" in failed[0].message
+
+    # The stall, from the recorded internals: the last 150 periods of the timed-out state stand
+    # still (stationary count growing by one each period) with the error constant above 5 mm.
+    move_above = float(list(TaskState).index(TaskState.MOVE_ABOVE_OBJECT))
+    rows = [r for r in _task_internals(tmp_path / "ideal.mcap") if r[0] == move_above]
+    assert len(rows) >= timeout - 1
+    tail = rows[-150:]
+    tolerance = 0.005  # PickPlaceConfig.position_tolerance [m]
+    assert all(r[4] > tolerance for r in tail), [r[4] for r in tail[:5]]
+    assert max(r[4] for r in tail) - min(r[4] for r in tail) < 1e-9  # the error does not move
+    assert [r[1] for r in tail] == [tail[0][1] + i for i in range(len(tail))]  # stationary every period
+    measured = _measured(tmp_path / "ideal.mcap")
+    assert len(set(measured[-150:])) == 1  # the joints do not move: every command is truncated
+
+    aware_events = [m.message.message for m in read_recording(tmp_path / "aware.mcap").messages["/events"]]
+    assert any("MOVE_ABOVE_OBJECT -> ALIGN_OBJECT" in e for e in aware_events)
+    assert any("ALIGN_OBJECT -> DESCEND_TO_PICK: image error" in e for e in aware_events)
+    assert any("RETREAT -> DONE" in e for e in aware_events)
+    aware_rows = [r for r in _task_internals(tmp_path / "aware.mcap") if r[0] == move_above]
+    assert aware_rows[-1][4] <= tolerance < rows[-1][4]
 
 
 def test_corrupted_bytes_are_absorbed(tmp_path: Path) -> None:
