@@ -8,6 +8,7 @@ from collections.abc import Callable
 from typing import TextIO
 
 from benchmarks import (
+    bench_run,
     controller_step,
     kinematics,
     orientation,
@@ -52,6 +53,11 @@ BENCHMARKS: dict[str, tuple[Callable[[bool], dict[str, float]], str]] = {
     "replay": (
         lambda quick: replay.run(repeats=3, seconds=2.0 if quick else 5.0),
         "MCAP -> Rerun replay conversion speed as a multiple of real time (median)",
+    ),
+    "bench_run": (
+        lambda quick: bench_run.run(seeds=3 if quick else 20, realtime_seconds=2.0),
+        "`hil run` default scenario over seeds (all 8 placed, speed vs real time, lockstep, recording on); "
+        "real-time loop at 100 Hz (jitter ms, overruns)",
     ),
 }
 

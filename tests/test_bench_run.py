@@ -158,3 +158,17 @@ def test_summary_json_keys(tmp_path: Path) -> None:
     for key in ("objects_total", "objects_placed", "placements", "sim_time_s", "wall_time_s", "periods", "faults",
                 "recording"):
         assert key in data
+
+
+@pytest.mark.timeout(60)
+def test_bench_run_benchmark_is_registered_and_reports_its_figures() -> None:
+    from benchmarks import bench_run
+    from hil.bench import BENCHMARKS
+
+    assert "bench_run" in BENCHMARKS
+    figures = bench_run.run(seeds=0, realtime_seconds=0.2)
+    assert set(figures) == {"seeds_ok", "seeds_total", "speed_vs_real_time_median", "speed_vs_real_time_min",
+                            "realtime_hz", "realtime_periods", "jitter_p50_ms", "jitter_p99_ms", "jitter_max_ms",
+                            "overruns"}
+    assert figures["seeds_total"] == 0.0 and figures["realtime_hz"] == 100.0 and figures["realtime_periods"] == 20.0
+    assert figures["jitter_max_ms"] >= figures["jitter_p99_ms"] >= figures["jitter_p50_ms"] >= 0.0

@@ -1,0 +1,76 @@
+"""Benchmark: `hil run` itself, the full emulated pick-and-place, and the real-time loop.
+
+Lockstep: the default scenario (8 objects into the 4 boxes, rendered cameras, detector,
+emulated pulse card behind its pty, recording on to a temporary directory) for seeds 0..N-1;
+reports how many seeds placed all 8 objects in their own holes and the median speed as a
+multiple of real time (simulated time / wall time, recording included).
+
+Real time: the same bench on the wall clock at 100 Hz (period 10 ms) for `realtime_seconds`:
+the move to the ready pose (a minimum-jerk servo through supervisor, driver, card, world,
+cameras and recorder), ended by the scenario's period limit. Reports the start lateness of
+each period (jitter) p50, p99 and max in ms and the number of overruns.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import statistics
+import sys
+import tempfile
+from pathlib import Path
+
+from hil.config import load_bench, load_scenario
+from hil.run import RunResult, run_bench
+
+REALTIME_PERIOD_S = 0.01
+
+
+def run_seed(seed: int, directory: Path) -> RunResult:
+    """The default scenario for one seed, lockstep, recorded into `directory`."""
+    return run_bench(load_bench(), load_scenario(), directory / f"seed{seed}.mcap", seed=seed, realtime=False)
+
+
+def run_realtime(seconds: float, directory: Path) -> RunResult:
+    """The bench on the wall clock at 100 Hz for `seconds` (stopped by scenario.max_periods)."""
+    bench = dataclasses.replace(load_bench(), period_s=REALTIME_PERIOD_S, clock="realtime")
+    scenario = dataclasses.replace(load_scenario(), max_periods=max(1, round(seconds / REALTIME_PERIOD_S)))
+    return run_bench(bench, scenario, directory / "realtime.mcap", realtime=True)
+
+
+def run(seeds: int = 20, realtime_seconds: float = 2.0, verbose: bool = False) -> dict[str, float]:
+    """Seeds that placed all 8 correctly, median speed vs real time; real-time jitter and overruns."""
+    ok = 0
+    speeds: list[float] = []
+    with tempfile.TemporaryDirectory(prefix="hil-bench-run-") as tmp:
+        directory = Path(tmp)
+        for seed in range(seeds):
+            result = run_seed(seed, directory)
+            placed_right = (result.objects_total == 8 and result.objects_placed == 8
+                            and all(p["correct"] for p in result.placements) and not result.faults)
+            ok += placed_right
+            speeds.append(result.sim_time_s / result.wall_time_s if result.wall_time_s > 0 else 0.0)
+            if verbose and not placed_right:
+                wrong = [p for p in result.placements if not p["correct"]]
+                print(f"bench_run: seed {seed}: {result.objects_placed}/8 placed, states {result.object_states}, "
+                      f"faults {result.summary()['faults']}, wrong {wrong}", file=sys.stderr)
+            (directory / f"seed{seed}.mcap").unlink(missing_ok=True)
+        rt = run_realtime(realtime_seconds, directory)
+    stats = rt.clock_stats
+    return {
+        "seeds_ok": float(ok),
+        "seeds_total": float(seeds),
+        "speed_vs_real_time_median": statistics.median(speeds) if speeds else 0.0,
+        "speed_vs_real_time_min": min(speeds) if speeds else 0.0,
+        "realtime_hz": 1.0 / REALTIME_PERIOD_S,
+        "realtime_periods": float(rt.periods),
+        "jitter_p50_ms": stats.get("jitter_p50_ms", 0.0),
+        "jitter_p99_ms": stats.get("jitter_p99_ms", 0.0),
+        "jitter_max_ms": stats.get("jitter_max_ms", 0.0),
+        "overruns": stats.get("overruns", 0.0),
+    }
+
+
+if __name__ == "__main__":
+    import json
+
+    print(json.dumps(run(int(sys.argv[1]) if len(sys.argv) > 1 else 20, verbose=True), indent=2))
