@@ -17,20 +17,14 @@ from pathlib import Path
 
 import numpy as np
 
-from recordings import ARM_FRAMES, Recorder
+from recordings import ARM_FRAMES, CONTROLLER_GROUPS, Recorder
 from sim_backends.pinhole import PinholeCamera
 from sim_backends.workcell import default_workcell
 from sim_backends.workcell.render import RenderParams, overhead_camera_pose, render
 
 RATE, FPS = 50, 30
 JOINTS = [f"joint{i}" for i in range(1, 6)]
-GROUPS = {
-    "image_error": ["e_u", "e_v", "norm"],
-    "world_error": ["e_x", "e_y", "e_z", "norm"],
-    "reactive_velocity": ["vx", "vy", "vz", "omega"],
-    "orientation": ["theta_c", "theta_s", "e_theta"],
-    "task_state": ["state_index", "periods_in_state"],
-}
+GROUPS = {name: list(names) for name, names in CONTROLLER_GROUPS.items() if names is not None}
 
 
 def _frames(count: int, seed: int) -> list[np.ndarray]:

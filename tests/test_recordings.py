@@ -21,6 +21,7 @@ import pytest
 from recordings import (
     ARM_FRAMES,
     CAMERAS,
+    CONTROLLER_GROUPS,
     EVENTS_TOPIC,
     JOINT_TOPICS,
     TF_TOPIC,
@@ -36,13 +37,7 @@ RERUN = Path(sys.executable).parent / "rerun"
 RATE, SECONDS, FPS = 50, 5.0, 30
 PERIODS = int(RATE * SECONDS)
 JOINTS = [f"joint{i}" for i in range(1, 6)]
-GROUPS = {
-    "image_error": ["e_u", "e_v", "norm"],
-    "world_error": ["e_x", "e_y", "e_z", "norm"],
-    "reactive_velocity": ["vx", "vy", "vz", "omega"],
-    "orientation": ["theta_c", "theta_s", "e_theta"],
-    "task_state": ["state_index", "periods_in_state"],
-}
+GROUPS = {name: list(names) for name, names in CONTROLLER_GROUPS.items() if names is not None}
 RUN_INFO = {"bench": "emulated_5dof", "scenario": "pick_cube", "seed": 7, "clock": "lockstep",
             "driver": {"name": "pulse_card", "device": "/dev/pts/9", "firmware": "emu-1.0"}}
 ATTACHMENTS = {"bench.toml": "[driver]\nkind = \"pulse_card\"\n", "scenario.toml": "objects = [\"cube\"]\n"}
