@@ -23,6 +23,7 @@ import cv2
 import numpy as np
 
 from control.kinematics import TSAI_GEOMETRY, ToolPose, forward, solve_tsai, tool_pose, tsai_arm
+from control.reactive_laws import ReactiveStep
 from control.task import PickPlaceConfig, PickPlaceStateMachine, PickPlaceTask, TaskObservation, TaskState
 from control.vision.calibration import TableCalibration, calibrate_table
 from control.vision.classifier import ModelError, ShapeClassifier
@@ -38,7 +39,7 @@ from hil.point_bench import READY_POSE
 from hil.supervisor import SafetyStop, Supervisor
 from hil.synthetic_camera import SyntheticCamera
 from hil.trajectory import min_jerk
-from recordings import Recorder
+from recordings import CONTROLLER_GROUPS, Recorder
 from sim_backends.pinhole import GripperCameraMount, PinholeCamera
 from sim_backends.pulse_card import FaultPlan, PulseCardEmulator
 from sim_backends.workcell import WorkCell, default_workcell, random_workcell
@@ -359,6 +360,8 @@ class _Bench:
                                     ["state", "stationary_count", "periods_in_state", "object_seen", "error"],
                                     [_STATES.index(st.state), st.stationary_count, st.periods_in_state,
                                      float(st.object_seen), float(err)])
+            if st.reactive is not None:
+                self._record_reactive(st.reactive)
             if machine.state.terminal:
                 return machine.state
             pose = command.pose
@@ -367,6 +370,16 @@ class _Bench:
                 raise SafetyStop("controller", f"{name} in {machine.state.name}: desired pose ({pose.x:.3f}, "
                                  f"{pose.y:.3f}, {pose.z:.3f}) m unreachable: {ik.reason}")
             self.act(ik.q, command.gripper)
+
+
+    def _record_reactive(self, step: ReactiveStep) -> None:
+        """The reactive law's internals on the recording's contract groups (what replay plots)."""
+        period, now = self.clock.periods, self.clock.now()
+        group = "image_error" if step.mode == "ibvs" else "world_error"
+        self.recorder.internals(group, period, now, list(CONTROLLER_GROUPS[group] or ()),
+                                [*map(float, step.position_error), step.position_error_norm])
+        self.recorder.internals("reactive_velocity", period, now, list(CONTROLLER_GROUPS["reactive_velocity"] or ()),
+                                [*map(float, step.velocity), step.angular_velocity])
 
 
 def run_bench(bench: BenchConfig, scenario: ScenarioConfig, out: Path, *, seed: int | None = None,

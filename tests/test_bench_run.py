@@ -99,6 +99,12 @@ def test_ideal_s_function_stalls_where_the_hardware_aware_one_completes(tmp_path
     assert any("RETREAT -> DONE" in e for e in aware_events)
     aware_rows = [r for r in _task_internals(tmp_path / "aware.mcap") if r[0] == move_above]
     assert aware_rows[-1][4] <= tolerance < rows[-1][4]
+    # The reactive law's internals are on the contract groups that replay plots: the IBVS image
+    # error ends inside epsilon = 3 px, and the reactive velocity is recorded alongside.
+    aware = read_recording(tmp_path / "aware.mcap")
+    image_error = [m.message.data for m in aware.messages["/controller/image_error"]]
+    assert image_error and image_error[-1][2] <= 3.0 < max(e[2] for e in image_error)
+    assert len(aware.messages["/controller/reactive_velocity"]) >= len(image_error)
 
 
 def test_corrupted_bytes_are_absorbed(tmp_path: Path) -> None:
