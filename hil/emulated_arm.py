@@ -6,6 +6,8 @@ from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
 from typing import Any
 
+import numpy as np
+
 from drivers import make_driver
 from drivers.pulse_card import PulseCardDriver
 from hil.config_files import BenchConfigError, builtin_config, driver_entry, load_toml
@@ -39,3 +41,15 @@ def emulated_pulse_card_arm(entry: Mapping[str, Any] | None = None, *, mode: str
             if enable:
                 driver.enable()
             yield emulator, driver
+
+
+def true_joint_angles(emulator: PulseCardEmulator, driver: PulseCardDriver) -> np.ndarray:
+    """The arm's real joint angles [rad]: the emulated motors' positions (encoders), not the counters.
+
+    This is the simulated world's ground truth (what the cameras see); the controller sees only
+    the driver's measured state.
+    """
+    joints = driver.config.joints
+    with emulator.lock:
+        steps = [emulator.card.axes[i].encoder for i in range(len(joints))]
+    return np.array([j.to_angle(s) for j, s in zip(joints, steps, strict=True)])

@@ -26,7 +26,7 @@ from control.reactive_laws import CUBE_PERIOD, DesiredPose, ReactiveStep, ibvs_s
 from control.task import PickPlaceConfig, PickPlaceStateMachine, PickPlaceTask, TaskObservation, TaskState
 from drivers import JointState
 from drivers.pulse_card import PulseCardDriver
-from hil.emulated_arm import default_driver_entry, emulated_pulse_card_arm
+from hil.emulated_arm import default_driver_entry, emulated_pulse_card_arm, true_joint_angles
 from hil.trajectory import min_jerk
 from sim_backends.pinhole import GripperCameraMount, PinholeCamera, image_angle_of_square
 from sim_backends.point_world import PointObject, PointWorld
@@ -83,10 +83,7 @@ class PointBench:
     # --- the world's view: true joint angles, camera ------------------------------------
     def true_q(self) -> np.ndarray:
         """The arm's real joint angles [rad]: the emulated motors' positions."""
-        joints = self.driver.config.joints
-        with self.emulator.lock:
-            steps = [self.emulator.card.axes[i].encoder for i in range(len(joints))]
-        return np.array([j.to_angle(s) for j, s in zip(joints, steps, strict=True)])
+        return true_joint_angles(self.emulator, self.driver)
 
     def camera_pose(self) -> np.ndarray:
         """World pose of the gripper camera, from the true joint angles."""

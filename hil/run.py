@@ -34,7 +34,7 @@ from drivers import JointState
 from drivers.errors import DriverError
 from hil.config import BenchConfig, ScenarioConfig
 from hil.config_files import BenchConfigError
-from hil.emulated_arm import emulated_pulse_card_arm
+from hil.emulated_arm import emulated_pulse_card_arm, true_joint_angles
 from hil.point_bench import READY_POSE
 from hil.supervisor import SafetyStop, Supervisor
 from hil.synthetic_camera import SyntheticCamera
@@ -271,11 +271,8 @@ class _Bench:
         return self.cell.with_point_world(self.world)
 
     def true_q(self) -> np.ndarray:
-        """The emulated motors' real joint angles [rad]."""
-        joints = self.driver.config.joints
-        with self.emulator.lock:
-            steps = [self.emulator.card.axes[i].encoder for i in range(len(joints))]
-        return np.array([j.to_angle(s) for j, s in zip(joints, steps, strict=True)])
+        """The arm's real joint angles [rad]: the emulated motors' positions."""
+        return true_joint_angles(self.emulator, self.driver)
 
     def gripper_pose(self) -> np.ndarray:
         """The gripper camera's world pose from FK of the TRUE joint angles."""
