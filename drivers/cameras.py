@@ -7,7 +7,9 @@ synthetic (hil/synthetic_camera.py wraps the rendered work cell in the same prot
 
 from __future__ import annotations
 
+import math
 import os
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -36,8 +38,6 @@ class Camera(Protocol):
     def read(self) -> Frame:
         """The next frame; raises when the camera cannot deliver one."""
         ...
-
-
 
 class CameraError(Exception):
     """A camera could not be opened or read: `camera <source>: <cause>`."""
@@ -78,6 +78,14 @@ class VideoCaptureCamera:
         self._index += 1
         return frame
 
+    @property
+    def frame_rate(self) -> float:
+        """The source's nominal frame rate [Hz] (0.0 when it does not say)."""
+        if self._capture is None:
+            return 0.0
+        fps = float(self._capture.get(cv2.CAP_PROP_FPS))
+        return fps if math.isfinite(fps) and fps > 0 else 0.0
+
     def release(self) -> None:
         """Close the device or file (idempotent)."""
         if self._capture is not None:
@@ -85,6 +93,86 @@ class VideoCaptureCamera:
             self._capture = None
 
     def __enter__(self) -> VideoCaptureCamera:
+        return self
+
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        self.release()
+
+
+class LatestFrameCamera:
+    """A real camera read by a grabber thread; `read()` hands out the newest frame without waiting.
+
+    A control loop at 50-100 Hz must not block on a 30 fps camera, so the thread grabs
+    continuously and keeps only the latest frame; how old that frame is stays visible in its
+    stamp (the bench's stale-camera check uses it). A video file stands in for a camera: it is
+    played at its own frame rate (`CAP_PROP_FPS`, else `fps`), not as fast as it decodes. When the
+    grabber fails (device lost, end of the file) `read()` raises that `CameraError`.
+    """
+
+    def __init__(self, camera: VideoCaptureCamera, *, first_frame_timeout_s: float = 5.0,
+                 pace_fps: float | None = None) -> None:
+        self.camera = camera
+        self.source = camera.source
+        self.first_frame_timeout_s = first_frame_timeout_s
+        self._pace = 1.0 / pace_fps if pace_fps else 0.0
+        self._cond = threading.Condition()
+        self._frame: Frame | None = None
+        self._error: CameraError | None = None
+        self._stop = threading.Event()
+        self.frames_grabbed = 0
+        self._thread = threading.Thread(target=self._grab, name=f"camera {self.source}", daemon=True)
+        self._thread.start()
+
+    @classmethod
+    def open(cls, source: int | str, *, clock: Callable[[], float] = time.monotonic,
+             first_frame_timeout_s: float = 5.0, fps: float = 30.0) -> LatestFrameCamera:
+        """Open `source` (device index, path or URL); a regular file is paced at its frame rate."""
+        camera = VideoCaptureCamera(source, clock=clock)
+        pace = None
+        if isinstance(source, str) and os.path.isfile(source):
+            pace = camera.frame_rate or fps
+        return cls(camera, first_frame_timeout_s=first_frame_timeout_s, pace_fps=pace)
+
+    def _grab(self) -> None:
+        next_due = time.monotonic()
+        while not self._stop.is_set():
+            try:
+                frame = self.camera.read()
+            except CameraError as exc:
+                with self._cond:
+                    self._error = exc
+                    self._cond.notify_all()
+                return
+            with self._cond:
+                self._frame = frame
+                self.frames_grabbed += 1
+                self._cond.notify_all()
+            if self._pace:
+                next_due += self._pace
+                self._stop.wait(max(0.0, next_due - time.monotonic()))
+
+    def read(self) -> Frame:
+        """The newest frame (it may be one already handed out: check its stamp or index)."""
+        deadline = time.monotonic() + self.first_frame_timeout_s
+        with self._cond:
+            while self._frame is None and self._error is None:
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    raise CameraError(self.source, f"no frame within {self.first_frame_timeout_s:g} s")
+                self._cond.wait(left)
+            if self._error is not None:
+                raise self._error
+            assert self._frame is not None
+            return self._frame
+
+    def release(self) -> None:
+        """Stop the grabber and close the camera (idempotent)."""
+        self._stop.set()
+        self._thread.join(timeout=2.0)
+        self.camera.release()
+
+    def __enter__(self) -> LatestFrameCamera:
         return self
 
     def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,

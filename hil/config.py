@@ -6,10 +6,14 @@ Every problem is one line naming the file, the key and what is wrong (`ConfigFil
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
+from control.reactive_laws import TABLE_V_X_REF
 from hil.config_files import BenchConfigError, builtin_config, driver_entry, load_toml
 
 DEFAULT_BENCH_FILE = "pulse_card_5dof.toml"
@@ -58,6 +62,93 @@ def _unknown(table: dict[str, Any], known: set[str], path: Path, where: str) -> 
 
 
 @dataclass(frozen=True)
+class CameraConfig:
+    """One camera of the bench: where its frames come from and its intrinsics (pixels).
+
+    `source` is what `cv2.VideoCapture` opens on a physical bench: a device index (0), a device
+    path ("/dev/video0"), a video file or a stream URL; "" on an emulated bench, which renders
+    the camera instead. `distortion` is OpenCV's (k1, k2, p1, p2, k3).
+    """
+
+    name: str
+    source: int | str
+    width: int
+    height: int
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    distortion: tuple[float, float, float, float, float]
+
+    @property
+    def matrix(self) -> np.ndarray:
+        """The 3x3 intrinsic matrix K [px]."""
+        return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
+
+    @property
+    def dist_coeffs(self) -> np.ndarray:
+        """OpenCV distortion coefficients (k1, k2, p1, p2, k3)."""
+        return np.array(self.distortion, dtype=float)
+
+
+_CAMERA_KEYS = {"source", "width", "height", "fx", "fy", "cx", "cy", "distortion"}
+
+
+def _camera(cams: dict[str, Any], name: str, extra: set[str], emulated: bool, path: Path,
+            ) -> tuple[CameraConfig, dict[str, Any]]:
+    """Parse [bench.cameras.<name>]; the table too, for the camera's own extra keys."""
+    where = f"bench.cameras.{name}"
+    table = _table(cams, name, path)
+    _unknown(table, _CAMERA_KEYS | extra, path, where)
+    source = table.get("source", "")
+    if isinstance(source, bool) or not isinstance(source, (int, str)):
+        raise ConfigFileError(f"{path}: {where}.source: expected a device index, path or URL, got {source!r}")
+    if isinstance(source, int) and source < 0:
+        raise ConfigFileError(f"{path}: {where}.source: a device index is >= 0, got {source}")
+    if isinstance(source, str) and source.strip().isdigit():
+        source = int(source)
+    if emulated and source != "":
+        raise ConfigFileError(f"{path}: {where}.source: an emulated bench renders its cameras; "
+                              f"leave source empty (got {source!r})")
+    if not emulated and source == "":
+        raise ConfigFileError(f"{path}: {where}.source: a physical bench needs the camera's device index, "
+                              "path or URL, e.g. 0 or \"/dev/video0\"")
+    num = (int, float)
+    width = _get(table, "width", int, 640, path, where)
+    height = _get(table, "height", int, 480, path, where)
+    for key, value in (("width", width), ("height", height)):
+        if not 16 <= value <= 16384:
+            raise ConfigFileError(f"{path}: {where}.{key}: must be 16..16384 pixels, got {value}")
+    fx = _positive(_get(table, "fx", num, 600.0, path, where), path, f"{where}.fx")
+    fy = _positive(_get(table, "fy", num, 600.0, path, where), path, f"{where}.fy")
+    cx = float(_get(table, "cx", num, width / 2.0, path, where))
+    cy = float(_get(table, "cy", num, height / 2.0, path, where))
+    if not (0 <= cx < width and 0 <= cy < height):
+        raise ConfigFileError(f"{path}: {where}: principal point ({cx}, {cy}) lies outside the "
+                              f"{width}x{height} image")
+    dist = _get(table, "distortion", list, [0.0] * 5, path, where)
+    if not (1 <= len(dist) <= 5 and all(isinstance(v, num) and not isinstance(v, bool) and math.isfinite(v)
+                                        for v in dist)):
+        raise ConfigFileError(f"{path}: {where}.distortion: expected up to 5 numbers (k1, k2, p1, p2, k3), "
+                              f"got {dist!r}")
+    d = tuple(float(v) for v in dist) + (0.0,) * (5 - len(dist))
+    if emulated and any(d[2:]):
+        raise ConfigFileError(f"{path}: {where}.distortion: the emulated cameras model k1 and k2 only; "
+                              f"p1, p2 and k3 must be 0, got {list(d)}")
+    cam = CameraConfig(name, source, width, height, float(fx), float(fy), cx, cy,
+                       (d[0], d[1], d[2], d[3], d[4]))
+    return cam, table
+
+
+def _pair(table: dict[str, Any], key: str, default: list[float], path: Path, where: str, what: str,
+          ) -> tuple[float, float]:
+    value = _get(table, key, list, default, path, where)
+    if len(value) != 2 or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value):
+        raise ConfigFileError(f"{path}: {where}.{key}: expected {what}, got {value!r}")
+    return float(value[0]), float(value[1])
+
+
+@dataclass(frozen=True)
 class BenchConfig:
     """The bench file: the driver entry and the [bench] sections (SI units)."""
 
@@ -67,9 +158,13 @@ class BenchConfig:
     device: str
     clock: str
     period_s: float
+    overhead: CameraConfig
+    gripper: CameraConfig
     overhead_height: float
     overhead_above: tuple[float, float]
     gripper_above: float
+    gripper_behind: float | None
+    reference_pixel: tuple[float, float]
     record_every: int
     stale_after_s: float
     max_joint_step: float
@@ -104,8 +199,7 @@ def load_bench(path: str | Path | None = None) -> BenchConfig:
     bench = _table(data, "bench", p)
     _unknown(bench, {"kind", "device", "clock", "period_s", "cameras", "limits", "vision"}, p, "bench")
     cams = _table(bench, "cameras", p)
-    _unknown(cams, {"overhead_height", "overhead_above", "gripper_above", "record_every", "stale_after_s"}, p,
-             "bench.cameras")
+    _unknown(cams, {"overhead", "gripper", "record_every", "stale_after_s"}, p, "bench.cameras")
     limits = _table(bench, "limits", p)
     _unknown(limits, {"max_joint_step", "table_margin"}, p, "bench.limits")
     vision = _table(bench, "vision", p)
@@ -120,9 +214,19 @@ def load_bench(path: str | Path | None = None) -> BenchConfig:
     clock = _get(bench, "clock", str, "lockstep", p, "bench")
     if clock not in CLOCKS:
         raise ConfigFileError(f"{p}: bench.clock: must be one of {', '.join(CLOCKS)}, got {clock!r}")
-    above = _get(cams, "overhead_above", list, [0.25, 0.0], p, "bench.cameras")
-    if len(above) != 2 or not all(isinstance(v, num) and not isinstance(v, bool) for v in above):
-        raise ConfigFileError(f"{p}: bench.cameras.overhead_above: expected [x, y] in metres, got {above!r}")
+    if kind == "physical" and clock != "realtime":
+        raise ConfigFileError(f"{p}: bench.clock: a physical bench runs on the wall clock; set clock = \"realtime\"")
+    emulated = kind == "emulated"
+    overhead, over_t = _camera(cams, "overhead", {"emulated_height", "emulated_above"}, emulated, p)
+    gripper, grip_t = _camera(cams, "gripper", {"mount_above", "mount_behind", "reference_pixel"}, emulated, p)
+    above = _pair(over_t, "emulated_above", [0.25, 0.0], p, "bench.cameras.overhead", "[x, y] in metres")
+    ref = _pair(grip_t, "reference_pixel", list(TABLE_V_X_REF), p, "bench.cameras.gripper", "[u, v] in pixels")
+    if not (0 <= ref[0] < gripper.width and 0 <= ref[1] < gripper.height):
+        raise ConfigFileError(f"{p}: bench.cameras.gripper.reference_pixel: {list(ref)} lies outside the "
+                              f"{gripper.width}x{gripper.height} image")
+    behind = grip_t.get("mount_behind")
+    if behind is not None:
+        behind = float(_get(grip_t, "mount_behind", num, 0.0, p, "bench.cameras.gripper"))
     record_every = _get(cams, "record_every", int, 3, p, "bench.cameras")
     if record_every < 1:
         raise ConfigFileError(f"{p}: bench.cameras.record_every: must be at least 1, got {record_every}")
@@ -133,11 +237,13 @@ def load_bench(path: str | Path | None = None) -> BenchConfig:
     return BenchConfig(
         path=p, driver=entry, kind=kind, device=device, clock=clock,
         period_s=_positive(_get(bench, "period_s", num, 0.02, p, "bench"), p, "bench.period_s"),
-        overhead_height=_positive(_get(cams, "overhead_height", num, 1.0, p, "bench.cameras"), p,
-                                  "bench.cameras.overhead_height"),
-        overhead_above=(float(above[0]), float(above[1])),
-        gripper_above=_positive(_get(cams, "gripper_above", num, 0.05, p, "bench.cameras"), p,
-                                "bench.cameras.gripper_above"),
+        overhead=overhead, gripper=gripper,
+        overhead_height=_positive(_get(over_t, "emulated_height", num, 1.0, p, "bench.cameras.overhead"), p,
+                                  "bench.cameras.overhead.emulated_height"),
+        overhead_above=above,
+        gripper_above=_positive(_get(grip_t, "mount_above", num, 0.05, p, "bench.cameras.gripper"), p,
+                                "bench.cameras.gripper.mount_above"),
+        gripper_behind=behind, reference_pixel=ref,
         record_every=record_every,
         stale_after_s=_positive(_get(cams, "stale_after_s", num, 0.2, p, "bench.cameras"), p,
                                 "bench.cameras.stale_after_s"),

@@ -10,6 +10,7 @@ simulated world's period), record (the recordings channel contract), as ../share
 from __future__ import annotations
 
 import contextlib
+import functools
 import json
 import math
 import sys
@@ -30,8 +31,10 @@ from control.vision.classifier import ModelError, ShapeClassifier
 from control.vision.contours import Blob
 from control.vision.orientation import estimate_orientation_projection
 from control.vision.pipeline import Detection, ShapeDetector
-from drivers import JointState
+from drivers import ArmDriver, JointState, make_driver
+from drivers.cameras import Camera, CameraError
 from drivers.errors import DriverError
+from hil.bench_cameras import camera_clock, gripper_mount, open_physical_cameras, pinhole_model
 from hil.config import BenchConfig, ScenarioConfig
 from hil.config_files import BenchConfigError
 from hil.emulated_arm import emulated_pulse_card_arm, true_joint_angles
@@ -40,7 +43,6 @@ from hil.supervisor import SafetyStop, Supervisor
 from hil.synthetic_camera import SyntheticCamera
 from hil.trajectory import min_jerk
 from recordings import CONTROLLER_GROUPS, Recorder
-from sim_backends.pinhole import GripperCameraMount, PinholeCamera
 from sim_backends.pulse_card import FaultPlan, PulseCardEmulator
 from sim_backends.workcell import WorkCell, default_workcell, random_workcell
 from sim_backends.workcell.layout import load_workcell
@@ -79,6 +81,9 @@ class LockstepClock:
         """Bench time of the current period [s]."""
         return self.periods * self.ts
 
+    def start(self) -> None:
+        """The loop begins now (a no-op in simulated time)."""
+
     def tick(self) -> None:
         """End of a period."""
         self.periods += 1
@@ -99,6 +104,10 @@ class RealtimeClock(LockstepClock):
         self.lateness: list[float] = []
         self.overruns = 0
 
+    def start(self) -> None:
+        """Period 0 starts now: assembly time (opening devices) is not counted as an overrun."""
+        self.t0 = time.perf_counter() - self.periods * self.ts
+
     def tick(self) -> None:
         """Sleep to the next period boundary (or count an overrun)."""
         super().tick()
@@ -117,14 +126,15 @@ class RealtimeClock(LockstepClock):
                 "jitter_p99_ms": float(np.percentile(late, 99)), "jitter_max_ms": float(late.max())}
 
 
-def _cube_angle(blob: Blob, label: str) -> float | None:
-    """Tsai's projection-width orientation of a cube's top face in the image (Fig. 5 convention)."""
+def _cube_angle(blob: Blob, label: str, height: int = 480) -> float | None:
+    """Tsai's projection-width orientation of a cube's top face in an image `height` rows tall
+    (Fig. 5 convention: y up)."""
     if label != "cube":
         return None
     pts = blob.contour.reshape(-1, 2).astype(float)
     if len(pts) < 5:
         return None
-    tsai = np.column_stack([pts[:, 0], 479.0 - pts[:, 1]])
+    tsai = np.column_stack([pts[:, 0], (height - 1.0) - pts[:, 1]])
     return estimate_orientation_projection(tsai, "square").angle_rad
 
 
@@ -144,7 +154,7 @@ def load_detector(bench: BenchConfig, err: TextIO) -> ShapeDetector:
             if train_shapes(path, 0, 60, "tsai") != 0:
                 raise
         model = ShapeClassifier.load(path, "tsai")
-    return ShapeDetector(model, orientation=_cube_angle)
+    return ShapeDetector(model, orientation=functools.partial(_cube_angle, height=bench.gripper.height))
 
 
 def make_workcell(scenario: ScenarioConfig, seed: int) -> WorkCell:
@@ -235,32 +245,43 @@ class RunResult:
 class _Bench:
     """The assembled bench, stepped one period at a time."""
 
-    def __init__(self, bench: BenchConfig, scenario: ScenarioConfig, seed: int, emulator: PulseCardEmulator,
+    def __init__(self, bench: BenchConfig, scenario: ScenarioConfig, seed: int, emulator: PulseCardEmulator | None,
                  driver: Any, recorder: Recorder, clock: LockstepClock, detector: ShapeDetector,
-                 result: RunResult, inject: Injector | None, progress: Callable[[], None] | None) -> None:
+                 result: RunResult, inject: Injector | None, progress: Callable[[], None] | None,
+                 cameras: dict[str, Camera] | None = None) -> None:
         self.bench, self.scenario, self.emulator, self.driver = bench, scenario, emulator, driver
         self.recorder, self.clock, self.detector, self.result = recorder, clock, detector, result
         self.inject, self.progress = inject, progress
         self.geometry = TSAI_GEOMETRY
         self.arm = tsai_arm(self.geometry)
         self.cell = make_workcell(scenario, seed)
-        self.world = self.cell.to_point_world()
-        self.camera = PinholeCamera()
+        # the simulated world exists only on an emulated bench; a physical one has the real table
+        self.world = self.cell.to_point_world() if emulator is not None else None
         self.config = PickPlaceConfig.table_v(scenario.controller,  # type: ignore[arg-type]
-                                              state_timeout_periods=scenario.state_timeout_periods)
+                                              state_timeout_periods=scenario.state_timeout_periods,
+                                              x_ref=bench.reference_pixel)
         top = max((o.visible_height for o in self.cell.objects), default=0.035)
-        self.mount = GripperCameraMount.for_reference_pixel(self.camera, self.config.x_ref[1], bench.gripper_above,
-                                                            self.config.z_move - top)
-        self.overhead_pose = overhead_camera_pose(bench.overhead_height, bench.overhead_above)
+        self.mount = gripper_mount(bench, self.config.z_move, top)
+        # emulated: where the renderer puts the camera; physical: solved from the markers at calibration
+        self.overhead_pose: np.ndarray | None = (overhead_camera_pose(bench.overhead_height, bench.overhead_above)
+                                                 if emulator is not None else None)
         joints = driver.config.joints
         self.names = tuple(j.name for j in joints)
         self.supervisor = Supervisor(self.names, np.array([j.lower for j in joints]),
                                      np.array([j.upper for j in joints]), bench.max_joint_step, self.geometry,
                                      bench.table_margin, bench.stale_after_s)
-        self.overhead = SyntheticCamera.of_workcell(self.scene, lambda: self.overhead_pose, clock.now,
-                                                    self.camera, seed=seed, source="overhead")
-        self.gripper = SyntheticCamera.of_workcell(self.scene, self.gripper_pose, clock.now, self.camera,
-                                                   seed=seed + 1, source="gripper")
+        self.overhead: Camera
+        self.gripper: Camera
+        if cameras is None:
+            pose = self.overhead_pose
+            self.overhead = SyntheticCamera.of_workcell(self.scene, lambda: pose, clock.now,
+                                                        pinhole_model(bench.overhead), seed=seed, source="overhead")
+            self.gripper = SyntheticCamera.of_workcell(self.scene, self.gripper_pose, clock.now,
+                                                       pinhole_model(bench.gripper), seed=seed + 1, source="gripper")
+            self.camera_now: Callable[[], float] = clock.now
+        else:
+            self.overhead, self.gripper = cameras["overhead"], cameras["gripper"]
+            self.camera_now = camera_clock
         self.state: JointState = driver.read()
         self.q_cmd = self.state.positions.copy()
         self.obj_name = ""
@@ -268,10 +289,14 @@ class _Bench:
     # --- the simulated world's view ----------------------------------------------------------
     def scene(self) -> WorkCell:
         """The work cell with the objects where the world has them now."""
+        assert self.world is not None
         return self.cell.with_point_world(self.world)
 
     def true_q(self) -> np.ndarray:
-        """The arm's real joint angles [rad]: the emulated motors' positions."""
+        """The arm's real joint angles [rad]: the emulated motors' positions; on a physical arm the
+        best knowledge there is, the measured state."""
+        if self.emulator is None:
+            return self.state.positions
         return true_joint_angles(self.emulator, self.driver)
 
     def gripper_pose(self) -> np.ndarray:
@@ -288,18 +313,21 @@ class _Bench:
         period, t = self.clock.periods, self.clock.now()
         if self.inject is not None:
             self.inject(period, self.emulator)
-        q_cmd, _limited = self.supervisor.joints(q_target, self.state.positions)
+        q_cmd, _limited = self.supervisor.joints(q_target, self.q_cmd)
         self.q_cmd = q_cmd
         self.driver.write(q_cmd, self.bench.period_s)
         self.state = self.driver.read()
         true = forward(self.arm, self.true_q())
-        self.world.step(true[:3, 3], math.atan2(true[1, 0], true[0, 0]), gripper)
+        if self.world is not None:
+            self.world.step(true[:3, 3], math.atan2(true[1, 0], true[0, 0]), gripper)
         rec = self.recorder
         rec.joint_state("commanded", period, t, self.names, q_cmd)
         rec.joint_state("target", period, t, self.names, q_target)
         rec.joint_state("measured", period, t, self.names, self.state.positions, self.state.velocities)
-        rec.transforms(period, t, [("world", "tool", true), ("world", "camera_gripper", self.mount.camera_pose(true)),
-                                   ("world", "camera_overhead", self.overhead_pose)])
+        frames = [("world", "tool", true), ("world", "camera_gripper", self.mount.camera_pose(true))]
+        if self.overhead_pose is not None:
+            frames.append(("world", "camera_overhead", self.overhead_pose))
+        rec.transforms(period, t, frames)
         if period % self.bench.record_every == 0:
             rec.image("gripper", period, t, self.gripper.read().image)
             if period % (self.bench.record_every * 10) == 0:
@@ -323,7 +351,7 @@ class _Bench:
     def observe(self, obj_colour: str, kind: str) -> tuple[np.ndarray | None, float | None]:
         """The object's pixel and cube angle in the gripper camera: same colour and label, nearest X_ref."""
         frame = self.gripper.read()
-        self.supervisor.camera("gripper", frame.stamp, self.clock.now())
+        self.supervisor.camera("gripper", frame.stamp, self.camera_now())
         dets = [d for d in self.detector(frame.image) if d.colour == obj_colour and d.label == kind]
         if not dets:
             return None, None
@@ -344,8 +372,8 @@ class _Bench:
             tool = tool_pose(self.geometry, self.state.positions)
             obs = TaskObservation(x_e=tool.position, theta_e=tool.yaw,
                                   stationary=bool(np.all(self.state.velocities == 0.0)), object_pixel=pixel,
-                                  object_angle=angle, gripper_closed=self.world.gripper_closed,
-                                  gripper_open=self.world.gripper_open)
+                                  object_angle=angle, gripper_closed=bool(self.world and self.world.gripper_closed),
+                                  gripper_open=bool(self.world is None or self.world.gripper_open))
             command = machine.step(obs, self.bench.period_s)
             if command.transition is not None:
                 tr = command.transition
@@ -369,6 +397,29 @@ class _Bench:
             self.act(ik.q, command.gripper)
 
 
+    def judge(self, name: str, task: PickPlaceTask, state: TaskState) -> None:
+        """Add the task's placement to the result and to /events.
+
+        Emulated: the simulated world judges where the object really went. Physical: there is no
+        ground truth, so the placement is what the controller did: released over the hole of the
+        object's colour and shape (`correct` when the task reached DONE), marked `judged_by`.
+        """
+        result = self.result
+        if self.world is not None:
+            for p in self.world.placements[len(result.placements):]:
+                result.placements.append({"object": p.object, "hole": p.hole, "correct": p.correct,
+                                          "judged_by": "world"})
+                self.log("INFO" if p.correct else "WARNING", "judge", f"{p.object}: {p.reason}")
+            return
+        obj = next(o for o in self.cell.objects if o.name == name)
+        box = next(b for b in self.cell.boxes if b.colour == obj.colour)
+        hole = f"{box.name}_{_HOLE_KIND[obj.kind]}"
+        done = state is TaskState.DONE
+        result.placements.append({"object": name, "hole": hole, "correct": done, "judged_by": "controller"})
+        self.log("INFO" if done else "WARNING", "judge",
+                 f"{name}: {'released over' if done else 'not placed in'} {hole} (controller's view; "
+                 f"no ground truth on a physical bench)")
+
     def _record_reactive(self, step: ReactiveStep) -> None:
         """The reactive law's internals on the recording's contract groups (what replay plots)."""
         period, now = self.clock.periods, self.clock.now()
@@ -379,37 +430,57 @@ class _Bench:
                                 [*map(float, step.velocity), step.angular_velocity])
 
 
+def _connect_arm(bench: BenchConfig, stack: contextlib.ExitStack, realtime: bool,
+                 faults: FaultPlan | None) -> tuple[PulseCardEmulator | None, ArmDriver]:
+    """The arm, ACTIVE, closed by `stack`: the emulated card behind its pty, or the bench's device."""
+    if bench.emulated:
+        return stack.enter_context(emulated_pulse_card_arm(bench.driver, mode="realtime" if realtime else "lockstep",
+                                                           faults=faults))
+    driver = stack.enter_context(make_driver(bench.driver, bench.device))
+    driver.configure()
+    driver.enable()
+    return None, driver
+
+
 def run_bench(bench: BenchConfig, scenario: ScenarioConfig, out: Path, *, seed: int | None = None,
               realtime: bool | None = None, faults: FaultPlan | None = None, inject: Injector | None = None,
               progress: TextIO | None = None) -> RunResult:
     """Assemble the bench, run the scenario's tasks, tear everything down; the run's result.
 
-    Driver errors and supervisor stops end the run in a controlled stop (an emergency stop when the
-    driver is no longer ACTIVE), a /events ERROR naming device and cause, and a closed recording;
-    the fault is in `RunResult.faults`. Ctrl-C stops the arm, closes the recording and re-raises.
+    An emulated bench starts the emulated card and renders its cameras from the simulated world;
+    a physical one opens `bench.device` and the configured camera sources (a physical bench
+    always runs on the wall clock). Driver, camera and supervisor faults end the run in a
+    controlled stop (an emergency stop when the driver is no longer ACTIVE), a /events ERROR
+    naming device and cause, and a closed recording; the fault is in `RunResult.faults`. Ctrl-C
+    stops the arm, closes the recording and re-raises. A camera that cannot be opened is bad
+    configuration (`BenchConfigError`), raised before the arm is touched.
     """
     seed = scenario.seed if seed is None else seed
-    use_realtime = bench.clock == "realtime" if realtime is None else realtime
-    if not bench.emulated:
-        load_detector(bench, progress or sys.stderr)
-        raise BenchConfigError(f"{bench.path}: bench.kind = \"physical\": camera devices are not wired into "
-                               "`hil run` yet; run `hil conformance pulse-card DEVICE` to check the card")
+    use_realtime = (bench.clock == "realtime" if realtime is None else realtime) or not bench.emulated
     detector = load_detector(bench, progress or sys.stderr)
     cell = make_workcell(scenario, seed)
     names = scenario.tasks or tuple(o.name for o in cell.objects)
     clock: LockstepClock = RealtimeClock(bench.period_s) if use_realtime else LockstepClock(bench.period_s)
     result = RunResult(objects_total=len(names), recording=str(out), controller=scenario.controller, seed=seed,
                        clock=clock.name, min_placed=scenario.min_placed)
-    wall0 = time.perf_counter()
-    run_info = {"clock": clock.name, "seed": seed, "driver": bench.driver.get("driver", ""),
-                "device": "emulated pulse card (pty)", "scenario": str(scenario.path), "bench": str(bench.path),
+    device = "emulated pulse card (pty)" if bench.emulated else bench.device
+    run_info = {"clock": clock.name, "seed": seed, "driver": bench.driver.get("driver", ""), "device": device,
+                "bench_kind": bench.kind, "scenario": str(scenario.path), "bench": str(bench.path),
                 "controller": scenario.controller}
     attachments = {"bench.toml": bench.path.read_text(), "scenario.toml": scenario.path.read_text()}
     with contextlib.ExitStack() as stack:
+        cameras = None if bench.emulated else open_physical_cameras(bench, stack)
+        camera_names = {str(c.source): c.name for c in (bench.overhead, bench.gripper)}
+        wall0 = time.perf_counter()
         recorder = Recorder(out, run_info=run_info, attachments=attachments)
         stack.callback(lambda: recorder.close(result.summary()))
-        emulator, driver = stack.enter_context(
-            emulated_pulse_card_arm(bench.driver, mode="realtime" if use_realtime else "lockstep", faults=faults))
+        try:
+            emulator, driver = _connect_arm(bench, stack, use_realtime, faults)
+        except DriverError as exc:
+            result.faults.append(Fault(exc.device, exc.cause, 0))
+            recorder.log(0, 0.0, "ERROR", exc.device, f"{exc.cause}; the arm was not started")
+            result.wall_time_s = time.perf_counter() - wall0
+            return result
 
         def show() -> None:
             if progress is not None:
@@ -418,21 +489,22 @@ def run_bench(bench: BenchConfig, scenario: ScenarioConfig, out: Path, *, seed: 
                 print(f"\rhil run: {result.objects_placed}/{result.objects_total} placed, "
                       f"sim {clock.now():7.1f} s, {speed:5.1f}x real time", end="", file=progress, flush=True)
 
-        b = _Bench(bench, scenario, seed, emulator, driver, recorder, clock, detector, result, inject, show)
+        b = _Bench(bench, scenario, seed, emulator, driver, recorder, clock, detector, result, inject, show, cameras)
         try:
             b.log("INFO", "bench", f"run start: {len(names)} objects, controller {scenario.controller}, "
-                  f"clock {clock.name}, seed {seed}")
+                  f"clock {clock.name}, seed {seed}, {bench.kind} bench on {device}")
+            clock.start()
             b.move_to(READY_POSE)
             image = b.overhead.read().image
             recorder.image("overhead", clock.periods, clock.now(), image)
-            calib = calibrate_table(image, cell.marker_corners(), b.camera.matrix, b.camera.dist_coeffs)
+            calib = calibrate_table(image, cell.marker_corners(), bench.overhead.matrix, bench.overhead.dist_coeffs)
+            if b.overhead_pose is None:
+                b.overhead_pose = calib.world_from_camera
             b.log("INFO", "calibration", f"overhead camera: {len(calib.marker_ids)} markers, rms {calib.rms_px:.2f} px")
             for name, task in plan_tasks(cell, names, b.detector(image), calib):
                 state = b.pick_and_place(name, task)
                 result.object_states[name] = state.name
-                for p in b.world.placements[len(result.placements):]:
-                    result.placements.append({"object": p.object, "hole": p.hole, "correct": p.correct})
-                    b.log("INFO" if p.correct else "WARNING", "judge", f"{p.object}: {p.reason}")
+                b.judge(name, task, state)
                 show()
             b.driver.stop()
             b.log("INFO", "bench", f"run end: {result.objects_placed}/{result.objects_total} placed")
@@ -440,6 +512,11 @@ def run_bench(bench: BenchConfig, scenario: ScenarioConfig, out: Path, *, seed: 
             result.faults.append(Fault(exc.device, exc.cause, clock.periods))
             action = _stop(b.driver)
             b.log("ERROR", exc.device, f"{exc.cause}; {action}")
+        except CameraError as exc:
+            cam = f"camera/{camera_names.get(str(exc.source), exc.source)}"
+            result.faults.append(Fault(cam, f"{exc.source}: {exc.cause}", clock.periods))
+            action = _stop(b.driver)
+            b.log("ERROR", cam, f"{exc}; {action}")
         except KeyboardInterrupt:
             action = _stop(b.driver)
             result.faults.append(Fault("operator", "interrupted (Ctrl-C)", clock.periods))

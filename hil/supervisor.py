@@ -37,13 +37,19 @@ class Supervisor:
     stale_after_s: float
     limit_tolerance: float = 1e-6
 
-    def joints(self, q_target: np.ndarray, q_measured: np.ndarray) -> tuple[np.ndarray, bool]:
-        """The command to send: inside the limits, at most `max_step` per joint; (q, step limited)."""
+    def joints(self, q_target: np.ndarray, q_previous: np.ndarray) -> tuple[np.ndarray, bool]:
+        """The command to send: inside the limits, at most `max_step` per joint from the previous
+        command `q_previous`; (q, step limited).
+
+        The step is bounded against the last command, not the measured position: a real-time card
+        reports its position a segment or two late, and bounding against that would throttle the
+        arm to a fraction of `max_step` (the card's stall check watches the measured side).
+        """
         clamped, violations = clamp_to_limits(q_target, self.lower, self.upper, self.names)
         worst = [v for v in violations if abs(v.value - v.limit) > self.limit_tolerance]
         if worst:
             raise SafetyStop("supervisor/joint_limits", f"target outside the joint limits: {worst[0]}")
-        q_cmd, limited = limit_step(clamped, q_measured, self.max_step)
+        q_cmd, limited = limit_step(clamped, q_previous, self.max_step)
         z = tool_pose(self.geometry, q_cmd).position[2]
         if z < -self.table_margin:
             raise SafetyStop("supervisor/workspace",

@@ -21,6 +21,7 @@ from __future__ import annotations
 import atexit
 import contextlib
 import functools
+import json
 import math
 import operator
 import os
@@ -111,9 +112,12 @@ def software_versions() -> dict[str, str]:
 
 
 def _flatten(prefix: str, value: Any, out: dict[str, str]) -> None:
+    """Mappings become dotted keys; lists (placements, faults) are JSON text, so tools can parse them."""
     if isinstance(value, Mapping):
         for key, item in value.items():
             _flatten(f"{prefix}.{key}" if prefix else str(key), item, out)
+    elif isinstance(value, (list, tuple)):
+        out[prefix] = json.dumps(value, default=str)
     else:
         out[prefix] = str(value)
 

@@ -1,0 +1,59 @@
+"""The bench's two cameras from the bench file: rendered on an emulated bench, opened on a physical one.
+
+Both kinds hand the loop the same `drivers.cameras.Camera` interface. A physical camera is read
+by a grabber thread (`LatestFrameCamera`) so that a 30 fps device never blocks a 50 Hz loop;
+its frames carry `time.monotonic()` stamps, which is the clock the stale-camera check compares
+them with (`camera_clock`).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import time
+from collections.abc import Callable
+
+from drivers.cameras import Camera, CameraError, LatestFrameCamera
+from hil.config import BenchConfig, CameraConfig
+from hil.config_files import BenchConfigError
+from sim_backends.pinhole import GripperCameraMount, PinholeCamera
+
+#: the clock physical cameras stamp their frames with (and the stale check reads)
+camera_clock: Callable[[], float] = time.monotonic
+
+
+def pinhole_model(camera: CameraConfig) -> PinholeCamera:
+    """The renderer's camera model for a configured camera (k1, k2 only: the config refuses the rest)."""
+    k1, k2 = camera.distortion[:2]
+    return PinholeCamera(fx=camera.fx, fy=camera.fy, cx=camera.cx, cy=camera.cy, width=camera.width,
+                         height=camera.height, k1=k1, k2=k2)
+
+
+def gripper_mount(bench: BenchConfig, z_move: float, object_top: float) -> GripperCameraMount:
+    """The gripper camera's place on the tool: `mount_behind` if given, else the offset that puts a
+    point under the jaws at the travel height on the reference pixel's image row."""
+    if bench.gripper_behind is not None:
+        return GripperCameraMount(behind=bench.gripper_behind, above=bench.gripper_above)
+    return GripperCameraMount.for_reference_pixel(pinhole_model(bench.gripper), bench.reference_pixel[1],
+                                                  bench.gripper_above, z_move - object_top)
+
+
+def open_physical_cameras(bench: BenchConfig, stack: contextlib.ExitStack) -> dict[str, Camera]:
+    """Open the overhead and gripper cameras (released by `stack`); one line naming the key if one fails.
+
+    Each must deliver a first frame of the configured size, so a wrong device or resolution is
+    caught before the arm moves.
+    """
+    cameras: dict[str, Camera] = {}
+    for cfg in (bench.overhead, bench.gripper):
+        where = f"{bench.path}: bench.cameras.{cfg.name}.source"
+        try:
+            cam = stack.enter_context(LatestFrameCamera.open(cfg.source, clock=camera_clock))
+            first = cam.read()
+        except CameraError as exc:
+            raise BenchConfigError(f"{where}: {exc}") from None
+        h, w = first.image.shape[:2]
+        if (w, h) != (cfg.width, cfg.height):
+            raise BenchConfigError(f"{where}: camera {cfg.source} delivers {w}x{h} frames, the bench file says "
+                                   f"{cfg.width}x{cfg.height} (the intrinsics belong to that size)")
+        cameras[cfg.name] = cam
+    return cameras
