@@ -8,6 +8,7 @@ from drivers.errors import (
     DeviceTimeout,
     DriverError,
     LifecycleError,
+    NoGripper,
     ProtocolError,
     TargetOutOfLimits,
 )
@@ -24,6 +25,7 @@ __all__ = [
     "JointState",
     "Lifecycle",
     "LifecycleError",
+    "NoGripper",
     "ProtocolError",
     "TargetOutOfLimits",
     "available_drivers",

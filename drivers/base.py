@@ -1,7 +1,8 @@
 """The one contract every arm driver implements.
 
 A driver owns a transport (a serial port or a CAN bus) and the device units behind it
-(steps, ticks, counts). Above this contract everything is SI: radians, rad/s, seconds.
+(steps, ticks, counts). Above this contract everything is SI: radians, rad/s, seconds; a
+gripper's jaw is a dimensionless closure, 0.0 fully open .. 1.0 fully closed.
 The lifecycle follows ros2_control's hardware components:
 
     UNCONFIGURED --open()--> UNCONFIGURED (connected) --configure()--> INACTIVE
@@ -23,7 +24,7 @@ from typing import Any, TypeVar
 
 import numpy as np
 
-from drivers.errors import DeviceFault, DriverError, LifecycleError, TargetOutOfLimits
+from drivers.errors import DeviceFault, DriverError, LifecycleError, NoGripper, TargetOutOfLimits
 
 
 class Lifecycle(enum.Enum):
@@ -58,7 +59,8 @@ class JointState:
     `stamp` is the device clock in seconds (the card's clock for the pulse card),
     `host_time` the host's monotonic clock when the state arrived. `faults` holds the names
     of latched device faults (empty when healthy); `residual` is the part of the last
-    target that the joint resolution could not represent [rad].
+    target that the joint resolution could not represent [rad]. `gripper` is the measured jaw
+    closure (0.0 fully open .. 1.0 fully closed, dimensionless), None when the arm has no gripper.
     """
 
     stamp: float
@@ -68,6 +70,7 @@ class JointState:
     faults: tuple[str, ...] = ()
     residual: np.ndarray = field(default_factory=lambda: np.zeros(0))
     flags: tuple[str, ...] = ()
+    gripper: float | None = None
 
 
 _T = TypeVar("_T")
@@ -77,8 +80,9 @@ class ArmDriver(ABC):
     """Base of every arm driver: lifecycle bookkeeping around the device hooks.
 
     Subclasses implement the `_on_*` hooks and `_write`/`_read`; this class checks the
-    lifecycle, validates targets against the joint limits, and moves to ERROR when a hook
-    raises a DriverError, so every driver behaves the same way at the contract.
+    lifecycle, validates targets against the joint limits (and a gripper target against [0, 1]),
+    and moves to ERROR when a hook raises a DriverError, so every driver behaves the same way at
+    the contract. A driver with a gripper overrides `has_gripper`.
     """
 
     def __init__(self, device: str, joints: Sequence[JointSpec]) -> None:
@@ -98,6 +102,11 @@ class ArmDriver(ABC):
     def joint_names(self) -> tuple[str, ...]:
         """Joint names, in command order."""
         return tuple(j.name for j in self._joints)
+
+    @property
+    def has_gripper(self) -> bool:
+        """True when the arm has a gripper that `write(..., gripper=)` commands and `read()` reports."""
+        return False
 
     @property
     def state(self) -> Lifecycle:
@@ -176,8 +185,12 @@ class ArmDriver(ABC):
         self.close()
 
     # --- per period --------------------------------------------------------------------
-    def write(self, targets: Sequence[float] | np.ndarray, period: float) -> None:
-        """Command joint position targets [rad] to be reached over the next `period` [s]."""
+    def write(self, targets: Sequence[float] | np.ndarray, period: float, gripper: float | None = None) -> None:
+        """Command joint position targets [rad] to be reached over the next `period` [s].
+
+        `gripper` is the jaw closure target (0.0 open .. 1.0 closed); None keeps the last one. A
+        refused target (TargetOutOfLimits, NoGripper) sends nothing and leaves the state unchanged.
+        """
         self._require({Lifecycle.ACTIVE}, "write")
         q = np.asarray(targets, dtype=float)
         if q.shape != (len(self._joints),):
@@ -193,7 +206,21 @@ class ArmDriver(ABC):
                     f"target {value:.6g} rad for joint {joint.name} outside "
                     f"[{joint.lower:.6g}, {joint.upper:.6g}]",
                 )
-        self._guarded(lambda: self._write(q, period))
+        closure = self._check_gripper(gripper)
+        self._guarded(lambda: self._write(q, period, closure))
+
+    def _check_gripper(self, gripper: float | None) -> float | None:
+        """The gripper target as a float in [0, 1], or None; raises before anything is sent."""
+        if gripper is None:
+            return None
+        if not self.has_gripper:
+            raise NoGripper(self.device, f"gripper target {gripper!r} given, but this arm has no gripper")
+        if isinstance(gripper, bool) or not isinstance(gripper, int | float | np.number):
+            raise TargetOutOfLimits(self.device, f"gripper target must be a number in [0, 1], got {gripper!r}")
+        value = float(gripper)
+        if not (math.isfinite(value) and 0.0 <= value <= 1.0):
+            raise TargetOutOfLimits(self.device, f"gripper target {value:.6g} outside [0, 1] (0 open, 1 closed)")
+        return value
 
     def read(self) -> JointState:
         """Measured joint state (after the last write, or a fresh poll)."""
@@ -251,7 +278,8 @@ class ArmDriver(ABC):
     def _on_close(self) -> None: ...
 
     @abstractmethod
-    def _write(self, targets: np.ndarray, period: float) -> None: ...
+    def _write(self, targets: np.ndarray, period: float, gripper: float | None) -> None:
+        """Send validated joint targets [rad] and a gripper closure target (None: keep the last)."""
 
     @abstractmethod
     def _read(self) -> JointState: ...

@@ -24,6 +24,10 @@ class TargetOutOfLimits(DriverError):
     """A joint target lies outside the joint's limits; nothing was sent."""
 
 
+class NoGripper(DriverError):
+    """A gripper target was given to an arm that has no gripper; nothing was sent."""
+
+
 class ProtocolError(DriverError):
     """The device answered with something the protocol does not allow, or refused (NAK)."""
 

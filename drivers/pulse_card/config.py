@@ -1,8 +1,9 @@
 """Configuration of a pulse-card arm: SI in, the card's step units out.
 
 A configuration entry (a TOML table or a dict) names every joint with its limits and its
-drive train; this module validates it with messages that name the key, and converts it
-into the card's AXIS_CONFIG values.
+drive train, and optionally a parallel-jaw gripper (`gripper`: a drive train plus the axis
+angles of the open and the closed jaw); this module validates it with messages that name the
+key, and converts it into the card's AXIS_CONFIG values.
 """
 
 from __future__ import annotations
@@ -79,6 +80,48 @@ class StepperJoint:
         )
 
 
+GRIPPER_AXIS_NAME = "gripper"
+"""The gripper's axis name in fault messages and descriptions (no joint may take it)."""
+
+
+@dataclass(frozen=True)
+class StepperGripper:
+    """A stepper-driven parallel-jaw gripper: its axis, and the axis angles [rad] of the open and closed jaw.
+
+    `axis` is the drive as a joint named "gripper" whose limits are the jaw travel (the card
+    enforces them as soft limits) and whose counter 0 is angle 0. Closure, 0.0 open .. 1.0 closed,
+    maps linearly onto the whole steps between the ends of travel, so 0.0 and 1.0 are exact.
+    """
+
+    axis: StepperJoint
+    open: float
+    closed: float
+
+    @cached_property
+    def open_steps(self) -> int:
+        """Step counter of the fully open jaw (the travel end rounded inward, like the soft limit)."""
+        return self.travel_steps[0] if self.open < self.closed else self.travel_steps[1]
+
+    @cached_property
+    def closed_steps(self) -> int:
+        """Step counter of the fully closed jaw."""
+        return self.travel_steps[1] if self.open < self.closed else self.travel_steps[0]
+
+    @cached_property
+    def travel_steps(self) -> tuple[int, int]:
+        """The jaw travel (low, high) in whole steps inside [open, closed]: the card's soft limits."""
+        cfg = self.axis.axis_config(0)
+        return cfg.limit_min, cfg.limit_max
+
+    def target_steps(self, closure: float) -> int:
+        """Absolute step target of a closure in [0, 1] (round half to even)."""
+        return round(self.open_steps + closure * (self.closed_steps - self.open_steps))
+
+    def closure(self, steps: int) -> float:
+        """Closure of a step counter: 0.0 at the open end, 1.0 at the closed end."""
+        return (steps - self.open_steps) / (self.closed_steps - self.open_steps)
+
+
 @dataclass(frozen=True)
 class PulseCardConfig:
     """Everything the pulse-card driver needs besides the device string."""
@@ -89,6 +132,22 @@ class PulseCardConfig:
     retries: int = 3
     watchdog: float = 0.5
     zero_on_configure: bool = False
+    gripper: StepperGripper | None = None
+
+    @property
+    def n_axes(self) -> int:
+        """Card axes the arm uses: one per joint, then the gripper's."""
+        return len(self.joints) + (self.gripper is not None)
+
+    @property
+    def axis_names(self) -> tuple[str, ...]:
+        """Name of each card axis, in axis order: the joints, then "gripper"."""
+        return tuple(j.name for j in self.joints) + ((GRIPPER_AXIS_NAME,) if self.gripper is not None else ())
+
+    def axis_configs(self) -> list[AxisConfig]:
+        """AXIS_CONFIG of every card axis, in axis order (the gripper's is axis n_joints)."""
+        drives = [*self.joints, *([self.gripper.axis] if self.gripper is not None else [])]
+        return [d.axis_config(i) for i, d in enumerate(drives)]
 
     @classmethod
     def from_mapping(cls, entry: Mapping[str, Any], source: str = "driver config") -> PulseCardConfig:
@@ -97,14 +156,22 @@ class PulseCardConfig:
         joints_raw = entry.get("joints")
         if not isinstance(joints_raw, list) or not joints_raw:
             raise ConfigError(source, "'joints' must be a non-empty list of joint tables")
-        if len(joints_raw) > 8:
-            raise ConfigError(source, f"'joints' has {len(joints_raw)} entries; the card drives at most 8")
+        gripper_raw = entry.get("gripper")
+        axes = len(joints_raw) + (gripper_raw is not None)
+        if axes > 8:
+            with_gripper = " and a gripper" if gripper_raw is not None else ""
+            raise ConfigError(source, f"'joints' has {len(joints_raw)} entries{with_gripper}; "
+                              "the card drives at most 8 axes")
         joints = tuple(_joint(j, f"{source}: joints[{i}]") for i, j in enumerate(joints_raw))
         names = [j.name for j in joints]
         if len(set(names)) != len(names):
             raise ConfigError(source, f"joint names must be unique, got {names}")
+        gripper = None if gripper_raw is None else _gripper(gripper_raw, f"{source}: gripper")
+        if gripper is not None and GRIPPER_AXIS_NAME in names:
+            raise ConfigError(source, f"a joint may not be named '{GRIPPER_AXIS_NAME}' when there is a gripper")
         return cls(
             joints=joints,
+            gripper=gripper,
             baudrate=reader.integer("baudrate", 1_000_000, low=1200),
             reply_timeout=reader.number("reply_timeout", 0.05, low=1e-3, high=5.0),
             retries=reader.integer("retries", 3, low=0, high=20),
@@ -174,6 +241,26 @@ class _Reader:
         return gear
 
 
+def _drive_train(r: _Reader, where: str) -> dict[str, Any]:
+    """The stepper keys a joint and the gripper share, as StepperJoint fields."""
+    microsteps = r.integer("microsteps", 8, low=1, high=256)
+    if microsteps & (microsteps - 1):
+        raise ConfigError(where, f"'microsteps' = {microsteps} must be a power of two")
+    drive = {
+        "steps_per_rev": r.integer("steps_per_rev", 200, low=1, high=65535),
+        "microsteps": microsteps,
+        "gear": r.gear("gear_ratio"),
+        "invert_dir": r.boolean("invert_dir", False),
+        "max_velocity": r.number("max_velocity", 1.0, low=1e-6),
+        "max_acceleration": r.number("max_acceleration", 5.0, low=1e-6),
+        "min_velocity": r.number("min_velocity", 0.0, low=0.0),
+        "stall_tolerance": r.number("stall_tolerance", 0.0, low=0.0),
+    }
+    if drive["min_velocity"] > drive["max_velocity"]:
+        raise ConfigError(where, "'min_velocity' must not exceed 'max_velocity'")
+    return drive
+
+
 def _joint(table: Any, where: str) -> StepperJoint:
     r = _Reader(table, where)
     name = r.string("name")
@@ -181,26 +268,23 @@ def _joint(table: Any, where: str) -> StepperJoint:
     upper = r.number("upper", None)
     if not lower < upper:
         raise ConfigError(where, f"'lower' ({lower}) must be below 'upper' ({upper})")
-    microsteps = r.integer("microsteps", 8, low=1, high=256)
-    if microsteps & (microsteps - 1):
-        raise ConfigError(where, f"'microsteps' = {microsteps} must be a power of two")
-    joint = StepperJoint(
-        name=name,
-        lower=lower,
-        upper=upper,
-        steps_per_rev=r.integer("steps_per_rev", 200, low=1, high=65535),
-        microsteps=microsteps,
-        gear=r.gear("gear_ratio"),
-        invert_dir=r.boolean("invert_dir", False),
-        max_velocity=r.number("max_velocity", 1.0, low=1e-6),
-        max_acceleration=r.number("max_acceleration", 5.0, low=1e-6),
-        min_velocity=r.number("min_velocity", 0.0, low=0.0),
-        stall_tolerance=r.number("stall_tolerance", 0.0, low=0.0),
-        home=r.number("home", 0.0),
-        soft_limits=r.boolean("soft_limits", True),
-    )
-    if joint.min_velocity > joint.max_velocity:
-        raise ConfigError(where, "'min_velocity' must not exceed 'max_velocity'")
+    joint = StepperJoint(name=name, lower=lower, upper=upper, **_drive_train(r, where),
+                         home=r.number("home", 0.0), soft_limits=r.boolean("soft_limits", True))
     if not joint.lower <= joint.home <= joint.upper:
         raise ConfigError(where, f"'home' ({joint.home}) must lie within [lower, upper]")
     return joint
+
+
+def _gripper(table: Any, where: str) -> StepperGripper:
+    r = _Reader(table, where)
+    open_, closed = r.number("open", None), r.number("closed", None)
+    if open_ == closed:
+        raise ConfigError(where, f"'open' ({open_}) and 'closed' ({closed}) must differ")
+    axis = StepperJoint(name=GRIPPER_AXIS_NAME, lower=min(open_, closed), upper=max(open_, closed),
+                        **_drive_train(r, where), home=0.0, soft_limits=True)
+    gripper = StepperGripper(axis, open_, closed)
+    lo, hi = gripper.travel_steps
+    if lo >= hi:
+        raise ConfigError(where, f"'open' ({open_}) and 'closed' ({closed}) are less than one step "
+                          f"({axis.step_angle:.6g} rad) apart")
+    return gripper

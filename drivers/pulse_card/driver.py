@@ -2,7 +2,9 @@
 
 One MOVE round trip per control period: the host turns each absolute joint target into an
 absolute step target (round half to even), sends the difference to where the card's queue
-will end (`planned`), and gets the card's STATUS back in the same exchange.
+will end (`planned`), and gets the card's STATUS back in the same exchange. A configured
+gripper is one more card axis (axis n_joints): the host keeps its closure target and moves the
+axis toward it within the gripper's rate and acceleration limits in the same MOVE frame.
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ import serial
 from drivers.base import ArmDriver, JointSpec, JointState
 from drivers.errors import DeviceDisconnected, DeviceFault, DeviceTimeout, ProtocolError
 from drivers.pulse_card.config import PulseCardConfig
+from drivers.pulse_card.profile import steps_toward
 from drivers.pulse_card.wire import (
     ACK_BIT,
     NAK,
@@ -87,15 +90,24 @@ class PulseCardDriver(ArmDriver):
         self._home = np.array([j.home for j in config.joints])
         self._clock_base = 0
         self._clock_last: int | None = None
+        self._n_axes = config.n_axes
+        self._gripper_target: float | None = None  # closure; set to where the jaw is on enable
+        self._gripper_rate = 0  # steps/s of the gripper's last segment (the card's r_prev)
 
     @classmethod
     def from_config(cls, entry: Mapping[str, Any], device: str) -> PulseCardDriver:
         """Factory used by `drivers.make_driver`."""
         return cls(PulseCardConfig.from_mapping(entry, source=f"pulse_card driver for {device}"), device)
 
+    @property
+    def has_gripper(self) -> bool:
+        """True when the configuration has a [driver.gripper] table."""
+        return self.config.gripper is not None
+
     def describe(self) -> dict[str, Any]:
-        """Driver, device and card identity."""
+        """Driver, device, the card's axes by name, and the card's identity."""
         info = super().describe()
+        info["axes"] = list(self.config.axis_names)
         if self.identity is not None:
             info.update(
                 model=self.identity.model,
@@ -191,8 +203,8 @@ class PulseCardDriver(ArmDriver):
             status = Status.decode(payload)
         except ValueError as exc:
             raise ProtocolError(self.device, f"bad STATUS in reply to {cmd.name}: {exc}") from exc
-        if len(status.axes) < len(self.joints):
-            raise ProtocolError(self.device, f"STATUS has {len(status.axes)} axes, need {len(self.joints)}")
+        if len(status.axes) < self._n_axes:
+            raise ProtocolError(self.device, f"STATUS has {len(status.axes)} axes, need {self._n_axes}")
         self._status = status
         self._status_host_time = time.monotonic()
         self.counters.card_crc_errors = status.crc_errors
@@ -214,7 +226,7 @@ class PulseCardDriver(ArmDriver):
         names = []
         for fault in bit_names(status.faults, Fault):
             if fault in ("stall", "limit") and status.fault_axes:
-                axes = [self.joints[i].name for i in range(len(self.joints)) if status.fault_axes >> i & 1]
+                axes = [name for i, name in enumerate(self.config.axis_names) if status.fault_axes >> i & 1]
                 names.append(f"{fault} ({', '.join(axes)})")
             else:
                 names.append(fault)
@@ -245,38 +257,54 @@ class PulseCardDriver(ArmDriver):
             raise ProtocolError(
                 self.device, f"card speaks protocol v{identity.protocol_version}, driver v{PROTOCOL_VERSION}"
             )
-        if identity.n_axes < len(self.joints):
-            raise ProtocolError(self.device, f"card has {identity.n_axes} axes, config names {len(self.joints)} joints")
+        if identity.n_axes < self._n_axes:
+            gripper = f" and a gripper ({self._n_axes} axes)" if self.has_gripper else ""
+            raise ProtocolError(self.device,
+                                f"card has {identity.n_axes} axes, config names {len(self.joints)} joints{gripper}")
         return identity
 
     def _on_configure(self) -> None:
-        for axis, joint in enumerate(self.config.joints):
-            self._request(Command.CONFIG_AXIS, joint.axis_config(axis).encode())
+        for axis_config in self.config.axis_configs():
+            self._request(Command.CONFIG_AXIS, axis_config.encode())
         if self.config.zero_on_configure:
-            self._request(Command.ZERO, encode_zero((1 << len(self.joints)) - 1))
+            self._request(Command.ZERO, encode_zero((1 << self._n_axes) - 1))
         self._poll_status()
 
     def _on_enable(self) -> None:
         watchdog_ms = min(65535, round(self.config.watchdog * 1000))
         self._request(Command.ENABLE, encode_enable(True, watchdog_ms))
-        self._check_faults(self._poll_status())
+        status = self._poll_status()
+        self._check_faults(status)
         self._residual[:] = 0.0
+        self._hold_gripper(status)
+
+    def _hold_gripper(self, status: Status) -> None:
+        """Make where the jaw is now its target, from rest: enabling or stopping never moves it."""
+        self._gripper_rate = 0
+        gripper = self.config.gripper
+        if gripper is not None:
+            self._gripper_target = gripper.closure(status.axes[len(self.joints)].planned)
 
     def _on_disable(self) -> None:
         self._request(Command.ENABLE, encode_enable(False, 0))
 
     def _on_stop(self) -> None:
         self._ramp_down()
-        self._decode_status(self._request(Command.STOP), Command.STOP)
+        status = self._decode_status(self._request(Command.STOP), Command.STOP)
+        self._hold_gripper(status)
         self._request(Command.ENABLE, encode_enable(False, 0))
 
     def _ramp_down(self) -> None:
-        """Decelerate every axis at its max acceleration until it is below its start rate."""
+        """Decelerate every axis at its max acceleration until it is below its start rate.
+
+        The gripper decelerates like a joint but never past its target: a stop leaves the jaw
+        where it was going or short of it, never opening it (what it holds stays held).
+        """
         assert self._status is not None
         period_us = self._last_period_us
         t = period_us / 1e6
-        rates = [a.rate for a in self._status.axes[: len(self.joints)]]
-        cfg = [j.axis_config(i) for i, j in enumerate(self.config.joints)]
+        rates = [a.rate for a in self._status.axes[: self._n_axes]]
+        cfg = self.config.axis_configs()
         for _ in range(_MAX_RAMP_SEGMENTS):
             if all(abs(r) <= c.min_rate for r, c in zip(rates, cfg, strict=True)):
                 return
@@ -285,8 +313,20 @@ class PulseCardDriver(ArmDriver):
                 for r, c in zip(rates, cfg, strict=True)
             ]
             counts = [int(r * t) for r in rates]
+            if self.has_gripper:
+                counts[-1] = self._gripper_ramp_count(counts[-1])
+                rates[-1] = int(counts[-1] / t)
             status = self._decode_status(self._request(Command.MOVE, encode_move(period_us, counts)), Command.MOVE)
             self._check_faults(status)
+
+    def _gripper_ramp_count(self, count: int) -> int:
+        """A ramp-down count for the gripper, cut so that the jaw does not pass its target."""
+        gripper = self.config.gripper
+        assert gripper is not None and self._status is not None and self._gripper_target is not None
+        remaining = gripper.target_steps(self._gripper_target) - self._status.axes[len(self.joints)].planned
+        if count == 0 or remaining == 0 or (count > 0) != (remaining > 0):
+            return 0
+        return int(math.copysign(min(abs(count), abs(remaining)), count))
 
     def _on_emergency_stop(self) -> None:
         self._request(Command.ESTOP, retries=1)
@@ -309,10 +349,12 @@ class PulseCardDriver(ArmDriver):
 
     # --- per period --------------------------------------------------------------------
     def zero(self) -> None:
-        """Declare the current pose the home pose: every joint's counter becomes 0."""
+        """Declare the current pose the home pose: every axis's counter (the gripper's too) becomes 0."""
         self._require_connected()
-        self._guarded(lambda: self._request(Command.ZERO, encode_zero((1 << len(self.joints)) - 1)))
-        self._guarded(self._poll_status)
+        self._guarded(lambda: self._request(Command.ZERO, encode_zero((1 << self._n_axes) - 1)))
+        status = self._guarded(self._poll_status)
+        if self._gripper_target is not None:
+            self._hold_gripper(status)
 
     def _require_connected(self) -> None:
         if self._port is None:
@@ -322,30 +364,46 @@ class PulseCardDriver(ArmDriver):
         """Absolute step targets for joint targets [rad] (round half to even)."""
         return np.rint((targets - self._home) / self._step_angle).astype(np.int64)
 
-    def _write(self, targets: np.ndarray, period: float) -> None:
+    def _write(self, targets: np.ndarray, period: float, gripper: float | None) -> None:
         assert self._status is not None
         period_us = round(period * 1e6)
         if not 1 <= period_us <= 0xFFFFFFFF:
             raise ProtocolError(self.device, f"period {period} s does not fit the card's u32 microseconds")
         n_target = self.step_targets(targets)
         planned = np.array([a.planned for a in self._status.axes[: len(self.joints)]], dtype=np.int64)
-        counts = n_target - planned
-        if np.any(np.abs(counts) > 2**31 - 1):
+        counts = [int(c) for c in n_target - planned]
+        if any(abs(c) > 2**31 - 1 for c in counts):
             raise ProtocolError(self.device, "step count does not fit the card's i32")
+        realtime = self.identity is not None and not self.identity.lockstep
+        if gripper is not None:
+            self._gripper_target = gripper
+        if self.has_gripper:
+            if realtime and self._status.queue_depth == 0:
+                self._gripper_rate = 0  # the queue ran dry: the jaw motor has stopped
+            counts.append(self._gripper_count(period_us))
         self._residual = targets - (self._home + n_target * self._step_angle)
         self._last_period_us = period_us
-        realtime = self.identity is not None and not self.identity.lockstep
         if realtime and self._status.queue_depth == 0:
             # A real-time card idles when its queue runs dry, and restarts from rest under its
             # acceleration limit. Starting from rest, queue one still segment first, so that
             # every MOVE lands behind the one executing: one period of lead absorbs jitter.
             self._decode_status(self._request(Command.MOVE, encode_move(period_us, [0] * len(counts))), Command.MOVE)
-        payload = self._request(Command.MOVE, encode_move(period_us, [int(c) for c in counts]))
+        payload = self._request(Command.MOVE, encode_move(period_us, counts))
         status = self._decode_status(payload, Command.MOVE)
         if realtime and status.queue_depth < 2:
             self.counters.queue_underruns += 1
         self._status_fresh = True
         self._check_faults(status)
+
+    def _gripper_count(self, period_us: int) -> int:
+        """This period's gripper steps toward its closure target; remembers the segment's rate."""
+        gripper = self.config.gripper
+        assert gripper is not None and self._status is not None and self._gripper_target is not None
+        remaining = gripper.target_steps(self._gripper_target) - self._status.axes[len(self.joints)].planned
+        config = gripper.axis.axis_config(len(self.joints))
+        count = steps_toward(remaining, self._gripper_rate, config, period_us)
+        self._gripper_rate = int(math.copysign(abs(count) * 1_000_000 // period_us, count)) if count else 0
+        return count
 
     def _read(self) -> JointState:
         # The STATUS that came back with this period's MOVE is the measurement, as long as
@@ -366,4 +424,6 @@ class PulseCardDriver(ArmDriver):
             faults=self._fault_names(status),
             residual=self._residual.copy(),
             flags=bit_names(status.flags, Flag),
+            gripper=None if self.config.gripper is None else self.config.gripper.closure(
+                status.axes[len(self.joints)].position),
         )
