@@ -71,7 +71,8 @@ def _build_parser() -> argparse.ArgumentParser:
 
     emulate = sub.add_parser("emulate", help="serve an emulated device on a pseudo-terminal")
     emulate.add_argument("device", choices=["pulse-card"], help="which device to emulate")
-    emulate.add_argument("--axes", type=int, default=5, choices=range(1, 9), metavar="N", help="axes 1-8 (5)")
+    emulate.add_argument("--axes", type=int, default=6, choices=range(1, 9), metavar="N",
+                         help="axes 1-8 (6: the built-in bench's 5 joints and its gripper)")
     emulate.add_argument("--mode", choices=["lockstep", "realtime"], default="realtime",
                          help="realtime follows the wall clock (default); lockstep integrates each MOVE's period")
     emulate.add_argument("--seed", type=int, default=0, help="seed for injected faults")

@@ -26,14 +26,16 @@ def default_driver_entry() -> dict[str, Any]:
 def emulated_pulse_card_arm(entry: Mapping[str, Any] | None = None, *, mode: str = "lockstep",
                             faults: FaultPlan | None = None,
                             enable: bool = True) -> Iterator[tuple[PulseCardEmulator, PulseCardDriver]]:
-    """Start an emulated card with one axis per configured joint and yield it with an ACTIVE driver.
+    """Start an emulated card with one axis per configured joint (plus one for a configured gripper)
+    and yield it with an ACTIVE driver.
 
     Everything is closed on every exit path: driver first (it disables the card), then the emulator.
     """
     entry = dict(entry) if entry is not None else default_driver_entry()
     if entry.get("driver") != "pulse_card":
         raise BenchConfigError(f"the emulated arm needs driver = \"pulse_card\", got {entry.get('driver')!r}")
-    with PulseCardEmulator(n_axes=len(entry.get("joints", [])) or 1, mode=mode, faults=faults) as emulator:
+    n_axes = len(entry.get("joints", [])) + ("gripper" in entry)
+    with PulseCardEmulator(n_axes=n_axes or 1, mode=mode, faults=faults) as emulator:
         driver = make_driver(entry, emulator.device_path)
         assert isinstance(driver, PulseCardDriver)
         with driver:
@@ -53,3 +55,17 @@ def true_joint_angles(emulator: PulseCardEmulator, driver: PulseCardDriver) -> n
     with emulator.lock:
         steps = [emulator.card.axes[i].encoder for i in range(len(joints))]
     return np.array([j.to_angle(s) for j, s in zip(joints, steps, strict=True)])
+
+
+def true_gripper_closure(emulator: PulseCardEmulator, driver: PulseCardDriver) -> float | None:
+    """The jaw's real closure (0 open .. 1 closed) from the emulated gripper motor's encoder; None without a gripper.
+
+    The world's ground truth for grasping, next to `true_joint_angles`; the controller sees only
+    the driver's measured `JointState.gripper`.
+    """
+    gripper = driver.config.gripper
+    if gripper is None:
+        return None
+    with emulator.lock:
+        steps = emulator.card.axes[len(driver.config.joints)].encoder
+    return gripper.closure(steps)

@@ -127,7 +127,7 @@ def test_demo_on_a_real_time_card_paces_itself() -> None:
     from sim_backends.pulse_card import PulseCardEmulator
 
     out = io.StringIO()
-    with PulseCardEmulator(n_axes=5, mode="realtime") as emu:
+    with PulseCardEmulator(n_axes=6, mode="realtime") as emu:  # 5 joints and the gripper
         assert run_demo(device=emu.device_path, out=out) == 0
         counters = [emu.card.axes[i].position for i in range(5)]
     text = out.getvalue()

@@ -31,11 +31,12 @@ from drivers.pulse_card.wire import encode_frame
 from sim_backends.pulse_card import FaultPlan, PulseCardEmulator
 
 TS = 0.02
+AXES = 6  # the built-in bench file's 5 joints and its gripper
 
 
 @pytest.fixture
 def emulator() -> Iterator[PulseCardEmulator]:
-    with PulseCardEmulator(n_axes=5, mode="lockstep", seed=1) as emu:
+    with PulseCardEmulator(n_axes=AXES, mode="lockstep", seed=1) as emu:
         yield emu
 
 
@@ -204,7 +205,7 @@ def test_corrupted_frames_both_ways_are_absorbed(active: PulseCardDriver, emulat
 
 def test_random_corruption_at_a_realistic_rate_is_absorbed(arm_entry: dict[str, Any]) -> None:
     plan = FaultPlan(corrupt_rx=0.02, corrupt_tx=0.02, drop_rx=0.01, drop_tx=0.01, seed=7)
-    with PulseCardEmulator(n_axes=5, mode="lockstep", seed=7, faults=plan) as emu:
+    with PulseCardEmulator(n_axes=AXES, mode="lockstep", seed=7, faults=plan) as emu:
         driver = _driver(arm_entry, emu.device_path, reply_timeout=0.02)
         driver.configure()
         driver.enable()
@@ -364,7 +365,7 @@ def test_spy_url_traces_the_frames(arm_entry: dict[str, Any], emulator: PulseCar
 
 def test_same_commands_give_identical_runs(arm_entry: dict[str, Any]) -> None:
     def run() -> list[list[int]]:
-        with PulseCardEmulator(n_axes=5, mode="lockstep", seed=3) as emu:
+        with PulseCardEmulator(n_axes=AXES, mode="lockstep", seed=3) as emu:
             driver = _driver(arm_entry, emu.device_path)
             driver.configure()
             driver.enable()
@@ -380,7 +381,7 @@ def test_same_commands_give_identical_runs(arm_entry: dict[str, Any]) -> None:
 
 
 def test_realtime_card_follows_the_wall_clock(arm_entry: dict[str, Any]) -> None:
-    with PulseCardEmulator(n_axes=5, mode="realtime") as emu:
+    with PulseCardEmulator(n_axes=AXES, mode="realtime") as emu:
         driver = _driver(arm_entry, emu.device_path)
         driver.configure()
         driver.enable()
