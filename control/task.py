@@ -77,11 +77,34 @@ __all__ = [
     "TaskObservation",
     "TaskState",
     "Transition",
+    "gripper_closure",
+    "jaw_reports",
     "table_v_functions",
 ]
 
 ObjectKind = Literal["sphere", "cube"]
 GripperCommand = Literal["open", "close", "hold"]
+
+JAW_CLOSED_AT = 0.99
+"""A measured jaw closure (0 open .. 1 closed) from which the gripper reports closed."""
+JAW_OPEN_AT = 0.01
+"""A measured jaw closure up to which the gripper reports open."""
+_CLOSURE: dict[str, float | None] = {"open": 0.0, "close": 1.0, "hold": None}
+
+
+def gripper_closure(command: GripperCommand) -> float | None:
+    """The jaw closure target of a gripper command: "open" 0.0, "close" 1.0, "hold" None (keep the last)."""
+    try:
+        return _CLOSURE[command]
+    except KeyError:
+        raise ValueError(f"gripper command must be 'open', 'close' or 'hold', got {command!r}") from None
+
+
+def jaw_reports(closure: float | None) -> tuple[bool, bool]:
+    """(closed, open) end-of-travel reports of a measured jaw closure; None (no gripper) reports neither."""
+    if closure is None:
+        return False, False
+    return closure >= JAW_CLOSED_AT, closure <= JAW_OPEN_AT
 
 
 class TaskState(enum.Enum):

@@ -23,10 +23,19 @@ from control.joint_safety import limit_step
 from control.kinematics import TSAI_GEOMETRY, ToolPose, TsaiGeometry, forward, solve_tsai, tool_pose, tsai_arm
 from control.reactive import ReactiveFunction
 from control.reactive_laws import CUBE_PERIOD, DesiredPose, ReactiveStep, ibvs_step
-from control.task import PickPlaceConfig, PickPlaceStateMachine, PickPlaceTask, TaskObservation, TaskState
+from control.task import (
+    GripperCommand,
+    PickPlaceConfig,
+    PickPlaceStateMachine,
+    PickPlaceTask,
+    TaskObservation,
+    TaskState,
+    gripper_closure,
+    jaw_reports,
+)
 from drivers import JointState
 from drivers.pulse_card import PulseCardDriver
-from hil.emulated_arm import default_driver_entry, emulated_pulse_card_arm, true_joint_angles
+from hil.emulated_arm import default_driver_entry, emulated_pulse_card_arm, true_gripper_closure, true_joint_angles
 from hil.trajectory import min_jerk
 from sim_backends.pinhole import GripperCameraMount, PinholeCamera, image_angle_of_square
 from sim_backends.point_world import PointObject, PointWorld
@@ -105,7 +114,12 @@ class PointBench:
         """No joint moved in the last period."""
         return bool(np.all(self.state.velocities == 0.0))
 
-    def command(self, desired: DesiredPose, gripper: str = "hold") -> None:
+    def true_closure(self) -> float:
+        """The jaws' real closure: the emulated gripper motor's position (0.0 on an arm without one)."""
+        closure = true_gripper_closure(self.emulator, self.driver)
+        return 0.0 if closure is None else closure  # no jaws: nothing is ever held
+
+    def command(self, desired: DesiredPose, gripper: GripperCommand = "hold") -> None:
         """IK of the desired pose, joint step limit, one MOVE; then the world's period."""
         target = ToolPose(desired.x, desired.y, desired.z, desired.yaw)
         ik = solve_tsai(self.config.geometry, target, q_current=self.state.positions)
@@ -114,13 +128,13 @@ class PointBench:
         q_cmd, _ = limit_step(ik.q, self.state.positions, self.config.max_joint_step)
         self.write(q_cmd, gripper)
 
-    def write(self, q: np.ndarray, gripper: str = "hold") -> None:
-        """One period: send joint targets, read the measured state, advance the world."""
-        self.driver.write(q, self.config.ts)
+    def write(self, q: np.ndarray, gripper: GripperCommand = "hold") -> None:
+        """One period: send joint and gripper targets, read the measured state, advance the world."""
+        self.driver.write(q, self.config.ts, gripper=gripper_closure(gripper))
         self.state = self.driver.read()
         true = forward(self.arm, self.true_q())
         yaw = math.atan2(true[1, 0], true[0, 0])
-        self.world.step(true[:3, 3], yaw, gripper)
+        self.world.step(true[:3, 3], yaw, self.true_closure())
 
     def move_to(self, pose: ToolPose, duration: float = 2.0) -> None:
         """Joint-space minimum-jerk move to a tool pose (the approach before servoing)."""
@@ -189,9 +203,10 @@ def pick_and_place(bench: PointBench, obj: PointObject, task: PickPlaceTask,
     for period in range(max_periods):
         pixel, angle = bench.observe(obj)
         tool = bench.tool()
+        closed, open_ = jaw_reports(bench.state.gripper)  # what the driver measures, as on a physical arm
         obs = TaskObservation(
             x_e=tool.position, theta_e=tool.yaw, stationary=bench.stationary(), object_pixel=pixel,
-            object_angle=angle, gripper_closed=bench.world.gripper_closed, gripper_open=bench.world.gripper_open,
+            object_angle=angle, gripper_closed=closed, gripper_open=open_,
         )
         command = machine.step(obs, bench.config.ts)
         if machine.state.terminal:

@@ -24,7 +24,16 @@ import numpy as np
 
 from control.kinematics import TSAI_GEOMETRY, ToolPose, forward, solve_tsai, tool_pose, tsai_arm
 from control.reactive_laws import ReactiveStep
-from control.task import PickPlaceConfig, PickPlaceStateMachine, PickPlaceTask, TaskObservation, TaskState
+from control.task import (
+    GripperCommand,
+    PickPlaceConfig,
+    PickPlaceStateMachine,
+    PickPlaceTask,
+    TaskObservation,
+    TaskState,
+    gripper_closure,
+    jaw_reports,
+)
 from control.vision.calibration import TableCalibration, calibrate_table
 from control.vision.classifier import ModelError, ShapeClassifier
 from control.vision.contours import Blob
@@ -34,7 +43,7 @@ from drivers import JointState
 from drivers.errors import DriverError
 from hil.config import BenchConfig, ScenarioConfig
 from hil.config_files import BenchConfigError
-from hil.emulated_arm import emulated_pulse_card_arm, true_joint_angles
+from hil.emulated_arm import emulated_pulse_card_arm, true_gripper_closure, true_joint_angles
 from hil.point_bench import READY_POSE
 from hil.supervisor import SafetyStop, Supervisor
 from hil.synthetic_camera import SyntheticCamera
@@ -241,6 +250,8 @@ class _Bench:
         self.bench, self.scenario, self.emulator, self.driver = bench, scenario, emulator, driver
         self.recorder, self.clock, self.detector, self.result = recorder, clock, detector, result
         self.inject, self.progress = inject, progress
+        if not driver.has_gripper:
+            raise RunError(f"{bench.path}: pick-and-place needs a gripper; add a [driver.gripper] table")
         self.geometry = TSAI_GEOMETRY
         self.arm = tsai_arm(self.geometry)
         self.cell = make_workcell(scenario, seed)
@@ -274,6 +285,12 @@ class _Bench:
         """The arm's real joint angles [rad]: the emulated motors' positions."""
         return true_joint_angles(self.emulator, self.driver)
 
+    def true_closure(self) -> float:
+        """The jaws' real closure (0 open .. 1 closed): the emulated gripper motor's position."""
+        closure = true_gripper_closure(self.emulator, self.driver)
+        assert closure is not None  # __init__ refused an arm without a gripper
+        return closure
+
     def gripper_pose(self) -> np.ndarray:
         """The gripper camera's world pose from FK of the TRUE joint angles."""
         return self.mount.camera_pose(forward(self.arm, self.true_q()))
@@ -283,17 +300,17 @@ class _Bench:
         """An /events entry stamped with the current period."""
         self.recorder.log(self.clock.periods, self.clock.now(), level, source, message)
 
-    def act(self, q_target: np.ndarray, gripper: str = "hold") -> None:
-        """Supervise, write, read, advance the world, record, tick the clock."""
+    def act(self, q_target: np.ndarray, gripper: GripperCommand = "hold") -> None:
+        """Supervise, write (joints and gripper), read, advance the world, record, tick the clock."""
         period, t = self.clock.periods, self.clock.now()
         if self.inject is not None:
             self.inject(period, self.emulator)
         q_cmd, _limited = self.supervisor.joints(q_target, self.state.positions)
         self.q_cmd = q_cmd
-        self.driver.write(q_cmd, self.bench.period_s)
+        self.driver.write(q_cmd, self.bench.period_s, gripper=gripper_closure(gripper))
         self.state = self.driver.read()
         true = forward(self.arm, self.true_q())
-        self.world.step(true[:3, 3], math.atan2(true[1, 0], true[0, 0]), gripper)
+        self.world.step(true[:3, 3], math.atan2(true[1, 0], true[0, 0]), self.true_closure())
         rec = self.recorder
         rec.joint_state("commanded", period, t, self.names, q_cmd)
         rec.joint_state("target", period, t, self.names, q_target)
@@ -342,10 +359,10 @@ class _Bench:
             pixel, angle = (self.observe(obj.colour, obj.kind) if machine.state is TaskState.ALIGN_OBJECT
                             else (None, None))
             tool = tool_pose(self.geometry, self.state.positions)
+            closed, open_ = jaw_reports(self.state.gripper)  # the driver's measured closure, not the world's
             obs = TaskObservation(x_e=tool.position, theta_e=tool.yaw,
                                   stationary=bool(np.all(self.state.velocities == 0.0)), object_pixel=pixel,
-                                  object_angle=angle, gripper_closed=self.world.gripper_closed,
-                                  gripper_open=self.world.gripper_open)
+                                  object_angle=angle, gripper_closed=closed, gripper_open=open_)
             command = machine.step(obs, self.bench.period_s)
             if command.transition is not None:
                 tr = command.transition

@@ -1,10 +1,10 @@
 """The simple work cell: objects and holes as points with a yaw, a two-jaw gripper, a judge.
 
 Enough world for closed-loop tests of the controller before the rendered work cell exists:
-the gripper camera sees an object's centre as a projected point; closing the gripper at the
-object's grasp point attaches it to the tool; opening releases it, and the judge decides
-whether it went into the hole of its kind (a cube only within an orientation tolerance); an object
-released outside every hole drops onto the table.
+the gripper camera sees an object's centre as a projected point; the jaws closing (the arm's
+true jaw closure reaching CLOSED_AT) at the object's grasp point attach it to the tool; opening
+releases it, and the judge decides whether it went into the hole of its kind (a cube only
+within an orientation tolerance); an object released outside every hole drops onto the table.
 """
 
 from __future__ import annotations
@@ -54,37 +54,46 @@ class Placement:
     reason: str
 
 
+CLOSED_AT = 0.99
+"""Closure from which the jaws hold an object (0 open .. 1 closed)."""
+OPEN_AT = 0.01
+"""Closure up to which the jaws count as fully open."""
+
+
 @dataclass
 class PointWorld:
-    """Objects, holes and the gripper; `step()` once per period with the true tool pose."""
+    """Objects, holes and the gripper; `step()` once per period with the true tool pose and jaw closure."""
 
     objects: list[PointObject]
     holes: list[PointHole]
     grasp_tolerance: float = 0.01
     yaw_tolerance: float = math.radians(3.0)
-    gripper_periods: int = 3
     held: PointObject | None = None
     placements: list[Placement] = field(default_factory=list)
-    _grip: int = 0
+    closure: float = 0.0
+    """The jaws' true closure at the last `step()`: 0.0 fully open .. 1.0 fully closed."""
     _held_yaw_offset: float = 0.0
 
     @property
     def gripper_closed(self) -> bool:
-        """True once the jaws have closed completely."""
-        return self._grip >= self.gripper_periods
+        """True while the jaws are (all but) fully closed."""
+        return self.closure >= CLOSED_AT
 
     @property
     def gripper_open(self) -> bool:
-        """True once the jaws have opened completely."""
-        return self._grip <= 0
+        """True while the jaws are (all but) fully open."""
+        return self.closure <= OPEN_AT
 
-    def step(self, tool_point: np.ndarray, tool_yaw: float, gripper: str) -> None:
-        """Advance the jaws by one period toward `gripper` ("open", "close", "hold") and move what is held."""
+    def step(self, tool_point: np.ndarray, tool_yaw: float, closure: float) -> None:
+        """One period with the true tool pose and the jaws' true `closure` (0 open .. 1 closed).
+
+        Closing onto an object's grasp point picks it up; what is held follows the tool; leaving
+        closed releases it, and the judge decides where it went.
+        """
+        if not math.isfinite(closure):
+            raise ValueError(f"closure must be a finite number, got {closure}")
         was_closed = self.gripper_closed
-        if gripper == "close":
-            self._grip = min(self.gripper_periods, self._grip + 1)
-        elif gripper == "open":
-            self._grip = max(0, self._grip - 1)
+        self.closure = float(closure)
         if self.gripper_closed and not was_closed and self.held is None:
             self.held = self._object_at(tool_point)
             if self.held is not None:

@@ -178,3 +178,17 @@ def test_bench_run_benchmark_is_registered_and_reports_its_figures() -> None:
                             "overruns"}
     assert figures["seeds_total"] == 0.0 and figures["realtime_hz"] == 100.0 and figures["realtime_periods"] == 20.0
     assert figures["jitter_max_ms"] >= figures["jitter_p99_ms"] >= figures["jitter_p50_ms"] >= 0.0
+
+
+def test_bench_without_a_gripper_is_refused_in_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from hil.config_files import builtin_config
+
+    text = builtin_config("pulse_card_5dof.toml").read_text()
+    start, end = text.index("[driver.gripper]"), text.index("# --- the bench around the driver")
+    bench = tmp_path / "no_gripper.toml"
+    bench.write_text(text[:start] + text[end:])
+    code = main(["run", str(_scenario(tmp_path, ["red_sphere"])), "--bench", str(bench),
+                 "--out", str(tmp_path / "none.mcap")])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and len(err.splitlines()) == 1, err
+    assert "no_gripper.toml: pick-and-place needs a gripper; add a [driver.gripper] table" in err

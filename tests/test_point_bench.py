@@ -132,9 +132,9 @@ def test_judge_names_wrong_hole_misaligned_cube_and_miss() -> None:
     ]
     for kind, where, yaw, reason in cases:
         obj = PointObject("o", kind, np.array([0.0, 0.0, 0.0]))  # type: ignore[arg-type]
-        world = PointWorld([obj], holes, gripper_periods=1)
-        world.step(np.zeros(3), 0.0, "close")
+        world = PointWorld([obj], holes)
+        world.step(np.zeros(3), 0.0, 1.0)
         assert world.held is obj
-        world.step(where, yaw, "open")
+        world.step(where, yaw, 0.0)
         assert world.placements[-1].reason == reason
         assert world.placements[-1].correct is reason.startswith("in ")

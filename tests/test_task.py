@@ -24,6 +24,8 @@ from control.task import (
     TaskCommand,
     TaskObservation,
     TaskState,
+    gripper_closure,
+    jaw_reports,
     table_v_functions,
 )
 
@@ -495,3 +497,11 @@ def test_observation_checks_and_tolerates_a_non_finite_detection() -> None:
     machine = PickPlaceStateMachine(make_task("sphere"))
     with pytest.raises(ValueError, match=r"step\.ts"):
         machine.step(obs, 0.0)
+
+
+def test_gripper_commands_map_to_closure_targets() -> None:
+    assert (gripper_closure("open"), gripper_closure("close"), gripper_closure("hold")) == (0.0, 1.0, None)
+    with pytest.raises(ValueError, match="got 'grab'"):
+        gripper_closure("grab")  # type: ignore[arg-type]
+    assert jaw_reports(1.0) == (True, False) and jaw_reports(0.0) == (False, True)
+    assert jaw_reports(0.5) == (False, False) and jaw_reports(None) == (False, False)

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from control.kinematics import TSAI_GEOMETRY, ToolPose, solve_tsai
+from sim_backends.point_world import PointObject, PointWorld
 from sim_backends.workcell import (
     COLOURS,
     WorkCellError,
@@ -97,10 +98,10 @@ def test_random_cells_do_not_overlap_and_are_reachable(seed: int) -> None:
 def _place(world, obj_name: str, hole_name: str):  # type: ignore[no-untyped-def]
     obj = next(o for o in world.objects if o.name == obj_name)
     hole = next(h for h in world.holes if h.name == hole_name)
-    for _ in range(world.gripper_periods):
-        world.step(obj.position.copy(), obj.yaw, "close")
-    for _ in range(world.gripper_periods):
-        world.step(hole.position.copy(), hole.yaw, "open")
+    for closure in (0.5, 1.0):
+        world.step(obj.position.copy(), obj.yaw, closure)
+    for closure in (0.5, 0.0):
+        world.step(hole.position.copy(), hole.yaw, closure)
     return world.placements[-1]
 
 
@@ -125,11 +126,35 @@ def test_moved_objects_come_back_from_the_point_world() -> None:
 def test_an_object_released_over_the_table_drops_onto_it() -> None:
     world = default_workcell().to_point_world()
     obj = next(o for o in world.objects if o.name == "red_cube")
-    for _ in range(world.gripper_periods):
-        world.step(obj.position.copy(), obj.yaw, "close")
+    world.step(obj.position.copy(), obj.yaw, 1.0)
     assert world.held is obj
     lifted = np.array([0.2, 0.05, 0.30])
-    for _ in range(world.gripper_periods):
-        world.step(lifted, 0.0, "open")
+    world.step(lifted, 0.0, 0.0)
     assert world.held is None and world.placements[-1].hole is None
     assert np.allclose(obj.position, [0.2, 0.05, 0.0])
+
+
+def test_world_attaches_on_the_true_closure_and_drops_when_it_opens() -> None:
+    obj = PointObject("ball", "sphere", np.array([0.3, 0.0, 0.0]))
+    world = PointWorld([obj], [])
+    at = obj.position.copy()
+    for closure in (0.0, 0.4, 0.98):
+        world.step(at, 0.0, closure)
+        assert world.held is None and not world.gripper_closed
+    assert not world.gripper_open  # 0.98: neither end of travel
+    world.step(at, 0.0, 0.99)  # the transition to closed grasps
+    assert world.held is obj and world.gripper_closed
+    lifted = np.array([0.3, 0.0, 0.2])
+    world.step(lifted, 0.0, 1.0)
+    assert np.array_equal(obj.position, lifted)
+    world.step(lifted, 0.0, 0.9)  # leaving closed releases: it drops onto the table
+    assert world.held is None and world.placements[-1].hole is None
+    assert np.allclose(obj.position, [0.3, 0.0, 0.0])
+    world.step(lifted, 0.0, 0.01)
+    assert world.gripper_open
+    # Jaws already closed when they arrive at the object do not grasp it: only closing does.
+    world.step(np.array([0.0, 0.3, 0.1]), 0.0, 1.0)
+    world.step(obj.position.copy(), 0.0, 1.0)
+    assert world.held is None
+    with pytest.raises(ValueError, match="closure must be a finite number"):
+        world.step(at, 0.0, math.nan)
