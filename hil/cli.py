@@ -36,6 +36,26 @@ def _probability(text: str) -> float:
     return value
 
 
+def _seed(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"{text} is negative")
+    return value
+
+
+def _fps(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not 1.0 <= value <= 240.0:
+        raise argparse.ArgumentTypeError(f"{text} frames per second is outside 1-240")
+    return value
+
+
 _BAUDRATES = (115_200, 230_400, 460_800, 921_600, 1_000_000, 2_000_000)
 
 
@@ -69,16 +89,28 @@ def _build_parser() -> argparse.ArgumentParser:
 
     sub.add_parser("devices", help="list serial ports and CAN interfaces this machine has")
 
-    emulate = sub.add_parser("emulate", help="serve an emulated device on a pseudo-terminal")
-    emulate.add_argument("device", choices=["pulse-card"], help="which device to emulate")
-    emulate.add_argument("--axes", type=int, default=5, choices=range(1, 9), metavar="N", help="axes 1-8 (5)")
+    emulate = sub.add_parser("emulate", help="serve an emulated device (pulse-card: on a pseudo-terminal; bench: "
+                                             "the card, MJPEG cameras over HTTP and the simulated world)")
+    emulate.add_argument("device", choices=["pulse-card", "bench"], help="what to emulate")
+    emulate.add_argument("--axes", type=int, default=6, choices=range(1, 9), metavar="N",
+                         help="axes 1-8 (6: the built-in bench's 5 joints and its gripper)")
     emulate.add_argument("--mode", choices=["lockstep", "realtime"], default="realtime",
                          help="realtime follows the wall clock (default); lockstep integrates each MOVE's period")
-    emulate.add_argument("--seed", type=int, default=0, help="seed for injected faults")
+    emulate.add_argument("--seed", type=_seed, help="seed for injected faults (0); bench: also the work cell's "
+                         "(default: the scenario's)")
     emulate.add_argument("--corrupt", type=_probability, default=0.0, metavar="P",
                          help="probability of a flipped bit per frame, each direction (0)")
     emulate.add_argument("--drop", type=_probability, default=0.0, metavar="P",
                          help="probability of a lost frame, each direction (0)")
+    emulate.add_argument("--bench", dest="bench_file", type=Path, metavar="BENCH",
+                         help="bench: the bench TOML to emulate (default: the built-in one)")
+    emulate.add_argument("--scenario", type=Path, metavar="SCENARIO",
+                         help="bench: the scenario whose work cell the world holds (default: the built-in one)")
+    emulate.add_argument("--fps", type=_fps, default=30.0, help="bench: camera frame rate (30)")
+    emulate.add_argument("--write-bench", type=Path, metavar="OUT.toml",
+                         help="bench: write a physical bench file pointing at the emulated devices")
+    emulate.add_argument("--placements", type=Path, metavar="OUT.json",
+                         help="bench: on exit, write where each released object really went")
 
     bench = sub.add_parser("bench", help="run the benchmarks and print their figures")
     bench.add_argument("names", nargs="*", help="benchmarks to run (default: all)")
@@ -143,9 +175,16 @@ def main(argv: list[str] | None = None) -> int:
 
             return list_devices()
         if args.command == "emulate":
+            if args.device == "bench":
+                from hil.bench_twin import serve_bench
+                from hil.config import load_bench, load_scenario
+
+                bench_cfg, scenario = load_bench(args.bench_file), load_scenario(args.scenario)
+                return serve_bench(bench_cfg, scenario, seed=args.seed, fps=args.fps, write_bench=args.write_bench,
+                                   placements=args.placements, corrupt=args.corrupt, drop=args.drop)
             from hil.emulate import serve_pulse_card
 
-            return serve_pulse_card(args.axes, args.mode, args.seed, args.corrupt, args.drop)
+            return serve_pulse_card(args.axes, args.mode, args.seed or 0, args.corrupt, args.drop)
         if args.command == "bench":
             from hil.bench import run_benchmarks
 

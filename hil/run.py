@@ -25,7 +25,16 @@ import numpy as np
 
 from control.kinematics import TSAI_GEOMETRY, ToolPose, forward, solve_tsai, tool_pose, tsai_arm
 from control.reactive_laws import ReactiveStep
-from control.task import PickPlaceConfig, PickPlaceStateMachine, PickPlaceTask, TaskObservation, TaskState
+from control.task import (
+    GripperCommand,
+    PickPlaceConfig,
+    PickPlaceStateMachine,
+    PickPlaceTask,
+    TaskObservation,
+    TaskState,
+    gripper_closure,
+    jaw_reports,
+)
 from control.vision.calibration import TableCalibration, calibrate_table
 from control.vision.classifier import ModelError, ShapeClassifier
 from control.vision.contours import Blob
@@ -37,7 +46,7 @@ from drivers.errors import DriverError
 from hil.bench_cameras import camera_clock, gripper_mount, open_physical_cameras, pinhole_model
 from hil.config import BenchConfig, ScenarioConfig
 from hil.config_files import BenchConfigError
-from hil.emulated_arm import emulated_pulse_card_arm, true_joint_angles
+from hil.emulated_arm import emulated_pulse_card_arm, true_gripper_closure, true_joint_angles
 from hil.point_bench import READY_POSE
 from hil.supervisor import SafetyStop, Supervisor
 from hil.synthetic_camera import SyntheticCamera
@@ -252,6 +261,8 @@ class _Bench:
         self.bench, self.scenario, self.emulator, self.driver = bench, scenario, emulator, driver
         self.recorder, self.clock, self.detector, self.result = recorder, clock, detector, result
         self.inject, self.progress = inject, progress
+        if not driver.has_gripper:
+            raise RunError(f"{bench.path}: pick-and-place needs a gripper; add a [driver.gripper] table")
         self.geometry = TSAI_GEOMETRY
         self.arm = tsai_arm(self.geometry)
         self.cell = make_workcell(scenario, seed)
@@ -283,6 +294,7 @@ class _Bench:
             self.overhead, self.gripper = cameras["overhead"], cameras["gripper"]
             self.camera_now = camera_clock
         self.state: JointState = driver.read()
+        self.jaw_target = self.state.gripper if self.state.gripper is not None else 0.0
         self.q_cmd = self.state.positions.copy()
         self.obj_name = ""
 
@@ -297,7 +309,14 @@ class _Bench:
         best knowledge there is, the measured state."""
         if self.emulator is None:
             return self.state.positions
-        return true_joint_angles(self.emulator, self.driver)
+        return true_joint_angles(self.emulator, self.driver.config)
+
+    def true_closure(self) -> float:
+        """The jaws' real closure (0 open .. 1 closed): the emulated gripper motor's position."""
+        assert self.emulator is not None  # only an emulated bench has a simulated world
+        closure = true_gripper_closure(self.emulator, self.driver.config)
+        assert closure is not None  # __init__ refused an arm without a gripper
+        return closure
 
     def gripper_pose(self) -> np.ndarray:
         """The gripper camera's world pose from FK of the TRUE joint angles."""
@@ -308,22 +327,26 @@ class _Bench:
         """An /events entry stamped with the current period."""
         self.recorder.log(self.clock.periods, self.clock.now(), level, source, message)
 
-    def act(self, q_target: np.ndarray, gripper: str = "hold") -> None:
-        """Supervise, write, read, advance the world, record, tick the clock."""
+    def act(self, q_target: np.ndarray, gripper: GripperCommand = "hold") -> None:
+        """Supervise, write (joints and gripper), read, advance the world, record, tick the clock."""
         period, t = self.clock.periods, self.clock.now()
         if self.inject is not None:
             self.inject(period, self.emulator)
-        q_cmd, _limited = self.supervisor.joints(q_target, self.q_cmd)
+        q_cmd, _limited = self.supervisor.joints(q_target, self.state.planned)
         self.q_cmd = q_cmd
-        self.driver.write(q_cmd, self.bench.period_s)
+        closure = gripper_closure(gripper)
+        self.driver.write(q_cmd, self.bench.period_s, gripper=closure)
+        self.jaw_target = self.jaw_target if closure is None else closure
         self.state = self.driver.read()
         true = forward(self.arm, self.true_q())
         if self.world is not None:
-            self.world.step(true[:3, 3], math.atan2(true[1, 0], true[0, 0]), gripper)
+            self.world.step(true[:3, 3], math.atan2(true[1, 0], true[0, 0]), self.true_closure())
         rec = self.recorder
         rec.joint_state("commanded", period, t, self.names, q_cmd)
         rec.joint_state("target", period, t, self.names, q_target)
         rec.joint_state("measured", period, t, self.names, self.state.positions, self.state.velocities)
+        rec.internals("gripper", period, t, list(CONTROLLER_GROUPS["gripper"] or ()),
+                      [self.jaw_target, math.nan if self.state.gripper is None else self.state.gripper])
         frames = [("world", "tool", true), ("world", "camera_gripper", self.mount.camera_pose(true))]
         if self.overhead_pose is not None:
             frames.append(("world", "camera_overhead", self.overhead_pose))
@@ -348,6 +371,11 @@ class _Bench:
         for _ in range(10):
             self.act(ik.q)
 
+    def stationary(self) -> bool:
+        """At rest: no joint moving and nothing queued in the device (planned == positions)."""
+        st = self.state
+        return bool(np.all(st.velocities == 0.0) and np.array_equal(st.planned, st.positions))
+
     def observe(self, obj_colour: str, kind: str) -> tuple[np.ndarray | None, float | None]:
         """The object's pixel and cube angle in the gripper camera: same colour and label, nearest X_ref."""
         frame = self.gripper.read()
@@ -369,11 +397,12 @@ class _Bench:
         while True:
             pixel, angle = (self.observe(obj.colour, obj.kind) if machine.state is TaskState.ALIGN_OBJECT
                             else (None, None))
-            tool = tool_pose(self.geometry, self.state.positions)
+            # the pose the accepted motion ends at: on a queueing real-time card that is ahead of positions
+            tool = tool_pose(self.geometry, self.state.planned)
+            closed, open_ = jaw_reports(self.state.gripper)  # the driver's measured closure, not the world's
             obs = TaskObservation(x_e=tool.position, theta_e=tool.yaw,
-                                  stationary=bool(np.all(self.state.velocities == 0.0)), object_pixel=pixel,
-                                  object_angle=angle, gripper_closed=bool(self.world and self.world.gripper_closed),
-                                  gripper_open=bool(self.world is None or self.world.gripper_open))
+                                  stationary=self.stationary(), object_pixel=pixel,
+                                  object_angle=angle, gripper_closed=closed, gripper_open=open_)
             command = machine.step(obs, self.bench.period_s)
             if command.transition is not None:
                 tr = command.transition
@@ -455,6 +484,9 @@ def run_bench(bench: BenchConfig, scenario: ScenarioConfig, out: Path, *, seed: 
     stops the arm, closes the recording and re-raises. A camera that cannot be opened is bad
     configuration (`BenchConfigError`), raised before the arm is touched.
     """
+    if "gripper" not in bench.driver:
+        raise RunError(f"{bench.path}: [driver.gripper]: pick-and-place needs a gripper; add the table "
+                       "(see hil/configs/pulse_card_5dof.toml)")
     seed = scenario.seed if seed is None else seed
     use_realtime = (bench.clock == "realtime" if realtime is None else realtime) or not bench.emulated
     detector = load_detector(bench, progress or sys.stderr)

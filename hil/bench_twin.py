@@ -1,0 +1,203 @@
+"""`hil emulate bench`: the emulated twin of a physical bench, reachable only through real transports.
+
+The card is the pulse-card emulator on a pty in real-time mode; the two cameras are MJPEG
+streams over HTTP (sim_backends/mjpeg_camera.py) rendering the simulated world; the world steps
+on the wall clock from the card's TRUE motor positions (encoders) and gripper axis. A physical
+bench file pointing at them (`physical_bench_text`) makes `hil run` take the physical code path
+end to end: pyserial on a device path, `cv2.VideoCapture` on stream URLs, the grabber threads,
+the real-time clock. Only the physics is simulated; the twin is also the judge of where each
+object really went (`placements`).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+import signal
+import threading
+from pathlib import Path
+from types import TracebackType
+from typing import Any
+
+import numpy as np
+
+from control.kinematics import TSAI_GEOMETRY, forward, tsai_arm
+from control.task import PickPlaceConfig
+from drivers.pulse_card import PulseCardConfig
+from hil.bench_cameras import gripper_mount, pinhole_model
+from hil.config import BenchConfig, ScenarioConfig
+from hil.emulated_arm import true_gripper_closure, true_joint_angles
+from hil.run import make_workcell
+from sim_backends.mjpeg_camera import MjpegCameraServer
+from sim_backends.pulse_card import FaultPlan, PulseCardEmulator
+from sim_backends.workcell import WorkCell
+from sim_backends.workcell.render import overhead_camera_pose, render
+
+
+class BenchTwin:
+    """Card, cameras and world of an emulated bench, served until `stop()` (or the `with` block ends)."""
+
+    def __init__(self, bench: BenchConfig, scenario: ScenarioConfig, *, seed: int | None = None,
+                 fps: float = 30.0, world_hz: float = 200.0, port: int = 0, faults: FaultPlan | None = None) -> None:
+        self.bench, self.scenario = bench, scenario
+        self.seed = scenario.seed if seed is None else seed
+        self.card_config = PulseCardConfig.from_mapping(bench.driver, str(bench.path))
+        n_axes = len(self.card_config.joints) + (self.card_config.gripper is not None)
+        self.emulator = PulseCardEmulator(n_axes=n_axes, mode="realtime", faults=faults)
+        self.cell = make_workcell(scenario, self.seed)
+        self.world = self.cell.to_point_world()
+        self.lock = threading.Lock()
+        self.arm = tsai_arm(TSAI_GEOMETRY)
+        task = PickPlaceConfig(x_ref=bench.reference_pixel)
+        top = max((o.visible_height for o in self.cell.objects), default=0.035)
+        self.mount = gripper_mount(bench, task.z_move, top)
+        self.overhead_pose = overhead_camera_pose(bench.overhead_height, bench.overhead_above)
+        rng_over, rng_grip = np.random.default_rng(self.seed), np.random.default_rng(self.seed + 1)
+        over_cam, grip_cam = pinhole_model(bench.overhead), pinhole_model(bench.gripper)
+        self._tool = forward(self.arm, np.zeros(len(self.card_config.joints)))
+        self.cameras = MjpegCameraServer(
+            {"overhead": lambda: render(self._scene(), self.overhead_pose, over_cam, rng=rng_over),
+             "gripper": lambda: render(self._scene(), self.mount.camera_pose(self._tool_pose()), grip_cam,
+                                       rng=rng_grip)},
+            fps=fps, port=port)
+        self.world_period = 1.0 / world_hz
+        self._stop = threading.Event()
+        self._world_thread = threading.Thread(target=self._world_loop, name="twin world", daemon=True)
+        self.world_steps = 0
+
+    # --- what the outside sees -----------------------------------------------------------------
+    @property
+    def device_path(self) -> str:
+        """The card's serial device (a pty)."""
+        return self.emulator.device_path
+
+    def camera_url(self, name: str) -> str:
+        """A camera's MJPEG stream URL."""
+        return self.cameras.url(name)
+
+    def placements(self) -> list[dict[str, Any]]:
+        """Every release so far, judged by the simulated world (the ground truth)."""
+        with self.lock:
+            return [{"object": p.object, "hole": p.hole, "correct": p.correct, "reason": p.reason}
+                    for p in self.world.placements]
+
+    def physical_bench_text(self) -> str:
+        """The bench file, made physical: kind, device, real-time clock and the two stream URLs."""
+        text = self.bench.path.read_text()
+        text = set_toml_key(text, "bench", "kind", '"physical"')
+        text = set_toml_key(text, "bench", "device", f'"{self.device_path}"')
+        text = set_toml_key(text, "bench", "clock", '"realtime"')
+        for name in ("overhead", "gripper"):
+            text = set_toml_key(text, f"bench.cameras.{name}", "source", f'"{self.camera_url(name)}"')
+        return text
+
+    # --- lifecycle -----------------------------------------------------------------------------
+    def start(self) -> BenchTwin:
+        """Start the card, the world and the camera streams."""
+        self.emulator.start()
+        self._step_world()
+        self._world_thread.start()
+        self.cameras.start()
+        return self
+
+    def stop(self) -> None:
+        """Stop everything (idempotent)."""
+        self._stop.set()
+        self.cameras.stop()
+        if self._world_thread.is_alive():
+            self._world_thread.join(timeout=2.0)
+        self.emulator.stop()
+
+    def __enter__(self) -> BenchTwin:
+        return self.start()
+
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        self.stop()
+
+    # --- the world -----------------------------------------------------------------------------
+    def _scene(self) -> WorkCell:
+        with self.lock:
+            return self.cell.with_point_world(self.world)
+
+    def _tool_pose(self) -> np.ndarray:
+        with self.lock:
+            return self._tool.copy()
+
+    def _step_world(self) -> None:
+        q = true_joint_angles(self.emulator, self.card_config)
+        closure = true_gripper_closure(self.emulator, self.card_config)
+        tool = forward(self.arm, q)
+        with self.lock:
+            self._tool = tool
+            self.world.step(tool[:3, 3], math.atan2(tool[1, 0], tool[0, 0]), 0.0 if closure is None else closure)
+            self.world_steps += 1
+
+    def _world_loop(self) -> None:
+        while not self._stop.wait(self.world_period):
+            self._step_world()
+
+
+def set_toml_key(text: str, section: str, key: str, value: str) -> str:
+    """`text` with `key = value` in `[section]` (replaced where it is, else added under the header).
+
+    Line-based, so comments and layout survive; the section must exist.
+    """
+    lines = text.splitlines(keepends=True)
+    header = re.compile(r"^\s*\[+\s*([^\]]+?)\s*\]+\s*(#.*)?$")
+    current, start = None, None
+    assign = re.compile(rf"^(\s*){re.escape(key)}\s*=.*?(\s*#.*)?$")
+    for i, line in enumerate(lines):
+        m = header.match(line.rstrip("\n"))
+        if m:
+            current = m.group(1)
+            if current == section:
+                start = i
+            continue
+        if current == section:
+            a = assign.match(line.rstrip("\n"))
+            if a:
+                lines[i] = f"{a.group(1)}{key} = {value}{a.group(2) or ''}\n"
+                return "".join(lines)
+    if start is None:
+        raise ValueError(f"no [{section}] table in the bench file")
+    lines.insert(start + 1, f"{key} = {value}\n")
+    return "".join(lines)
+
+
+def serve_bench(bench: BenchConfig, scenario: ScenarioConfig, *, seed: int | None, fps: float,
+                write_bench: Path | None, placements: Path | None, corrupt: float = 0.0, drop: float = 0.0) -> int:
+    """`hil emulate bench`: print the device and camera URLs, serve until SIGINT/SIGTERM, report placements."""
+    plan = FaultPlan(seed=seed or 0, corrupt_rx=corrupt, corrupt_tx=corrupt, drop_rx=drop, drop_tx=drop)
+    twin = BenchTwin(bench, scenario, seed=seed, fps=fps, faults=plan)
+    stopped = threading.Event()
+
+    def _stop(signum: int, frame: object) -> None:
+        stopped.set()
+
+    previous = {s: signal.signal(s, _stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        with twin:
+            # The first line is the same contract as `hil emulate pulse-card`: "device: PATH".
+            print(f"device: {twin.device_path}")
+            print(f"camera overhead: {twin.camera_url('overhead')}")
+            print(f"camera gripper: {twin.camera_url('gripper')}")
+            if write_bench is not None:
+                write_bench.write_text(twin.physical_bench_text())
+                print(f"bench file: {write_bench}")
+            print(f"emulated bench: {len(twin.cell.objects)} objects, seed {twin.seed}, cameras at {fps:g} fps; "
+                  "Ctrl-C stops it", flush=True)
+            stopped.wait()
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+    done = twin.placements()
+    for p in done:
+        print(f"placement: {p['object']} -> {p['hole'] or 'nowhere'}: {'correct' if p['correct'] else 'wrong'} "
+              f"({p['reason']})")
+    if placements is not None:
+        placements.write_text(json.dumps({"placements": done, "camera_errors": twin.cameras.errors}, indent=2) + "\n")
+    print(f"emulated bench stopped: {sum(p['correct'] for p in done)}/{len(twin.cell.objects)} objects placed "
+          "correctly", flush=True)
+    return 0

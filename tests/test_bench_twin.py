@@ -1,0 +1,105 @@
+"""The emulated twin of a physical bench: MJPEG cameras over HTTP, the card on a pty, and `hil run`
+taking the physical code path against them end to end."""
+
+from __future__ import annotations
+
+import json
+import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from drivers.cameras import CameraError, LatestFrameCamera, VideoCaptureCamera
+from hil.bench_twin import set_toml_key
+from hil.cli import main
+from recordings import read_recording
+from sim_backends.mjpeg_camera import MjpegCameraServer
+
+
+def _numbered(counter: list[int]) -> np.ndarray:
+    """A frame whose grey level is its number (mod 250), so a client can tell frames apart."""
+    counter[0] += 1
+    return np.full((120, 160, 3), counter[0] % 250, np.uint8)
+
+
+def test_mjpeg_camera_is_read_by_opencv_like_an_ip_camera() -> None:
+    counter = [0]
+    server = MjpegCameraServer({"cam": lambda: _numbered(counter)}, fps=60.0)
+    with server, VideoCaptureCamera(server.url("cam")) as camera:
+        frames = [camera.read() for _ in range(5)]
+    levels = [int(f.image.mean().round()) for f in frames]
+    assert all(f.image.shape == (120, 160, 3) for f in frames)
+    assert levels == sorted(levels) and len(set(levels)) == 5  # new frames, in order, none repeated
+    assert server.url("cam").startswith("http://127.0.0.1:") and server.url("cam").endswith("/cam.mjpg")
+
+
+def test_unknown_camera_and_failing_renderer_are_clear_camera_errors() -> None:
+    def broken() -> np.ndarray:
+        if counter[0] >= 3:
+            raise RuntimeError("lens cap on")
+        return _numbered(counter)
+
+    counter = [0]
+    with MjpegCameraServer({"cam": broken}, fps=60.0) as server:
+        with pytest.raises(CameraError, match=r"nope\.mjpg: cannot open"):
+            VideoCaptureCamera(server.url("nope"))
+        with LatestFrameCamera.open(server.url("cam")) as camera:
+            deadline = time.monotonic() + 10
+            with pytest.raises(CameraError, match=r"cam\.mjpg: read failed"):
+                while time.monotonic() < deadline:
+                    camera.read()
+                    time.sleep(0.02)
+        assert server.errors == {"cam": "RuntimeError: lens cap on"}
+
+
+def test_set_toml_key_edits_the_right_table_and_keeps_comments() -> None:
+    text = '[bench]\nkind = "emulated"   # the kind\n\n[bench.cameras.gripper]\nsource = ""\n[other]\nsource = 1\n'
+    out = set_toml_key(text, "bench.cameras.gripper", "source", '"http://x/g.mjpg"')
+    out = set_toml_key(out, "bench", "kind", '"physical"')
+    out = set_toml_key(out, "bench", "device", '"/dev/ttyUSB0"')
+    assert out == ('[bench]\ndevice = "/dev/ttyUSB0"\nkind = "physical"   # the kind\n\n[bench.cameras.gripper]\n'
+                   'source = "http://x/g.mjpg"\n[other]\nsource = 1\n')
+    with pytest.raises(ValueError, match=r"no \[bench\.limits\] table"):
+        set_toml_key(text, "bench.limits", "x", "1")
+
+
+@pytest.mark.timeout(150)
+def test_hil_run_on_the_twin_takes_the_physical_path_and_the_world_agrees(tmp_path: Path) -> None:
+    bench_file, judged = tmp_path / "physical.toml", tmp_path / "placements.json"
+    twin = subprocess.Popen([sys.executable, "-m", "hil", "emulate", "bench", "--write-bench", str(bench_file),
+                             "--placements", str(judged)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert twin.stdout is not None
+        lines = [twin.stdout.readline() for _ in range(4)]
+        assert re.fullmatch(r"device: /dev/pts/\d+\n", lines[0]), lines
+        assert re.fullmatch(r"camera overhead: http://127\.0\.0\.1:\d+/overhead\.mjpg\n", lines[1]), lines
+        assert lines[3] == f"bench file: {bench_file}\n"
+        scenario = tmp_path / "one.toml"
+        scenario.write_text('[scenario]\nworkcell = "default"\ntasks = ["red_sphere"]\n')
+        out, summary = tmp_path / "twin.mcap", tmp_path / "twin.json"
+        code = main(["run", str(scenario), "--bench", str(bench_file), "--out", str(out), "--summary", str(summary)])
+        result = json.loads(summary.read_text())
+        assert code == 0, result
+        assert result["clock"] == "realtime" and result["objects_placed"] == 1
+        assert result["placements"] == [{"object": "red_sphere", "hole": "red_box_round", "correct": True,
+                                          "judged_by": "controller"}]
+        rec = read_recording(out)
+        assert rec.metadata["run"]["bench_kind"] == "physical"
+        assert len(rec.messages["/camera/gripper/image"]) > 50
+        twin.send_signal(signal.SIGINT)
+        stdout, stderr = twin.communicate(timeout=20)
+        assert twin.returncode == 0, stderr
+    finally:
+        if twin.poll() is None:
+            twin.kill()
+    # the ground truth: the simulated world saw the sphere land in its own hole
+    world = json.loads(judged.read_text())
+    assert [(p["object"], p["hole"], p["correct"]) for p in world["placements"]] == [
+        ("red_sphere", "red_box_round", True)]
+    assert world["camera_errors"] == {}
+    assert "placement: red_sphere -> red_box_round: correct" in stdout
