@@ -10,7 +10,6 @@ simulated world's period), record (the recordings channel contract), as ../share
 from __future__ import annotations
 
 import contextlib
-import functools
 import json
 import math
 import sys
@@ -37,9 +36,7 @@ from control.task import (
 )
 from control.vision.calibration import TableCalibration, calibrate_table
 from control.vision.classifier import ModelError, ShapeClassifier
-from control.vision.contours import Blob
-from control.vision.orientation import estimate_orientation_projection
-from control.vision.pipeline import Detection, ShapeDetector
+from control.vision.pipeline import Detection, ShapeDetector, projection_orientation
 from drivers import ArmDriver, JointState, make_driver
 from drivers.cameras import Camera, CameraError
 from drivers.errors import DriverError
@@ -135,18 +132,6 @@ class RealtimeClock(LockstepClock):
                 "jitter_p99_ms": float(np.percentile(late, 99)), "jitter_max_ms": float(late.max())}
 
 
-def _cube_angle(blob: Blob, label: str, height: int = 480) -> float | None:
-    """Tsai's projection-width orientation of a cube's top face in an image `height` rows tall
-    (Fig. 5 convention: y up)."""
-    if label != "cube":
-        return None
-    pts = blob.contour.reshape(-1, 2).astype(float)
-    if len(pts) < 5:
-        return None
-    tsai = np.column_stack([pts[:, 0], (height - 1.0) - pts[:, 1]])
-    return estimate_orientation_projection(tsai, "square").angle_rad
-
-
 def load_detector(bench: BenchConfig, err: TextIO) -> ShapeDetector:
     """The Tsai shape model; an emulated bench trains a missing one once, a physical one refuses."""
     from hil.train_shapes import default_model_path, train_shapes
@@ -163,7 +148,7 @@ def load_detector(bench: BenchConfig, err: TextIO) -> ShapeDetector:
             if train_shapes(path, 0, 60, "tsai") != 0:
                 raise
         model = ShapeClassifier.load(path, "tsai")
-    return ShapeDetector(model, orientation=functools.partial(_cube_angle, height=bench.gripper.height))
+    return ShapeDetector(model, orientation=projection_orientation)
 
 
 def make_workcell(scenario: ScenarioConfig, seed: int) -> WorkCell:

@@ -2,7 +2,8 @@
 
 Enough world for closed-loop tests of the controller before the rendered work cell exists:
 the gripper camera sees an object's centre as a projected point; the jaws closing (the arm's
-true jaw closure reaching CLOSED_AT) at the object's grasp point attach it to the tool; opening
+true jaw closure reaching CLOSED_AT) at the object's grasp point attach it to the tool (parallel
+jaws squeezing a cube turn it square to the jaws, as a real squeeze grasp does); opening
 releases it, and the judge decides whether it went into the hole of its kind (a cube only
 within an orientation tolerance); an object released outside every hole drops onto the table.
 """
@@ -68,6 +69,9 @@ class PointWorld:
     holes: list[PointHole]
     grasp_tolerance: float = 0.01
     yaw_tolerance: float = math.radians(3.0)
+    squeeze_capture: float = math.radians(20.0)
+    """A cube grasped within this of square to the jaws is turned square by them (a squeeze
+    grasp: the closing pads rotate it until a face lies on each); beyond it, it is held as it is."""
     held: PointObject | None = None
     placements: list[Placement] = field(default_factory=list)
     closure: float = 0.0
@@ -97,7 +101,12 @@ class PointWorld:
         if self.gripper_closed and not was_closed and self.held is None:
             self.held = self._object_at(tool_point)
             if self.held is not None:
-                self._held_yaw_offset = self.held.yaw - tool_yaw
+                offset = self.held.yaw - tool_yaw
+                if self.held.kind == "cube":
+                    skew = (offset + math.pi / 4) % (math.pi / 2) - math.pi / 4
+                    if abs(skew) <= self.squeeze_capture:
+                        offset -= skew
+                self._held_yaw_offset = offset
         if self.held is not None:
             self.held.position = np.array(tool_point, dtype=float)
             self.held.yaw = tool_yaw + self._held_yaw_offset

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from control.task import TaskState
@@ -164,6 +165,11 @@ def test_summary_json_keys(tmp_path: Path) -> None:
     for key in ("objects_total", "objects_placed", "placements", "sim_time_s", "wall_time_s", "periods", "faults",
                 "recording"):
         assert key in data
+    # the jaw on the recording: commanded closed for the grip, measured following it, open again after release
+    jaw = np.array([m.message.data for m in read_recording(out).messages["/controller/gripper"]])
+    assert jaw[0].tolist() == [0.0, 0.0] and jaw[:, 0].max() == 1.0 and jaw[:, 1].max() == 1.0
+    closed = np.flatnonzero(jaw[:, 1] == 1.0)
+    assert jaw[closed[0] - 1, 0] == 1.0 and jaw[-1].tolist() == [0.0, 0.0]
 
 
 @pytest.mark.timeout(60)

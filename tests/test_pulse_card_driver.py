@@ -5,6 +5,7 @@ from __future__ import annotations
 import copy
 import math
 import os
+import re
 import time
 from collections.abc import Iterator
 from typing import Any
@@ -317,13 +318,45 @@ def test_silent_card_times_out_with_a_bounded_wait(active: PulseCardDriver, emul
     assert time.monotonic() - t0 < 4 * 2 * 0.05 + 0.5
 
 
-def test_card_with_too_few_axes_is_refused(arm_entry: dict[str, Any]) -> None:
-    with PulseCardEmulator(n_axes=3) as emu:
+@pytest.mark.parametrize("n_axes", [3, 7])
+def test_card_with_other_axis_count_is_refused(arm_entry: dict[str, Any], n_axes: int) -> None:
+    # MOVE carries one count per card axis: a card with spare axes would NAK every MOVE
+    with PulseCardEmulator(n_axes=n_axes) as emu:
         driver = make_driver(arm_entry, emu.device_path)
-        with pytest.raises(ProtocolError, match="card has 3 axes, config names 5 joints"):
+        gripper = " and a gripper (6 axes)" if "gripper" in arm_entry else " and no gripper"
+        with pytest.raises(ProtocolError, match=re.escape(f"card has {n_axes} axes, config names 5 joints{gripper}")):
             driver.configure()
         assert driver.state is Lifecycle.ERROR
         driver.close()
+
+
+def test_planned_runs_ahead_of_positions_on_a_real_time_card(arm_entry: dict[str, Any]) -> None:
+    """A queueing card reports where its accepted motion ends; without a queue, planned == positions."""
+    with PulseCardEmulator(n_axes=AXES, mode="realtime") as emu:
+        driver = _driver(arm_entry, emu.device_path)
+        driver.configure()
+        driver.enable()
+        goal = np.radians([5.0, 0, 0, 0, 0])
+        t0, ahead = time.monotonic(), []
+        for k in range(1, 31):
+            driver.write(goal * min(k, 20) / 20, TS)
+            state = driver.read()
+            ahead.append(state.planned[0] - state.positions[0])
+            time.sleep(max(0.0, t0 + k * TS - time.monotonic()))
+        time.sleep(0.1)
+        rest = driver.read()
+        driver.close()
+    step = np.radians(5.0) / 20
+    assert max(ahead) > 0.5 * step  # while moving, a segment or more is still queued
+    assert np.array_equal(rest.planned, rest.positions)  # at rest the queue is empty
+    with PulseCardEmulator(n_axes=AXES, mode="lockstep") as emu:
+        driver = _driver(arm_entry, emu.device_path)
+        driver.configure()
+        driver.enable()
+        driver.write(goal, TS * 20)
+        state = driver.read()
+        driver.close()
+    assert np.array_equal(state.planned, state.positions)
 
 
 @pytest.mark.parametrize(

@@ -103,7 +103,8 @@ def test_orientation_hook_is_called_for_each_detection(tsai_model: ShapeClassifi
     image = render(cell, overhead_camera_pose())
     calls: list[tuple[Blob, str]] = []
 
-    def orient(blob: Blob, label: str) -> float | None:
+    def orient(blob: Blob, label: str, frame: np.ndarray) -> float | None:
+        assert frame is image
         calls.append((blob, label))
         return 0.25 if label in ("cube", "square_hole") else None
 

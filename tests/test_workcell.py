@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from control.kinematics import TSAI_GEOMETRY, ToolPose, solve_tsai
-from sim_backends.point_world import PointObject, PointWorld
+from sim_backends.point_world import PointHole, PointObject, PointWorld
 from sim_backends.workcell import (
     COLOURS,
     WorkCellError,
@@ -158,3 +158,19 @@ def test_world_attaches_on_the_true_closure_and_drops_when_it_opens() -> None:
     assert world.held is None
     with pytest.raises(ValueError, match="closure must be a finite number"):
         world.step(at, 0.0, math.nan)
+
+
+@pytest.mark.parametrize(("skew_deg", "squared"), [(1.5, True), (-19.0, True), (89.0, True), (30.0, False)])
+def test_jaws_square_a_cube_they_squeeze(skew_deg: float, squared: bool) -> None:
+    """A cube grasped a little off square to the jaws is turned square (modulo 90 deg) by them; one
+    grasped beyond the capture range is held as it is, and misses a square hole by that much."""
+    cube = PointObject("cube", "cube", np.array([0.3, 0.0, 0.0]), yaw=math.radians(10.0 + skew_deg))
+    hole = PointHole("hole", "square", np.array([0.3, 0.2, 0.05]), math.radians(-5.0), 0.01)
+    world = PointWorld([cube], [hole])
+    world.step(cube.position.copy(), math.radians(10.0), 1.0)  # the tool at 10 deg closes on it
+    assert world.held is cube
+    expected = 10.0 if squared else 10.0 + skew_deg
+    assert (math.degrees(cube.yaw) - expected + 45.0) % 90.0 - 45.0 == pytest.approx(0.0, abs=1e-9)
+    world.step(hole.position.copy(), math.radians(-5.0), 1.0)  # turned to the hole's angle...
+    world.step(hole.position.copy(), math.radians(-5.0), 0.0)  # ...and released
+    assert world.placements[-1].correct is squared, world.placements[-1].reason

@@ -97,3 +97,36 @@ def blobs_from_masks(masks: Mapping[str, np.ndarray], min_area: float = 60.0, ma
     """`find_blobs` over every colour's mask, in the masks' order."""
     return [b for name, mask in masks.items()
             for b in find_blobs(mask, name, min_area, max_area, holes, drop_border)]
+
+
+def soft_region(image_bgr: np.ndarray, blob: Blob, pad: int = 4) -> tuple[np.ndarray, tuple[int, int]]:
+    """The blob as a soft (anti-aliased) mask in [0, 1] from the image's colours, and its (x, y) offset.
+
+    A thresholded region has hard staircase edges, which cannot encode an edge direction finer
+    than about one pixel over the side's length; the rendered or optical image still holds the
+    sub-pixel edge in its mixed pixels. Each pixel near the region is scored by where its colour
+    lies between the background (a ring around the region) and the region's core colour, along
+    the line joining them. A face bordered by two different backgrounds gets a slightly
+    different 0.5 level on each border, which moves an edge but does not turn it. Falls back to
+    the hard region when the two colours cannot be told apart.
+    """
+    x, y, w, h = blob.bbox
+    height, width = image_bgr.shape[:2]
+    x0, y0, x1, y1 = max(x - pad, 0), max(y - pad, 0), min(x + w + pad, width), min(y + h + pad, height)
+    inside = np.zeros((y1 - y0, x1 - x0), np.uint8)
+    inside[y - y0:y - y0 + h, x - x0:x - x0 + w] = blob.region
+    near = cv2.dilate(inside, np.ones((5, 5), np.uint8)) > 0
+    core = cv2.erode(inside, np.ones((5, 5), np.uint8)) > 0
+    ring = (cv2.dilate(inside, np.ones((2 * pad + 1, 2 * pad + 1), np.uint8)) > 0) & ~near
+    hard = inside.astype(np.float64)
+    if not core.any() or not ring.any():
+        return hard, (x0, y0)
+    pixels = image_bgr[y0:y1, x0:x1].astype(np.float64)
+    fg, bg = pixels[core].mean(axis=0), pixels[ring].mean(axis=0)
+    direction = fg - bg
+    norm2 = float(direction @ direction)
+    if norm2 < 10.0 ** 2:  # under ~10 grey levels apart: no usable edge contrast
+        return hard, (x0, y0)
+    alpha = np.clip(((pixels - bg) @ direction) / norm2, 0.0, 1.0)
+    alpha[~near] = 0.0
+    return alpha, (x0, y0)

@@ -4,7 +4,7 @@ image (BGR) -> HSV colour masks -> blobs (outer regions and holes) -> shape feat
 SVM -> `Detection`s; a cube's detection is cut down to its top face (its brightest face, on
 which its centroid and orientation are defined). A coloured region that carries a hole of its own colour (a box face
 around a round or square hole) is a carrier, not an object: only its hole is classified.
-Orientation is a hook: pass `orientation(blob, label) -> angle [rad] | None`, normally
+Orientation is a hook: pass `orientation(blob, label, image) -> angle [rad] | None`, normally
 `projection_orientation` (Tsai Section III, control/vision/orientation.py, on cubes and square
 holes); without one, `Detection.angle` is None.
 """
@@ -19,13 +19,13 @@ import cv2
 import numpy as np
 
 from control.vision.classifier import ShapeClassifier
-from control.vision.contours import Blob, blobs_from_masks, region_centroid
+from control.vision.contours import Blob, blobs_from_masks, region_centroid, soft_region
 from control.vision.features import FEATURE_NAMES, shape_features
 from control.vision.orientation import estimate_orientation_projection
 from control.vision.segmentation import DEFAULT_COLOURS, ColourClass, MorphologyParams, segment_hsv, to_hsv
 
-#: (blob, predicted label) -> orientation [rad] in the image, or None when undefined (a sphere)
-OrientationFn = Callable[[Blob, str], float | None]
+#: (blob, predicted label, the BGR frame) -> orientation [rad] in the image, or None when undefined (a sphere)
+OrientationFn = Callable[[Blob, str, np.ndarray], float | None]
 
 
 @dataclass(frozen=True)
@@ -141,7 +141,7 @@ def detect(image_bgr: np.ndarray, classifier: ShapeClassifier, params: DetectorP
     for blob, label in zip(blobs, labels, strict=True):
         if label in params.top_face_labels:
             blob = top_face(blob, hsv, params.top_face_contrast) or blob
-        angle = orientation(blob, label) if orientation is not None else None
+        angle = orientation(blob, label, image_bgr) if orientation is not None else None
         if angle is not None and not math.isfinite(angle):
             angle = None
         out.append(Detection(label, blob.colour, blob.centroid, blob.contour, blob.area, angle))
@@ -152,13 +152,21 @@ def detect(image_bgr: np.ndarray, classifier: ShapeClassifier, params: DetectorP
 SQUARE_LABELS: tuple[str, ...] = ("cube", "square_hole")
 
 
-def projection_orientation(blob: Blob, label: str) -> float | None:
+def projection_orientation(blob: Blob, label: str, image_bgr: np.ndarray | None = None) -> float | None:
     """The standard orientation hook: Tsai's projection method (eq. 5) on a cube's top face or a
-    square hole [rad, Tsai Fig. 5: counter-clockwise, image y up]; None for round things."""
+    square hole [rad, Tsai Fig. 5: counter-clockwise, image y up]; None for round things.
+
+    With the frame, it measures on the blob's soft mask (`soft_region`): on the thresholded region
+    alone the minimum width is set by pixel-staircase corners, which leaves a dead band of about
+    +-1 deg around the axis-aligned pose, exactly where the controller servos the angle to.
+    """
     if label not in SQUARE_LABELS:
         return None
     try:
-        return estimate_orientation_projection(blob.region, "square").angle_rad
+        if image_bgr is None:
+            return estimate_orientation_projection(blob.region, "square").angle_rad
+        soft, _offset = soft_region(image_bgr, blob)
+        return estimate_orientation_projection(soft, "square").angle_rad
     except ValueError:  # a degenerate region (too thin to have a boundary)
         return None
 
