@@ -16,6 +16,7 @@ from benchmarks import (
     recording,
     render,
     replay,
+    twin_run,
     vision_pipeline,
 )
 
@@ -58,6 +59,11 @@ BENCHMARKS: dict[str, tuple[Callable[[bool], dict[str, float]], str]] = {
         lambda quick: bench_run.run(seeds=3 if quick else 20, realtime_seconds=2.0),
         "`hil run` default scenario over seeds (all 8 placed, speed vs real time, lockstep, recording on); "
         "real-time loop at 100 Hz (jitter ms, overruns)",
+    ),
+    "twin_run": (
+        lambda quick: twin_run.run(("red_sphere",) if quick else ("red_sphere", "green_cube")),
+        "`hil run` on the physical code path against `hil emulate bench` in its own process, real time "
+        "(placed by the controller vs judged correct by the twin's world, jitter ms, overruns)",
     ),
 }
 

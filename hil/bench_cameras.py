@@ -37,6 +37,11 @@ def gripper_mount(bench: BenchConfig, z_move: float, object_top: float) -> Gripp
                                                   bench.gripper_above, z_move - object_top)
 
 
+def _exposure_clock(latency_s: float) -> Callable[[], float]:
+    """`camera_clock` moved back by the camera's latency: the frame's exposure time."""
+    return lambda: camera_clock() - latency_s
+
+
 def open_physical_cameras(bench: BenchConfig, stack: contextlib.ExitStack) -> dict[str, Camera]:
     """Open the overhead and gripper cameras (released by `stack`); one line naming the key if one fails.
 
@@ -47,7 +52,7 @@ def open_physical_cameras(bench: BenchConfig, stack: contextlib.ExitStack) -> di
     for cfg in (bench.overhead, bench.gripper):
         where = f"{bench.path}: bench.cameras.{cfg.name}.source"
         try:
-            cam = stack.enter_context(LatestFrameCamera.open(cfg.source, clock=camera_clock))
+            cam = stack.enter_context(LatestFrameCamera.open(cfg.source, clock=_exposure_clock(cfg.latency_s)))
             first = cam.read()
         except CameraError as exc:
             raise BenchConfigError(f"{where}: {exc}") from None

@@ -67,7 +67,9 @@ class CameraConfig:
 
     `source` is what `cv2.VideoCapture` opens on a physical bench: a device index (0), a device
     path ("/dev/video0"), a video file or a stream URL; "" on an emulated bench, which renders
-    the camera instead. `distortion` is OpenCV's (k1, k2, p1, p2, k3).
+    the camera instead. `distortion` is OpenCV's (k1, k2, p1, p2, k3). `latency_s` is how long
+    before the grab a physical camera's frame was exposed (its pipeline's delay): frames are
+    stamped that much earlier, which the stale check and the latency compensation both use.
     """
 
     name: str
@@ -79,6 +81,7 @@ class CameraConfig:
     cx: float
     cy: float
     distortion: tuple[float, float, float, float, float]
+    latency_s: float = 0.0
 
     @property
     def matrix(self) -> np.ndarray:
@@ -91,7 +94,7 @@ class CameraConfig:
         return np.array(self.distortion, dtype=float)
 
 
-_CAMERA_KEYS = {"source", "width", "height", "fx", "fy", "cx", "cy", "distortion"}
+_CAMERA_KEYS = {"source", "width", "height", "fx", "fy", "cx", "cy", "distortion", "latency_s"}
 
 
 def _camera(cams: dict[str, Any], name: str, extra: set[str], emulated: bool, path: Path,
@@ -135,8 +138,11 @@ def _camera(cams: dict[str, Any], name: str, extra: set[str], emulated: bool, pa
     if emulated and any(d[2:]):
         raise ConfigFileError(f"{path}: {where}.distortion: the emulated cameras model k1 and k2 only; "
                               f"p1, p2 and k3 must be 0, got {list(d)}")
+    latency = float(_get(table, "latency_s", num, 0.0, path, where))
+    if not 0.0 <= latency <= 1.0:
+        raise ConfigFileError(f"{path}: {where}.latency_s: must be 0..1 s, got {latency}")
     cam = CameraConfig(name, source, width, height, float(fx), float(fy), cx, cy,
-                       (d[0], d[1], d[2], d[3], d[4]))
+                       (d[0], d[1], d[2], d[3], d[4]), latency)
     return cam, table
 
 

@@ -9,6 +9,8 @@ simulated world's period), record (the recordings channel contract), as ../share
 
 from __future__ import annotations
 
+import bisect
+import collections
 import contextlib
 import json
 import math
@@ -36,6 +38,7 @@ from control.task import (
 )
 from control.vision.calibration import TableCalibration, calibrate_table
 from control.vision.classifier import ModelError, ShapeClassifier
+from control.vision.latency import reproject_on_plane, rotate_image_angle
 from control.vision.pipeline import Detection, ShapeDetector, projection_orientation
 from drivers import ArmDriver, JointState, make_driver
 from drivers.cameras import Camera, CameraError
@@ -51,7 +54,7 @@ from hil.trajectory import min_jerk
 from recordings import CONTROLLER_GROUPS, Recorder
 from sim_backends.pulse_card import FaultPlan, PulseCardEmulator
 from sim_backends.workcell import WorkCell, default_workcell, random_workcell
-from sim_backends.workcell.layout import load_workcell
+from sim_backends.workcell.layout import SceneObject, load_workcell
 from sim_backends.workcell.render import overhead_camera_pose
 
 _HOLE_KIND = {"sphere": "round", "cube": "square"}
@@ -130,6 +133,11 @@ class RealtimeClock(LockstepClock):
         late = np.array(self.lateness or [0.0]) * 1e3
         return {"overruns": float(self.overruns), "jitter_p50_ms": float(np.percentile(late, 50)),
                 "jitter_p99_ms": float(np.percentile(late, 99)), "jitter_max_ms": float(late.max())}
+
+
+def _yaw(pose: np.ndarray) -> float:
+    """A pose's yaw about the world z axis [rad]."""
+    return math.atan2(pose[1, 0], pose[0, 0])
 
 
 def load_detector(bench: BenchConfig, err: TextIO) -> ShapeDetector:
@@ -281,6 +289,9 @@ class _Bench:
         self.state: JointState = driver.read()
         self.jaw_target = self.state.gripper if self.state.gripper is not None else 0.0
         self.q_cmd = self.state.positions.copy()
+        self.joint_history: collections.deque[tuple[float, np.ndarray]] = collections.deque(
+            [(self.state.host_time if emulator is None else self.camera_now(), self.state.positions.copy())],
+            maxlen=max(8, round(2.0 / bench.period_s)))
         self.obj_name = ""
 
     # --- the simulated world's view ----------------------------------------------------------
@@ -341,6 +352,9 @@ class _Bench:
             if period % (self.bench.record_every * 10) == 0:
                 rec.image("overhead", period, t, self.overhead.read().image)
         self.clock.tick()
+        # when the measured state held, on the camera clock (lockstep: the period it is used in)
+        self.joint_history.append((self.state.host_time if self.emulator is None else self.camera_now(),
+                                   self.state.positions.copy()))
         if self.progress is not None and self.clock.periods % 250 == 0:
             self.progress()
         if self.clock.periods >= self.scenario.max_periods:
@@ -361,16 +375,46 @@ class _Bench:
         st = self.state
         return bool(np.all(st.velocities == 0.0) and np.array_equal(st.planned, st.positions))
 
-    def observe(self, obj_colour: str, kind: str) -> tuple[np.ndarray | None, float | None]:
-        """The object's pixel and cube angle in the gripper camera: same colour and label, nearest X_ref."""
+    def observe(self, obj: SceneObject) -> tuple[np.ndarray | None, float | None]:
+        """The object's pixel and cube angle in the gripper camera (same colour and label, nearest
+        X_ref), re-expressed at the pose the next command starts from (control/vision/latency.py)."""
         frame = self.gripper.read()
-        self.supervisor.camera("gripper", frame.stamp, self.camera_now())
-        dets = [d for d in self.detector(frame.image) if d.colour == obj_colour and d.label == kind]
+        now = self.camera_now()
+        self.supervisor.camera("gripper", frame.stamp, now)
+        dets = [d for d in self.detector(frame.image) if d.colour == obj.colour and d.label == obj.kind]
         if not dets:
             return None, None
         x_ref = np.array(self.config.x_ref)
         best = min(dets, key=lambda d: float(np.hypot(*(np.array(d.centroid) - x_ref))))
-        return np.array(best.centroid), best.angle
+        pixel, angle = np.array(best.centroid), best.angle
+        q_then = self.joints_at(frame.stamp)
+        shift = 0.0
+        if not np.array_equal(q_then, self.state.planned):  # the arm moved since the exposure
+            then, ahead = forward(self.arm, q_then), forward(self.arm, self.state.planned)
+            moved = reproject_on_plane(pixel, self.bench.gripper.matrix, self.bench.gripper.dist_coeffs,
+                                       self.mount.camera_pose(then), self.mount.camera_pose(ahead),
+                                       obj.position[2] + obj.visible_height)
+            if moved is not None:
+                shift, pixel = float(np.hypot(*(moved - pixel))), moved
+            if angle is not None:
+                angle = rotate_image_angle(angle, _yaw(then), _yaw(ahead))
+        self.recorder.internals("gripper_frame", self.clock.periods, self.clock.now(),
+                                list(CONTROLLER_GROUPS["gripper_frame"] or ()), [now - frame.stamp, shift])
+        return pixel, angle
+
+    def joints_at(self, stamp: float) -> np.ndarray:
+        """The measured joints at `stamp` (the camera clock), interpolated in the recent history;
+        the oldest or newest entry outside it."""
+        history = self.joint_history
+        if stamp >= history[-1][0]:
+            return history[-1][1]
+        if stamp <= history[0][0]:
+            return history[0][1]
+        stamps = [h[0] for h in history]
+        i = bisect.bisect_right(stamps, stamp)
+        (t0, q0), (t1, q1) = history[i - 1], history[i]
+        w = (stamp - t0) / (t1 - t0) if t1 > t0 else 1.0
+        return q0 + w * (q1 - q0)
 
     def pick_and_place(self, name: str, task: PickPlaceTask) -> TaskState:
         """One object, one state machine, to DONE or FAILED."""
@@ -380,7 +424,7 @@ class _Bench:
         self.log("INFO", "task", f"{name}: start ({task.kind} at ({task.object_xy[0]:.3f}, {task.object_xy[1]:.3f}) m "
                  f"to the hole at ({task.hole_xy[0]:.3f}, {task.hole_xy[1]:.3f}) m)")
         while True:
-            pixel, angle = (self.observe(obj.colour, obj.kind) if machine.state is TaskState.ALIGN_OBJECT
+            pixel, angle = (self.observe(obj) if machine.state is TaskState.ALIGN_OBJECT
                             else (None, None))
             # the pose the accepted motion ends at: on a queueing real-time card that is ahead of positions
             tool = tool_pose(self.geometry, self.state.planned)

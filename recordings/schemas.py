@@ -50,6 +50,7 @@ CONTROLLER_GROUPS: dict[str, tuple[str, ...] | None] = {
     "orientation": ("theta_c", "theta_s", "e_theta"),
     "task_state": ("state_index", "periods_in_state"),
     "gripper": ("target", "measured"),  # jaw closure, 0 open .. 1 closed
+    "gripper_frame": ("age_s", "shift_px"),  # frame age when used; latency compensation's pixel shift
     "ibvs_singular_values": None,  # variable length
 }
 #: arm link frames, parent to child, and the camera frames' parents

@@ -145,6 +145,7 @@ def test_a_card_that_is_not_there_is_a_fault_with_a_closed_recording(tmp_path: P
     ({"reference_pixel = [320.0, 320.0]": "reference_pixel = [320.0, 700.0]"},
      r"gripper\.reference_pixel: \[320\.0, 700\.0\] lies outside the 640x480 image"),
     ({"mount_above = 0.05": "mount_above = 0.05\nlens = 3"}, r"bench\.cameras\.gripper\.lens: unknown key"),
+    ({"latency_s = 0.0": "latency_s = -0.1"}, r"bench\.cameras\.gripper\.latency_s: must be 0\.\.1 s"),
 ])
 def test_bad_camera_keys_name_file_and_key(tmp_path: Path, edit: dict[str, str], message: str) -> None:
     path = _bench_file(tmp_path, "/dev/ttyUSB0", 0, 1, **edit)
