@@ -10,6 +10,7 @@ from typing import TextIO
 from benchmarks import (
     bench_run,
     controller_step,
+    cube_angle,
     kinematics,
     orientation,
     pulse_card_roundtrip,
@@ -38,6 +39,10 @@ BENCHMARKS: dict[str, tuple[Callable[[bool], dict[str, float]], str]] = {
     "orientation": (
         lambda quick: orientation.run(repeats=3 if quick else 5, count=50 if quick else 200),
         "orientation estimate of a 100 px square blob: projection width, minAreaRect, moments (median ms)",
+    ),
+    "cube_angle": (
+        lambda quick: cube_angle.run(views_per_cube=4 if quick else 12),
+        "cube angle in the gripper camera within 3 deg of square: thresholded top face vs soft mask (|error| deg)",
     ),
     "render": (
         lambda quick: render.run(repeats=3 if quick else 5, count=50 if quick else 200),

@@ -156,6 +156,18 @@ def test_devices_lists_ports_and_can(capsys: pytest.CaptureFixture[str]) -> None
     assert "serial ports" in out and "CAN interfaces" in out
 
 
+def test_devices_names_v4l2_cameras_in_index_order(tmp_path: Path) -> None:
+    from hil.devices import video_devices
+
+    for index, name in ((10, "USB gripper cam"), (2, "Overhead UVC"), (0, "")):
+        (tmp_path / f"video{index}").mkdir()
+        if name:
+            (tmp_path / f"video{index}" / "name").write_text(name + "\n")
+    assert video_devices(str(tmp_path)) == [("/dev/video0", ""), ("/dev/video2", "Overhead UVC"),
+                                            ("/dev/video10", "USB gripper cam")]
+    assert video_devices(str(tmp_path / "none")) == []
+
+
 def test_summary_json_keys(tmp_path: Path) -> None:
     out = tmp_path / "one.mcap"
     summary = tmp_path / "one.json"

@@ -184,6 +184,37 @@ def test_gripper_camera_cube_angle_matches_the_bench_convention(tsai_model: Shap
         assert abs((expected - (obj.yaw - tool_yaw) + math.pi / 4) % (math.pi / 2) - math.pi / 4) < 1e-9
 
 
+def test_cube_angle_has_no_dead_band_near_square(tsai_model: ShapeClassifier) -> None:
+    """Within a degree or two of square, where the wrist servo ends, the frame's soft mask keeps the
+    angle within 0.3 deg; the thresholded top face alone reads ~1 deg as 0 (a dead band)."""
+    from control.kinematics import TSAI_GEOMETRY, ToolPose, forward, solve_tsai, tsai_arm
+    from control.vision.orientation import estimate_orientation_projection
+    from control.vision.pipeline import candidate_blobs, projection_orientation, top_face
+    from hil.point_bench import PointBenchConfig
+    from sim_backends.pinhole import image_angle_of_square
+
+    cell = default_workcell()
+    obj = next(o for o in cell.objects if o.name == "green_cube")
+    dead = []
+    for offset_deg in (-2.0, -1.2, -0.6, 0.6, 1.2, 2.0):
+        tool_yaw = obj.yaw - math.radians(offset_deg)
+        ik = solve_tsai(TSAI_GEOMETRY, ToolPose(obj.position[0], obj.position[1], 0.30, tool_yaw))
+        assert ik.q is not None
+        pose = PointBenchConfig().mount(object_z=obj.visible_height).camera_pose(forward(tsai_arm(TSAI_GEOMETRY), ik.q))
+        image = render(cell, pose, rng=np.random.default_rng(3))
+        expected = image_angle_of_square(obj.yaw, pose)
+        found, _error = _nearest(detect(image, tsai_model, orientation=projection_orientation),
+                                 project_centroids(cell, pose)[obj.name])
+        assert found.angle is not None
+        assert abs(math.degrees(found.angle - expected)) < 0.3, offset_deg
+        blobs, hsv = candidate_blobs(image)
+        blob = min((b for b in blobs if b.colour == "green" and not b.hole),
+                   key=lambda b: math.hypot(b.centroid[0] - found.centroid[0], b.centroid[1] - found.centroid[1]))
+        hard = estimate_orientation_projection((top_face(blob, hsv) or blob).region, "square").angle_rad
+        dead.append(abs(math.degrees(hard - expected)))
+    assert max(dead) > 0.5  # the thresholded region alone misses by more than half a degree
+
+
 @pytest.mark.parametrize("image", [np.zeros((0, 0, 3), np.uint8), np.zeros((20, 20), np.uint8),
                                    np.zeros((20, 20, 3), np.float32), np.zeros((20, 20, 4), np.uint8)],
                          ids=["empty", "grey", "float", "bgra"])
