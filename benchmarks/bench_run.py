@@ -37,8 +37,12 @@ def run_realtime(seconds: float, directory: Path) -> RunResult:
     return run_bench(bench, scenario, directory / "realtime.mcap", realtime=True)
 
 
-def run(seeds: int = 20, realtime_seconds: float = 2.0, verbose: bool = False) -> dict[str, float]:
-    """Seeds that placed all 8 correctly, median speed vs real time; real-time jitter and overruns."""
+def run(seeds: int = 20, realtime_seconds: float = 2.0, verbose: bool = True) -> dict[str, float]:
+    """Seeds that placed all 8 correctly, median speed vs real time; real-time jitter and overruns.
+
+    `verbose`: each seed that did not place all 8 is named on stderr with its states, faults and
+    wrong placements, so a figure below the total can be explained.
+    """
     ok = 0
     speeds: list[float] = []
     with tempfile.TemporaryDirectory(prefix="hil-bench-run-") as tmp:
