@@ -167,10 +167,15 @@ class LatestFrameCamera:
             return self._frame
 
     def release(self) -> None:
-        """Stop the grabber and close the camera (idempotent)."""
+        """Stop the grabber and close the camera (idempotent).
+
+        A grabber stuck inside a device read for more than 2 s keeps its capture: releasing it
+        under a running read could crash OpenCV, and the daemon thread ends with the process.
+        """
         self._stop.set()
         self._thread.join(timeout=2.0)
-        self.camera.release()
+        if not self._thread.is_alive():
+            self.camera.release()
 
     def __enter__(self) -> LatestFrameCamera:
         return self

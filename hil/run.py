@@ -454,7 +454,6 @@ class _Bench:
                                  f"{pose.y:.3f}, {pose.z:.3f}) m unreachable: {ik.reason}")
             self.act(ik.q, command.gripper)
 
-
     def judge(self, name: str, task: PickPlaceTask, state: TaskState) -> None:
         """Add the task's placement to the result and to /events.
 

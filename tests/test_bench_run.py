@@ -198,6 +198,16 @@ def test_bench_run_benchmark_is_registered_and_reports_its_figures() -> None:
     assert figures["jitter_max_ms"] >= figures["jitter_p99_ms"] >= figures["jitter_p50_ms"] >= 0.0
 
 
+def test_cube_angle_benchmark_reports_both_sources() -> None:
+    from benchmarks import cube_angle
+    from hil.bench import BENCHMARKS
+
+    assert {"cube_angle", "twin_run"} <= set(BENCHMARKS)
+    errors = cube_angle.angle_errors(views_per_cube=2, seed=5)
+    assert len(errors["soft"]) == len(errors["region"]) == 8  # 4 cubes x 2 views
+    assert np.percentile(errors["soft"], 95) < 0.2 < errors["region"].max()
+
+
 def test_bench_without_a_gripper_is_refused_in_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     from hil.config_files import builtin_config
 
