@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Callable
 from importlib import metadata
 from pathlib import Path
 from typing import NoReturn
@@ -26,47 +27,25 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
 
 
-def _probability(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not 0.0 <= value <= 1.0:
-        raise argparse.ArgumentTypeError(f"{text} is not a probability in [0, 1]")
-    return value
+def _bounded(kind: type[int] | type[float], accept: Callable[[float], bool], what: str) -> Callable[[str], float]:
+    """An argparse type: `kind(text)` if `accept` takes it, else the one line "TEXT is not WHAT"."""
+    def parse(text: str) -> float:
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not {'an integer' if kind is int else 'a number'}") from None
+        if not accept(value):
+            raise argparse.ArgumentTypeError(f"{text} is not {what}")
+        return value
+
+    return parse
 
 
-def _seed(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"{text} is negative")
-    return value
-
-
-def _fps(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not 1.0 <= value <= 240.0:
-        raise argparse.ArgumentTypeError(f"{text} frames per second is outside 1-240")
-    return value
-
-
+_probability = _bounded(float, lambda v: 0.0 <= v <= 1.0, "a probability in [0, 1]")
+_seed = _bounded(int, lambda v: v >= 0, "a seed (an integer >= 0)")
+_fps = _bounded(float, lambda v: 1.0 <= v <= 240.0, "a frame rate in 1-240 fps")
+_reply_timeout = _bounded(float, lambda v: 0.0 < v <= 10.0, "a reply timeout in (0, 10] s")
 _BAUDRATES = (115_200, 230_400, 460_800, 921_600, 1_000_000, 2_000_000)
-
-
-def _reply_timeout(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not 0.0 < value <= 10.0:
-        raise argparse.ArgumentTypeError(f"{text} s is not a reply timeout in (0, 10]")
-    return value
 
 
 def _build_parser() -> argparse.ArgumentParser:

@@ -211,7 +211,7 @@ def test_cli_missing_device_gives_one_line_and_exit_1() -> None:
     ("args", "message"),
     [
         (["dynamo", "/dev/ttyUSB0"], "argument device_kind: invalid choice"),
-        (["pulse-card", "/dev/ttyUSB0", "--reply-timeout", "0"], "is not a reply timeout in (0, 10]"),
+        (["pulse-card", "/dev/ttyUSB0", "--reply-timeout", "0"], "is not a reply timeout in (0, 10] s"),
         (["pulse-card", "/dev/ttyUSB0", "--reply-timeout", "soon"], "'soon' is not a number"),
         (["pulse-card"], "the following arguments are required: device"),
     ],
