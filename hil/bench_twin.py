@@ -12,7 +12,6 @@ object really went (`placements`).
 from __future__ import annotations
 
 import json
-import math
 import re
 import signal
 import threading
@@ -22,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from control.kinematics import TSAI_GEOMETRY, forward, tsai_arm
+from control.kinematics import TSAI_GEOMETRY, forward, tsai_arm, yaw_of
 from control.task import PickPlaceConfig
 from drivers.pulse_card import PulseCardConfig
 from hil.bench_cameras import gripper_mount, pinhole_model
@@ -131,7 +130,7 @@ class BenchTwin:
         tool = forward(self.arm, q)
         with self.lock:
             self._tool = tool
-            self.world.step(tool[:3, 3], math.atan2(tool[1, 0], tool[0, 0]), 0.0 if closure is None else closure)
+            self.world.step(tool[:3, 3], yaw_of(tool), 0.0 if closure is None else closure)
             self.world_steps += 1
 
     def _world_loop(self) -> None:

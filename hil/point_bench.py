@@ -11,7 +11,6 @@ and runs the pick-and-place state machine on one object.
 from __future__ import annotations
 
 import copy
-import math
 from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -20,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from control.joint_safety import limit_step
-from control.kinematics import TSAI_GEOMETRY, ToolPose, TsaiGeometry, forward, solve_tsai, tool_pose, tsai_arm
+from control.kinematics import TSAI_GEOMETRY, ToolPose, TsaiGeometry, forward, solve_tsai, tool_pose, tsai_arm, yaw_of
 from control.reactive import ReactiveFunction
 from control.reactive_laws import CUBE_PERIOD, DesiredPose, ReactiveStep, ibvs_step
 from control.task import (
@@ -133,7 +132,7 @@ class PointBench:
         self.driver.write(q, self.config.ts, gripper=gripper_closure(gripper))
         self.state = self.driver.read()
         true = forward(self.arm, self.true_q())
-        yaw = math.atan2(true[1, 0], true[0, 0])
+        yaw = yaw_of(true)
         self.world.step(true[:3, 3], yaw, self.true_closure())
 
     def move_to(self, pose: ToolPose, duration: float = 2.0) -> None:

@@ -24,7 +24,7 @@ from typing import Any, TextIO
 import cv2
 import numpy as np
 
-from control.kinematics import TSAI_GEOMETRY, ToolPose, forward, solve_tsai, tool_pose, tsai_arm
+from control.kinematics import TSAI_GEOMETRY, ToolPose, forward, solve_tsai, tool_pose, tsai_arm, yaw_of
 from control.reactive_laws import ReactiveStep
 from control.task import (
     GripperCommand,
@@ -133,11 +133,6 @@ class RealtimeClock(LockstepClock):
         late = np.array(self.lateness or [0.0]) * 1e3
         return {"overruns": float(self.overruns), "jitter_p50_ms": float(np.percentile(late, 50)),
                 "jitter_p99_ms": float(np.percentile(late, 99)), "jitter_max_ms": float(late.max())}
-
-
-def _yaw(pose: np.ndarray) -> float:
-    """A pose's yaw about the world z axis [rad]."""
-    return math.atan2(pose[1, 0], pose[0, 0])
 
 
 def load_detector(bench: BenchConfig, err: TextIO) -> ShapeDetector:
@@ -254,8 +249,6 @@ class _Bench:
         self.bench, self.scenario, self.emulator, self.driver = bench, scenario, emulator, driver
         self.recorder, self.clock, self.detector, self.result = recorder, clock, detector, result
         self.inject, self.progress = inject, progress
-        if not driver.has_gripper:
-            raise RunError(f"{bench.path}: pick-and-place needs a gripper; add a [driver.gripper] table")
         self.geometry = TSAI_GEOMETRY
         self.arm = tsai_arm(self.geometry)
         self.cell = make_workcell(scenario, seed)
@@ -311,7 +304,7 @@ class _Bench:
         """The jaws' real closure (0 open .. 1 closed): the emulated gripper motor's position."""
         assert self.emulator is not None  # only an emulated bench has a simulated world
         closure = true_gripper_closure(self.emulator, self.driver.config)
-        assert closure is not None  # __init__ refused an arm without a gripper
+        assert closure is not None  # run_bench refused a bench without a gripper
         return closure
 
     def gripper_pose(self) -> np.ndarray:
@@ -336,7 +329,7 @@ class _Bench:
         self.state = self.driver.read()
         true = forward(self.arm, self.true_q())
         if self.world is not None:
-            self.world.step(true[:3, 3], math.atan2(true[1, 0], true[0, 0]), self.true_closure())
+            self.world.step(true[:3, 3], yaw_of(true), self.true_closure())
         rec = self.recorder
         rec.joint_state("commanded", period, t, self.names, q_cmd)
         rec.joint_state("target", period, t, self.names, q_target)
@@ -397,7 +390,7 @@ class _Bench:
             if moved is not None:
                 shift, pixel = float(np.hypot(*(moved - pixel))), moved
             if angle is not None:
-                angle = rotate_image_angle(angle, _yaw(then), _yaw(ahead))
+                angle = rotate_image_angle(angle, yaw_of(then), yaw_of(ahead))
         self.recorder.internals("gripper_frame", self.clock.periods, self.clock.now(),
                                 list(CONTROLLER_GROUPS["gripper_frame"] or ()), [now - frame.stamp, shift])
         return pixel, angle
@@ -593,13 +586,13 @@ def run_bench(bench: BenchConfig, scenario: ScenarioConfig, out: Path, *, seed: 
 
 
 def _stop(driver: Any) -> str:
-    """Controlled stop when the driver is still ACTIVE, else an emergency stop; what was done."""
+    """Controlled stop when the driver is still ACTIVE, else an emergency stop; what was done (and why)."""
     try:
         driver.stop()
         return "controlled stop"
-    except Exception:  # the driver is in ERROR or the link is gone: cut motion
+    except Exception as exc:  # the driver is in ERROR or the link is gone: cut motion
         driver.emergency_stop()
-        return "emergency stop"
+        return f"emergency stop (controlled stop failed: {exc})"
 
 
 def run_cli(scenario: Path | None, bench_path: Path | None, out: Path | None, seed: int | None, realtime: bool,

@@ -1,4 +1,4 @@
-"""Small rotation helpers shared by the IK solvers: angle wrapping and the SO(3) log."""
+"""Small rotation helpers: angle wrapping, a pose's yaw and the SO(3) log."""
 
 from __future__ import annotations
 
@@ -11,6 +11,11 @@ def wrap_angle(angle: float) -> float:
     """The angle brought into (-pi, pi]."""
     wrapped = math.remainder(angle, 2.0 * math.pi)  # in [-pi, pi]
     return math.pi if wrapped == -math.pi else wrapped
+
+
+def yaw_of(pose: np.ndarray) -> float:
+    """The yaw [rad] of a 4x4 pose (or 3x3 rotation) about the world z axis: where its x axis points."""
+    return math.atan2(float(pose[1, 0]), float(pose[0, 0]))
 
 
 def rotation_log(r: np.ndarray) -> np.ndarray:
