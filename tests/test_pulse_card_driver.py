@@ -299,6 +299,29 @@ def test_controlled_stop_ramps_down_to_rest(active: PulseCardDriver, emulator: P
     assert "enabled" not in state.flags
 
 
+def test_controlled_stop_on_a_real_time_card_paces_its_ramp(arm_entry: dict[str, Any]) -> None:
+    """A real-time card executes one segment per period: a ramp sent back to back overfills its
+    queue (QUEUE_FULL), and the stop would fall back to an emergency stop. A 4-segment queue makes
+    that certain (the emulated card's 16 overflowed only when the arm ran near full speed)."""
+    with PulseCardEmulator(n_axes=AXES, mode="realtime") as emu:
+        emu.card.queue_capacity = 4
+        driver = _driver(arm_entry, emu.device_path)
+        driver.configure()
+        driver.enable()
+        start = driver.read().positions
+        t0 = time.monotonic()
+        for k in range(1, 40):
+            driver.write(start + 0.014 * k, TS)  # 0.7 rad/s on every joint
+            time.sleep(max(0.0, t0 + k * TS - time.monotonic()))
+        assert np.all(np.abs(driver.read().velocities) > 0.5)
+        driver.stop()  # controlled: no DriverError
+        assert driver.state is Lifecycle.INACTIVE
+        time.sleep(0.1)
+        state = driver.read()
+        driver.close()
+    assert np.all(state.velocities == 0.0) and "enabled" not in state.flags
+
+
 def test_unplugged_card_gives_clear_error_quickly(active: PulseCardDriver, emulator: PulseCardEmulator) -> None:
     emulator.unplug()
     t0 = time.monotonic()

@@ -300,11 +300,15 @@ class PulseCardDriver(ArmDriver):
         """Decelerate every axis at its max acceleration until it is below its start rate.
 
         The gripper decelerates like a joint but never past its target: a stop leaves the jaw
-        where it was going or short of it, never opening it (what it holds stays held).
+        where it was going or short of it, never opening it (what it holds stays held). A
+        real-time card executes one segment per period, so the ramp is sent at that pace (sent
+        back to back it would overfill the card's queue and be refused with QUEUE_FULL).
         """
         assert self._status is not None
         period_us = self._last_period_us
         t = period_us / 1e6
+        realtime = self.identity is not None and not self.identity.lockstep
+        due = time.monotonic()
         rates = [a.rate for a in self._status.axes[: self._n_axes]]
         cfg = self.config.axis_configs()
         for _ in range(_MAX_RAMP_SEGMENTS):
@@ -318,6 +322,9 @@ class PulseCardDriver(ArmDriver):
             if self.has_gripper:
                 counts[-1] = self._gripper_ramp_count(counts[-1])
                 rates[-1] = int(counts[-1] / t)
+            if realtime:
+                due += t
+                time.sleep(max(0.0, due - time.monotonic()))
             status = self._decode_status(self._request(Command.MOVE, encode_move(period_us, counts)), Command.MOVE)
             self._check_faults(status)
 
