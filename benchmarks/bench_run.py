@@ -19,8 +19,8 @@ import sys
 import tempfile
 from pathlib import Path
 
-from hil.config import load_bench, load_scenario
-from hil.run import RunResult, run_bench
+from hil.run.bench_run import RunResult, run_bench
+from hil.run.config import load_bench, load_scenario
 
 REALTIME_PERIOD_S = 0.01
 

@@ -18,8 +18,8 @@ from control.task import PickPlaceConfig
 from control.vision.contours import soft_region
 from control.vision.orientation import estimate_orientation_projection
 from control.vision.pipeline import candidate_blobs, top_face
-from hil.bench_cameras import gripper_mount, pinhole_model
-from hil.config import load_bench
+from hil.run.cameras import gripper_mount, pinhole_model
+from hil.run.config import load_bench
 from sim_backends.pinhole import image_angle_of_square
 from sim_backends.workcell import default_workcell
 from sim_backends.workcell.render import render

@@ -60,7 +60,7 @@ def _measure(cycle: Any, count: int) -> tuple[float, float]:
 def _session(fast: bool, count: int, repeats: int) -> tuple[float, float, bool, float]:
     """(cycles/s, host CPU s/cycle, Fast Sync Read used throughout, return delay s) of one emulated bus."""
     from drivers import make_driver
-    from hil.config_files import builtin_config, driver_entry, load_toml
+    from hil.run.config_files import builtin_config, driver_entry, load_toml
 
     path = builtin_config("dynamixel_5dof.toml")
     entry = copy.deepcopy(driver_entry(load_toml(path), path))

@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from hil.emulated_arm import emulated_arm
+from hil.emulated.arm import emulated_arm
 
 
 def _measure(fn: Any, count: int) -> tuple[float, float]:

@@ -16,8 +16,8 @@ import sys
 import tempfile
 from pathlib import Path
 
-from hil.config import load_bench, load_scenario
-from hil.run import run_bench
+from hil.run.bench_run import run_bench
+from hil.run.config import load_bench, load_scenario
 
 
 def run(tasks: tuple[str, ...] = ("red_sphere", "green_cube")) -> dict[str, float]:

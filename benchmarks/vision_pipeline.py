@@ -20,7 +20,7 @@ from control.vision.classifier import ShapeClassifier
 from control.vision.pipeline import detect, projection_orientation
 from control.vision.segmentation import segment
 from control.vision.sfra import sfra, svm_fra
-from hil.shape_dataset import generate, random_render_params, random_view
+from hil.tools.shape_dataset import generate, random_render_params, random_view
 from sim_backends.workcell import pan_workcell, random_workcell
 from sim_backends.workcell.render import render
 

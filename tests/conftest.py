@@ -21,7 +21,7 @@ def _quiet_tools(tmp_path_factory: pytest.TempPathFactory, monkeypatch: pytest.M
 @pytest.fixture
 def arm_entry() -> dict[str, Any]:
     """The built-in 5-DOF pulse-card driver entry (a fresh copy per test)."""
-    from hil.config_files import builtin_config, driver_entry, load_toml
+    from hil.run.config_files import builtin_config, driver_entry, load_toml
 
     path = builtin_config("pulse_card_5dof.toml")
     return driver_entry(load_toml(path), path)

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from hil.cli import main
-from hil.config import ConfigFileError, load_bench
-from hil.config_files import builtin_config
+from hil.run.config import ConfigFileError, load_bench
+from hil.run.config_files import builtin_config
 
 
 def _bench_with_arm(tmp_path: Path, arm: str, base: str = "pulse_card_5dof.toml") -> Path:

@@ -10,8 +10,8 @@ import pytest
 
 from control.task import TaskState
 from hil.cli import main
-from hil.config import ConfigFileError, load_bench, load_scenario
-from hil.run import RunResult, run_bench
+from hil.run.bench_run import RunResult, run_bench
+from hil.run.config import ConfigFileError, load_bench, load_scenario
 from recordings import read_recording
 from sim_backends.pulse_card import FaultPlan
 
@@ -155,7 +155,7 @@ def test_devices_lists_ports_and_can(capsys: pytest.CaptureFixture[str]) -> None
 
 
 def test_devices_names_v4l2_cameras_in_index_order(tmp_path: Path) -> None:
-    from hil.devices import video_devices
+    from hil.tools.devices import video_devices
 
     for index, name in ((10, "USB gripper cam"), (2, "Overhead UVC"), (0, "")):
         (tmp_path / f"video{index}").mkdir()
@@ -185,7 +185,7 @@ def test_summary_json_keys(tmp_path: Path) -> None:
 @pytest.mark.timeout(60)
 def test_bench_run_benchmark_is_registered_and_reports_its_figures() -> None:
     from benchmarks import bench_run
-    from hil.bench import BENCHMARKS
+    from hil.tools.benchmarks import BENCHMARKS
 
     assert "bench_run" in BENCHMARKS
     figures = bench_run.run(seeds=0, realtime_seconds=0.2)
@@ -198,7 +198,7 @@ def test_bench_run_benchmark_is_registered_and_reports_its_figures() -> None:
 
 def test_cube_angle_benchmark_reports_both_sources() -> None:
     from benchmarks import cube_angle
-    from hil.bench import BENCHMARKS
+    from hil.tools.benchmarks import BENCHMARKS
 
     assert {"cube_angle", "twin_run"} <= set(BENCHMARKS)
     errors = cube_angle.angle_errors(views_per_cube=2, seed=5)
@@ -207,7 +207,7 @@ def test_cube_angle_benchmark_reports_both_sources() -> None:
 
 
 def test_bench_without_a_gripper_is_refused_in_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    from hil.config_files import builtin_config
+    from hil.run.config_files import builtin_config
 
     text = builtin_config("pulse_card_5dof.toml").read_text()
     start, end = text.index("[driver.gripper]"), text.index("# --- the bench around the driver")

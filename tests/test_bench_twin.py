@@ -15,9 +15,9 @@ import numpy as np
 import pytest
 
 from drivers.cameras import CameraError, LatestFrameCamera, VideoCaptureCamera
-from hil.bench_twin import set_toml_key
 from hil.cli import main
-from hil.config_files import builtin_config
+from hil.emulated.twin import set_toml_key
+from hil.run.config_files import builtin_config
 from recordings import read_recording
 from sim_backends.mjpeg_camera import MjpegCameraServer
 

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from drivers.cameras import Camera, CameraError, Frame, VideoCaptureCamera
-from hil.synthetic_camera import SyntheticCamera
+from hil.emulated.synthetic_camera import SyntheticCamera
 from sim_backends.workcell import default_workcell
 from sim_backends.workcell.render import overhead_camera_pose, render
 

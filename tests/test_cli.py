@@ -110,7 +110,7 @@ def test_bad_bench_file_names_file_and_key(tmp_path: Path, repo_root_toml: str) 
 
 @pytest.fixture
 def repo_root_toml() -> str:
-    from hil.config_files import builtin_config
+    from hil.run.config_files import builtin_config
 
     return builtin_config("pulse_card_5dof.toml").read_text()
 
@@ -126,7 +126,7 @@ def test_demo_on_a_real_time_card_paces_itself() -> None:
     """A real card runs on its own clock: the demo must pace its MOVEs, not flood the queue."""
     import io
 
-    from hil.demo import run_demo
+    from hil.tools.demo import run_demo
     from sim_backends.pulse_card import PulseCardEmulator
 
     out = io.StringIO()

@@ -12,7 +12,7 @@ import pytest
 from scripted_card import ScriptedCard
 
 from drivers.pulse_card.wire import AxisConfig, Command, encode_frame
-from hil.conformance import CHECK_NAMES, CheckResult, print_results, run_conformance
+from hil.tools.pulse_card_conformance import CHECK_NAMES, CheckResult, print_results, run_conformance
 from sim_backends.pulse_card import PulseCard, PulseCardEmulator
 from sim_backends.pulse_card.card import Reply
 

@@ -10,9 +10,9 @@ from pathlib import Path
 import pytest
 
 from hil.cli import main
-from hil.config import load_bench, load_scenario
-from hil.config_files import builtin_config
-from hil.run import RunResult, run_bench
+from hil.run.bench_run import RunResult, run_bench
+from hil.run.config import load_bench, load_scenario
+from hil.run.config_files import builtin_config
 from recordings import read_recording
 from sim_backends.emulated_arm import EmulatedArm
 

@@ -25,7 +25,7 @@ from drivers import (
 )
 from drivers.dynamixel import DynamixelDriver, ServoStatusError
 from drivers.dynamixel import control_table as ct
-from hil.config_files import builtin_config, driver_entry, load_toml
+from hil.run.config_files import builtin_config, driver_entry, load_toml
 from sim_backends.dynamixel import DynamixelBusEmulator, DynamixelFaultPlan, ServoSpec
 from sim_backends.dynamixel.arm import EmulatedDynamixelArm
 from sim_backends.emulated_arm import EmulatorOptions

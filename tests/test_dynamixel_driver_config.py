@@ -16,7 +16,7 @@ from drivers.dynamixel import DynamixelConfig, DynamixelDriver, UrlPortHandler
 from drivers.dynamixel import control_table as ct
 from drivers.dynamixel.driver import STATE_LENGTH, STATE_START
 from drivers.dynamixel.port import Protocol2Handler
-from hil.config_files import builtin_config, driver_entry, load_toml
+from hil.run.config_files import builtin_config, driver_entry, load_toml
 
 
 @pytest.fixture

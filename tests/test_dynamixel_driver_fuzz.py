@@ -23,7 +23,7 @@ from drivers import DriverError, Lifecycle, make_driver
 from drivers.dynamixel import DynamixelBus, DynamixelDriver, ServoStatusError
 from drivers.dynamixel.bus import BlockRead
 from drivers.dynamixel.driver import STATE_LENGTH, STATE_START
-from hil.config_files import builtin_config, driver_entry, load_toml
+from hil.run.config_files import builtin_config, driver_entry, load_toml
 from sim_backends.dynamixel import DynamixelBusEmulator, ServoSpec
 
 IDS = (1, 2, 3, 4, 5, 6)

@@ -10,7 +10,7 @@ import pytest
 from dynamixel_sdk import Protocol2PacketHandler
 
 from drivers import DeviceDisconnected
-from hil.dynamixel_tools import (
+from hil.tools.dynamixel import (
     CHECK_NAMES,
     ScanHit,
     dynamixel_conformance,

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from drivers import DriverError, Lifecycle
-from hil.config_files import BenchConfigError
-from hil.emulated_arm import default_driver_entry, emulated_arm
+from hil.emulated.arm import default_driver_entry, emulated_arm
+from hil.run.config_files import BenchConfigError
 from sim_backends.emulated_arm import (
     EmulatedArmError,
     EmulatorOptions,

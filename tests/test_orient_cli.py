@@ -13,7 +13,7 @@ import cv2
 import numpy as np
 from orientation_shapes import HEXAGON, OCTAGON, SQUARE, render, rotate, turned, wrap_deg
 
-from hil.orient import run_orient
+from hil.tools.orient import run_orient
 
 HIL = [sys.executable, "-m", "hil"]
 

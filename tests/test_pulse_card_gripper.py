@@ -13,7 +13,7 @@ import pytest
 from drivers import ConfigError, DeviceFault, Lifecycle, NoGripper, TargetOutOfLimits, make_driver
 from drivers.pulse_card import PulseCardDriver
 from drivers.pulse_card.profile import steps_toward
-from hil.emulated_arm import emulated_arm
+from hil.emulated.arm import emulated_arm
 from sim_backends.pulse_card.arm import EmulatedPulseCardArm
 
 TS = 0.02

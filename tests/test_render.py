@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from control.kinematics import TSAI_GEOMETRY, ToolPose, forward, solve_tsai, tsai_arm
-from hil.point_bench import PointBenchConfig
+from hil.emulated.point_bench import PointBenchConfig
 from sim_backends.pinhole import PinholeCamera
 from sim_backends.workcell import PALETTE, SceneObject, WorkCell, default_workcell, pan_workcell
 from sim_backends.workcell.render import (

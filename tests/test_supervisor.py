@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 from control.kinematics import TSAI_GEOMETRY, ToolPose, solve_tsai
-from hil.config import load_bench
-from hil.point_bench import READY_POSE
-from hil.run import LockstepClock, RealtimeClock
-from hil.supervisor import SafetyStop, Supervisor
+from hil.emulated.point_bench import READY_POSE
+from hil.run.bench_run import LockstepClock, RealtimeClock
+from hil.run.config import load_bench
+from hil.run.supervisor import SafetyStop, Supervisor
 
 NAMES = ("base", "shoulder", "elbow", "wrist_pitch", "wrist_roll")
 

@@ -11,7 +11,7 @@ from control.vision.classifier import ShapeClassifier
 from control.vision.contours import Blob
 from control.vision.pipeline import Detection, DetectorParams, ShapeDetector, detect
 from control.vision.sfra import precision, sfra, svm_fra
-from hil.shape_dataset import PAN_SHAPE_LABELS, generate, item_labels, random_render_params
+from hil.tools.shape_dataset import PAN_SHAPE_LABELS, generate, item_labels, random_render_params
 from sim_backends.workcell import WorkCell, default_workcell, pan_workcell, random_workcell
 from sim_backends.workcell.render import RenderParams, overhead_camera_pose, project_centroids, render
 
@@ -167,7 +167,7 @@ def test_gripper_camera_cube_angle_matches_the_bench_convention(tsai_model: Shap
     reactive law's orientation_error_ibvs takes (object yaw minus tool yaw, modulo 90 deg)."""
     from control.kinematics import TSAI_GEOMETRY, ToolPose, forward, solve_tsai, tsai_arm
     from control.vision.pipeline import projection_orientation
-    from hil.point_bench import PointBenchConfig
+    from hil.emulated.point_bench import PointBenchConfig
     from sim_backends.pinhole import image_angle_of_square
 
     cell = default_workcell()
@@ -190,7 +190,7 @@ def test_cube_angle_has_no_dead_band_near_square(tsai_model: ShapeClassifier) ->
     from control.kinematics import TSAI_GEOMETRY, ToolPose, forward, solve_tsai, tsai_arm
     from control.vision.orientation import estimate_orientation_projection
     from control.vision.pipeline import candidate_blobs, projection_orientation, top_face
-    from hil.point_bench import PointBenchConfig
+    from hil.emulated.point_bench import PointBenchConfig
     from sim_backends.pinhole import image_angle_of_square
 
     cell = default_workcell()

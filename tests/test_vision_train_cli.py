@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from control.vision.classifier import ShapeClassifier
-from hil.train_shapes import default_model_path
+from hil.tools.train_shapes import default_model_path
 
 HIL = [sys.executable, "-m", "hil"]
 

@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import NoReturn
 
 from drivers.errors import ConfigError, DriverError
-from hil.config_files import BenchConfigError
+from hil.run.config_files import BenchConfigError
 
 
 def _version() -> str:
@@ -172,46 +172,46 @@ def main(argv: list[str] | None = None) -> int:
     args = _build_parser().parse_args(argv)
     try:
         if args.command == "demo":
-            from hil.demo import run_demo
+            from hil.tools.demo import run_demo
 
             return run_demo(args.bench, args.device)
         if args.command == "run":
-            from hil.run import run_cli as run_pick_place
+            from hil.run.bench_run import run_cli as run_pick_place
 
             return run_pick_place(args.scenario, args.bench, args.out, args.seed, args.realtime, args.summary)
         if args.command == "devices":
             if args.scan_dynamixel is not None:
-                from hil.dynamixel_tools import SCAN_BAUDRATES, print_scan, scan_dynamixel
+                from hil.tools.dynamixel import SCAN_BAUDRATES, print_scan, scan_dynamixel
 
                 print_scan(scan_dynamixel(args.scan_dynamixel, tuple(args.baudrate or SCAN_BAUDRATES)))
                 return 0
             if args.baudrate:
                 print("hil devices: error: --baudrate goes with --scan-dynamixel", file=sys.stderr)
                 return 2
-            from hil.devices import list_devices
+            from hil.tools.devices import list_devices
 
             return list_devices()
         if args.command == "emulate":
             if args.device == "bench":
-                from hil.bench_twin import serve_bench
-                from hil.config import load_bench, load_scenario
+                from hil.emulated.twin import serve_bench
+                from hil.run.config import load_bench, load_scenario
 
                 bench_cfg, scenario = load_bench(args.bench_file), load_scenario(args.scenario)
                 return serve_bench(bench_cfg, scenario, seed=args.seed, fps=args.fps, write_bench=args.write_bench,
                                    placements=args.placements, corrupt=args.corrupt, drop=args.drop)
             if args.device == "dynamixel":
-                from hil.emulate import serve_dynamixel
+                from hil.emulated.serve import serve_dynamixel
 
                 return serve_dynamixel(args.ids, args.mode, args.seed or 0, args.corrupt, args.drop)
-            from hil.emulate import serve_pulse_card
+            from hil.emulated.serve import serve_pulse_card
 
             return serve_pulse_card(args.axes, args.mode, args.seed or 0, args.corrupt, args.drop)
         if args.command == "bench":
-            from hil.bench import run_benchmarks
+            from hil.tools.benchmarks import run_benchmarks
 
             return run_benchmarks(args.names, args.quick, args.json)
         if args.command == "train-shapes":
-            from hil.train_shapes import train_shapes
+            from hil.tools.train_shapes import train_shapes
 
             return train_shapes(args.out, args.seed, args.scenes, args.labels)
         if args.command == "conformance":
@@ -221,26 +221,26 @@ def main(argv: list[str] | None = None) -> int:
                       f"choose from {', '.join(map(str, allowed))}", file=sys.stderr)
                 return 2
             if args.device_kind == "dynamixel":
-                from hil.dynamixel_tools import run_dynamixel_conformance
+                from hil.tools.dynamixel import run_dynamixel_conformance
 
                 return run_dynamixel_conformance(args.device, args.baudrate, args.ids, args.json)
-            from hil.conformance import run_cli
+            from hil.tools.pulse_card_conformance import run_cli
 
             return run_cli(args.device_kind, args.device, args.reply_timeout, args.json, args.baudrate)
         if args.command == "orient":
-            from hil.orient import run_orient
+            from hil.tools.orient import run_orient
 
             return run_orient(args.images, args.method, args.shape, args.json, args.symmetry_deg)
         if args.command == "inspect":
-            from hil.recording_cli import run_inspect
+            from hil.tools.recordings import run_inspect
 
             return run_inspect(args.recording, args.json)
         if args.command == "recover":
-            from hil.recording_cli import run_recover
+            from hil.tools.recordings import run_recover
 
             return run_recover(args.recording, args.output)
         if args.command == "replay":
-            from hil.replay import run_replay
+            from hil.tools.replay import run_replay
 
             return run_replay(args.recording, args.save, args.recover)
     except BenchConfigError as exc:

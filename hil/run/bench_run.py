@@ -44,15 +44,15 @@ from control.vision.pipeline import Detection, ShapeDetector, projection_orienta
 from drivers import ArmDriver, JointSpec, JointState, make_driver
 from drivers.cameras import Camera, CameraError
 from drivers.errors import DriverError
-from hil.arm_model import ArmModel
-from hil.bench_cameras import camera_clock, gripper_mount, open_physical_cameras, pinhole_model
-from hil.config import BenchConfig, ScenarioConfig
-from hil.config_files import BenchConfigError
-from hil.emulated_arm import emulated_arm
-from hil.point_bench import READY_POSE
-from hil.supervisor import SafetyStop, Supervisor
-from hil.synthetic_camera import SyntheticCamera
-from hil.trajectory import min_jerk
+from hil.emulated.arm import emulated_arm
+from hil.emulated.point_bench import READY_POSE
+from hil.emulated.synthetic_camera import SyntheticCamera
+from hil.run.arm_model import ArmModel
+from hil.run.cameras import camera_clock, gripper_mount, open_physical_cameras, pinhole_model
+from hil.run.config import BenchConfig, ScenarioConfig
+from hil.run.config_files import BenchConfigError
+from hil.run.supervisor import SafetyStop, Supervisor
+from hil.run.trajectory import min_jerk
 from recordings import CONTROLLER_GROUPS, Recorder
 from sim_backends.emulated_arm import EmulatedArm
 from sim_backends.workcell import WorkCell, default_workcell, random_workcell
@@ -146,7 +146,7 @@ class RealtimeClock(LockstepClock):
 
 def load_detector(bench: BenchConfig, err: TextIO) -> ShapeDetector:
     """The Tsai shape model; an emulated bench trains a missing one once, a physical one refuses."""
-    from hil.train_shapes import default_model_path, train_shapes
+    from hil.tools.train_shapes import default_model_path, train_shapes
 
     path = bench.model or default_model_path("tsai")
     try:
@@ -635,7 +635,7 @@ def _stop(driver: Any) -> str:
 def run_cli(scenario: Path | None, bench_path: Path | None, out: Path | None, seed: int | None, realtime: bool,
             summary: Path | None) -> int:
     """`hil run`: exit 0 on success, 1 on a fault or unmet success criteria, 2 on bad input."""
-    from hil.config import load_bench, load_scenario
+    from hil.run.config import load_bench, load_scenario
 
     bench = load_bench(bench_path)
     sc = load_scenario(scenario)

@@ -12,7 +12,7 @@ from contextlib import contextmanager
 from typing import Any
 
 from drivers import ArmDriver, make_driver
-from hil.config_files import BenchConfigError, builtin_config, driver_entry, load_toml
+from hil.run.config_files import BenchConfigError, builtin_config, driver_entry, load_toml
 from sim_backends.emulated_arm import EmulatedArm, EmulatedArmError, EmulatorOptions, make_emulated_arm
 
 DEFAULT_BENCH = "pulse_card_5dof.toml"

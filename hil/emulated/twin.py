@@ -24,10 +24,10 @@ import numpy as np
 
 from control.kinematics import forward, yaw_of
 from control.task import PickPlaceConfig
-from hil.bench_cameras import gripper_mount, pinhole_model
-from hil.config import BenchConfig, ScenarioConfig
-from hil.config_files import BenchConfigError
-from hil.run import make_workcell
+from hil.run.bench_run import make_workcell
+from hil.run.cameras import gripper_mount, pinhole_model
+from hil.run.config import BenchConfig, ScenarioConfig
+from hil.run.config_files import BenchConfigError
 from sim_backends.emulated_arm import EmulatedArmError, EmulatorOptions, WireFaults, make_emulated_arm
 from sim_backends.mjpeg_camera import MjpegCameraServer
 from sim_backends.workcell import WorkCell

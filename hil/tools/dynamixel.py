@@ -35,7 +35,7 @@ from drivers.dynamixel.control_table import (
 )
 from drivers.dynamixel.driver import STATE_LENGTH, STATE_START
 from drivers.errors import DeviceDisconnected, DriverError
-from hil.conformance import CheckResult, print_results
+from hil.tools.pulse_card_conformance import CheckResult, print_results
 
 SCAN_BAUDRATES: tuple[int, ...] = (57600, 115200, 1_000_000, 2_000_000, 3_000_000, 4_000_000, 9600)
 """The common Dynamixel baud rates, most likely first (57600 is the factory default)."""

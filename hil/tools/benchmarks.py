@@ -21,7 +21,7 @@ from benchmarks import (
     twin_run,
     vision_pipeline,
 )
-from hil.config_files import builtin_config
+from hil.run.config_files import builtin_config
 
 #: name -> (runner(quick) -> figures, one-line description)
 BENCHMARKS: dict[str, tuple[Callable[[bool], dict[str, float]], str]] = {

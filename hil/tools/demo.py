@@ -18,9 +18,9 @@ import numpy as np
 
 from drivers import make_driver
 from drivers.pulse_card import PulseCardDriver
-from hil.config_files import BenchConfigError, builtin_config, driver_entry, load_toml
-from hil.emulated_arm import emulated_arm
-from hil.trajectory import min_jerk
+from hil.emulated.arm import emulated_arm
+from hil.run.config_files import BenchConfigError, builtin_config, driver_entry, load_toml
+from hil.run.trajectory import min_jerk
 from sim_backends.pulse_card.arm import EmulatedPulseCardArm
 
 DEMO_PERIOD = 0.02  # s, the control period Ts

@@ -33,8 +33,8 @@ from control.task import (
     jaw_reports,
 )
 from drivers import ArmDriver, JointState
-from hil.emulated_arm import default_driver_entry, emulated_arm
-from hil.trajectory import min_jerk
+from hil.emulated.arm import default_driver_entry, emulated_arm
+from hil.run.trajectory import min_jerk
 from sim_backends.emulated_arm import EmulatedArm
 from sim_backends.pinhole import GripperCameraMount, PinholeCamera, image_angle_of_square
 from sim_backends.point_world import PointObject, PointWorld

@@ -27,7 +27,7 @@ def default_model_path(label_set: str = "tsai") -> Path:
 
 def train_shapes(out: Path | None, seed: int, scenes: int, label_set: str) -> int:
     """Render `scenes` training cells (and a third as many held-out ones), train, report, save; exit code."""
-    from hil.shape_dataset import generate
+    from hil.tools.shape_dataset import generate
 
     if label_set not in LABEL_SETS:
         print(f"hil train-shapes: unknown label set {label_set!r}; choose from {', '.join(LABEL_SETS)}",

@@ -13,8 +13,8 @@ import time
 from collections.abc import Callable
 
 from drivers.cameras import Camera, CameraError, LatestFrameCamera
-from hil.config import BenchConfig, CameraConfig
-from hil.config_files import BenchConfigError
+from hil.run.config import BenchConfig, CameraConfig
+from hil.run.config_files import BenchConfigError
 from sim_backends.pinhole import GripperCameraMount, PinholeCamera
 
 #: the clock physical cameras stamp their frames with (and the stale check reads)

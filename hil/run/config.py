@@ -15,8 +15,8 @@ import numpy as np
 
 from control.reactive_laws import TABLE_V_X_REF
 from drivers import ConfigError, make_driver
-from hil.arm_model import ArmModel, ArmModelError, arm_model
-from hil.config_files import BenchConfigError, builtin_config, driver_entry, load_toml
+from hil.run.arm_model import ArmModel, ArmModelError, arm_model
+from hil.run.config_files import BenchConfigError, builtin_config, driver_entry, load_toml
 
 DEFAULT_BENCH_FILE = "pulse_card_5dof.toml"
 DEFAULT_SCENARIO_FILE = "pick_place_default.toml"

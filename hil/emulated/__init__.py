@@ -1,0 +1,1 @@
+"""The emulated bench: emulated arms wired to their drivers, the twin, synthetic cameras, the point bench."""
