@@ -19,7 +19,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from hil.run.bench_run import RunResult, run_bench
+from hil.run import RunResult, run_bench
 from hil.run.config import load_bench, load_scenario
 
 REALTIME_PERIOD_S = 0.01

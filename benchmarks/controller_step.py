@@ -19,7 +19,8 @@ from control.joint_safety import limit_step
 from control.kinematics import TSAI_GEOMETRY, ToolPose, solve_tsai
 from control.reactive_laws import CUBE_PERIOD, ibvs_step
 from control.task import PickPlaceStateMachine, PickPlaceTask, TaskObservation, table_v_functions
-from hil.emulated.point_bench import READY_POSE, point_bench, servo_to_point
+from hil.emulated.point_bench import point_bench, servo_to_point
+from hil.run.trajectory import READY_POSE
 from sim_backends.point_world import PointObject, PointWorld
 
 TS = 0.02

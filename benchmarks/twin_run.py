@@ -16,7 +16,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from hil.run.bench_run import run_bench
+from hil.run import run_bench
 from hil.run.config import load_bench, load_scenario
 
 

@@ -2,6 +2,7 @@
 
 from drivers.base import ArmDriver, JointSpec, JointState, Lifecycle
 from drivers.errors import (
+    BenchFault,
     ConfigError,
     DeviceDisconnected,
     DeviceFault,
@@ -16,6 +17,7 @@ from drivers.registry import available_drivers, make_driver
 
 __all__ = [
     "ArmDriver",
+    "BenchFault",
     "ConfigError",
     "DeviceDisconnected",
     "DeviceFault",

@@ -19,6 +19,9 @@ from typing import Protocol, runtime_checkable
 import cv2
 import numpy as np
 
+from drivers.errors import BenchFault
+from drivers.pacing import Pacer
+
 
 @dataclass(frozen=True)
 class Frame:
@@ -39,13 +42,20 @@ class Camera(Protocol):
         """The next frame; raises when the camera cannot deliver one."""
         ...
 
-class CameraError(Exception):
-    """A camera could not be opened or read: `camera <source>: <cause>`."""
+class CameraError(BenchFault):
+    """A camera could not be opened or read: `camera <source>: <cause>`.
 
-    def __init__(self, source: int | str, cause: str) -> None:
-        super().__init__(f"camera {source}: {cause}")
+    With the bench's `name` for it, the fault's device is `camera/<name>` and its cause names the
+    source (`camera <source>: <cause>`); without, the device is `camera <source>`.
+    """
+
+    def __init__(self, source: int | str, cause: str, name: str | None = None) -> None:
+        message = f"camera {source}: {cause}"
+        device, fault_cause = (f"camera/{name}", message) if name else (f"camera {source}", cause)
+        super().__init__(device, fault_cause, message=message)
         self.source = source
-        self.cause = cause
+        self.name = name
+        self.reason = cause
 
 
 class VideoCaptureCamera:
@@ -135,7 +145,7 @@ class LatestFrameCamera:
         return cls(camera, first_frame_timeout_s=first_frame_timeout_s, pace_fps=pace)
 
     def _grab(self) -> None:
-        next_due = time.monotonic()
+        pacer = Pacer(self._pace, sleep=self._stop.wait) if self._pace else None
         while not self._stop.is_set():
             try:
                 frame = self.camera.read()
@@ -148,9 +158,8 @@ class LatestFrameCamera:
                 self._frame = frame
                 self.frames_grabbed += 1
                 self._cond.notify_all()
-            if self._pace:
-                next_due += self._pace
-                self._stop.wait(max(0.0, next_due - time.monotonic()))
+            if pacer is not None:
+                pacer.wait()
 
     def read(self) -> Frame:
         """The newest frame (it may be one already handed out: check its stamp or index)."""

@@ -1,15 +1,29 @@
-"""Errors raised by arm drivers: each names the device and the cause."""
+"""Errors that stop a run, each naming the device and the cause; the drivers' own below them.
+
+`BenchFault` is the one family: a driver (`DriverError`), a camera (`drivers.cameras.CameraError`)
+and the bench's safety supervisor (`hil.run.supervisor.SafetyStop`) all raise one, so the run has
+a single except arm that records `(device, cause)` and stops the arm. It lives here, in the lowest
+layer that raises one.
+"""
 
 from __future__ import annotations
 
 
-class DriverError(Exception):
+class BenchFault(Exception):
+    """Something that ends a run: `device` names what failed (a port, a bus, `camera/gripper`,
+    `supervisor/joint_limits`), `cause` says why, with numbers."""
+
+    def __init__(self, device: str, cause: str, message: str | None = None) -> None:
+        super().__init__(message if message is not None else f"{device}: {cause}")
+        self.device = device
+        self.cause = cause
+
+
+class DriverError(BenchFault):
     """A driver-level failure; `device` names the port or bus, `cause` says what went wrong."""
 
     def __init__(self, device: str, cause: str) -> None:
-        super().__init__(f"{device}: {cause}")
-        self.device = device
-        self.cause = cause
+        super().__init__(device, cause)
 
 
 class LifecycleError(DriverError):

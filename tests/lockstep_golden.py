@@ -28,7 +28,7 @@ _WALL_CLOCK_KEYS = ("wall_time_s", "speed_vs_real_time", "recording", "clock_sta
 
 def fingerprint(bench_file: str, seed: int, workdir: Path) -> dict[str, Any]:
     """Run `TASKS` on the built-in `bench_file` in lockstep with `seed`; digests and summary."""
-    from hil.run.bench_run import run_bench
+    from hil.run import run_bench
     from hil.run.config import load_bench, load_scenario
     from hil.run.config_files import builtin_config
     from recordings import read_recording

@@ -10,7 +10,7 @@ import pytest
 
 from control.task import TaskState
 from hil.cli import main
-from hil.run.bench_run import RunResult, run_bench
+from hil.run import RunResult, run_bench
 from hil.run.config import ConfigFileError, load_bench, load_scenario
 from recordings import read_recording
 from sim_backends.pulse_card import FaultPlan

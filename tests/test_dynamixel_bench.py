@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from hil.cli import main
-from hil.run.bench_run import RunResult, run_bench
+from hil.run import RunResult, run_bench
 from hil.run.config import load_bench, load_scenario
 from hil.run.config_files import builtin_config
 from recordings import read_recording

@@ -19,7 +19,7 @@ import pytest
 
 from drivers.cameras import CameraError, LatestFrameCamera
 from hil.cli import main
-from hil.run.bench_run import run_bench
+from hil.run import run_bench
 from hil.run.config import ConfigFileError, load_bench, load_scenario
 from hil.run.config_files import builtin_config
 from recordings import read_recording

@@ -10,7 +10,8 @@ import pytest
 
 from control.kinematics import TSAI_5DOF, ToolPose, forward, solve_tsai
 from control.task import PickPlaceTask, TaskState, table_v_functions
-from hil.emulated.point_bench import READY_POSE, PointBenchConfig, pick_and_place, point_bench, servo_to_point
+from hil.emulated.point_bench import PointBenchConfig, pick_and_place, point_bench, servo_to_point
+from hil.run.trajectory import READY_POSE
 from sim_backends.pinhole import GripperCameraMount, PinholeCamera, image_angle_of_square
 from sim_backends.point_world import PointHole, PointObject, PointWorld
 

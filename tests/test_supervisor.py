@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 from control.kinematics import TSAI_GEOMETRY, ToolPose, solve_tsai
-from hil.emulated.point_bench import READY_POSE
-from hil.run.bench_run import LockstepClock, RealtimeClock
+from hil.run.clocks import LockstepClock, RealtimeClock
 from hil.run.config import load_bench
 from hil.run.supervisor import SafetyStop, Supervisor
+from hil.run.trajectory import READY_POSE
 
 NAMES = ("base", "shoulder", "elbow", "wrist_pitch", "wrist_roll")
 

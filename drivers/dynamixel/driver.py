@@ -72,6 +72,7 @@ from drivers.dynamixel.control_table import (
     model_name,
 )
 from drivers.errors import ConfigError, DeviceFault, DeviceTimeout, ProtocolError, TargetOutOfLimits
+from drivers.pacing import Pacer
 
 _log = logging.getLogger(__name__)
 
@@ -391,7 +392,7 @@ class DynamixelDriver(ArmDriver):
         self._goals[:n] = np.clip(stop, self._min[:n], self._max[:n])
         slowest = max(j.max_velocity / j.max_acceleration for j in self.config.joints)
         deadline = time.monotonic() + min(5.0, 2 * slowest + 0.5)
-        due = time.monotonic()
+        pacer = Pacer(self._period)
         while True:
             self._send_goals(gripper=False)  # the gripper keeps its goal untouched (see _send_goals)
             self._poll()
@@ -403,8 +404,7 @@ class DynamixelDriver(ArmDriver):
                 _log.warning("%s: controlled stop: %s still moving after %.1f s; torque off anyway",
                              self.device, ", ".join(moving), min(5.0, 2 * slowest + 0.5))
                 break
-            due += self._period
-            time.sleep(max(0.0, due - time.monotonic()))
+            pacer.wait()
         self._torque_off_confirmed(self._ids[:n])
         gripper = self.config.gripper
         if gripper is not None and gripper.id in self._torque_on:

@@ -21,6 +21,7 @@ import serial
 
 from drivers.base import ArmDriver, JointSpec, JointState
 from drivers.errors import DeviceDisconnected, DeviceFault, DeviceTimeout, ProtocolError
+from drivers.pacing import Pacer
 from drivers.pulse_card.config import PulseCardConfig
 from drivers.pulse_card.profile import steps_toward
 from drivers.pulse_card.wire import (
@@ -308,7 +309,7 @@ class PulseCardDriver(ArmDriver):
         period_us = self._last_period_us
         t = period_us / 1e6
         realtime = self.identity is not None and not self.identity.lockstep
-        due = time.monotonic()
+        pacer = Pacer(t) if realtime else None
         rates = [a.rate for a in self._status.axes[: self._n_axes]]
         cfg = self.config.axis_configs()
         for _ in range(_MAX_RAMP_SEGMENTS):
@@ -322,9 +323,8 @@ class PulseCardDriver(ArmDriver):
             if self.has_gripper:
                 counts[-1] = self._gripper_ramp_count(counts[-1])
                 rates[-1] = int(counts[-1] / t)
-            if realtime:
-                due += t
-                time.sleep(max(0.0, due - time.monotonic()))
+            if pacer is not None:
+                pacer.wait()
             status = self._decode_status(self._request(Command.MOVE, encode_move(period_us, counts)), Command.MOVE)
             self._check_faults(status)
 

@@ -39,9 +39,6 @@ from sim_backends.emulated_arm import EmulatedArm
 from sim_backends.pinhole import GripperCameraMount, PinholeCamera, image_angle_of_square
 from sim_backends.point_world import PointObject, PointWorld
 
-READY_POSE = ToolPose(x=0.30, y=0.0, z=0.30, yaw=0.0)
-"""Where every run starts: tool down above the table, 0.30 m out, at Z_move."""
-
 
 @dataclass(frozen=True)
 class PointBenchConfig:

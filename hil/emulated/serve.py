@@ -1,10 +1,12 @@
-"""`hil emulate`: serve an emulated device on a pseudo-terminal until interrupted."""
+"""`hil emulate`: serve an emulated device on a pseudo-terminal until a signal (`until_signal`)."""
 
 from __future__ import annotations
 
 import signal
 import sys
-from collections.abc import Callable, Sequence
+import threading
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from typing import Protocol, TextIO
 
 from sim_backends.pulse_card import FaultPlan, PulseCardEmulator
@@ -18,22 +20,34 @@ class _Served(Protocol):
     def wait(self, timeout: float | None = None) -> bool: ...
 
 
-def _serve_until_signal(emulator: _Served, banner: str, summary: Callable[[], str], out: TextIO) -> int:
-    """Print the device line and ``banner``, serve until SIGINT/SIGTERM, stop, print ``summary()``."""
+@contextmanager
+def until_signal() -> Iterator[threading.Event]:
+    """While the block runs, SIGINT and SIGTERM set the yielded event instead of killing the process;
+    the previous handlers are back afterwards. Every long-running `hil emulate` serves inside one."""
+    stopped = threading.Event()
 
     def _stop(signum: int, frame: object) -> None:
-        emulator.stop()
+        stopped.set()
 
     previous = {s: signal.signal(s, _stop) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
-        # The first line is a contract for scripts: "device: PATH".
-        print(f"device: {emulator.device_path}", file=out, flush=True)
-        print(banner, file=out, flush=True)
-        emulator.wait()
+        yield stopped
     finally:
-        emulator.stop()
         for s, handler in previous.items():
             signal.signal(s, handler)
+
+
+def _serve_device(emulator: _Served, banner: str, summary: Callable[[], str], out: TextIO) -> int:
+    """Print the device line and ``banner``, serve until a signal (or the emulator ends), stop, print ``summary()``."""
+    try:
+        with until_signal() as stopped:
+            # The first line is a contract for scripts: "device: PATH".
+            print(f"device: {emulator.device_path}", file=out, flush=True)
+            print(banner, file=out, flush=True)
+            while not stopped.is_set() and not emulator.wait(0.1):
+                pass
+    finally:
+        emulator.stop()
         print(summary(), file=out, flush=True)
     return 0
 
@@ -55,7 +69,7 @@ def serve_pulse_card(axes: int, mode: str, seed: int, corrupt: float = 0.0, drop
                 f"{st.dropped_rx + st.dropped_tx} dropped and {st.corrupted_rx + st.corrupted_tx} corrupted by "
                 "injection")
 
-    return _serve_until_signal(emulator, f"pulse-card emulator, {axes} axes, {mode} mode; Ctrl-C stops it",
+    return _serve_device(emulator, f"pulse-card emulator, {axes} axes, {mode} mode; Ctrl-C stops it",
                                summary, out)
 
 
@@ -80,4 +94,4 @@ def serve_dynamixel(ids: Sequence[int], mode: str, seed: int, corrupt: float = 0
 
     banner = (f"dynamixel bus emulator, {len(ids)} servos XM430-W350 (IDs {listed}), Protocol 2.0 at "
               f"{emulator.baudrate} bit/s, {mode} mode; Ctrl-C stops it")
-    return _serve_until_signal(emulator, banner, summary, out)
+    return _serve_device(emulator, banner, summary, out)

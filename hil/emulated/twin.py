@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import json
 import re
-import signal
 import threading
 from pathlib import Path
 from types import TracebackType
@@ -22,12 +21,13 @@ from typing import Any
 
 import numpy as np
 
+from control.controllers import UnknownController, controller_class
 from control.kinematics import forward, yaw_of
-from control.task import PickPlaceConfig
-from hil.run.bench_run import make_workcell
+from hil.emulated.serve import until_signal
 from hil.run.cameras import gripper_mount, pinhole_model
 from hil.run.config import BenchConfig, ScenarioConfig
 from hil.run.config_files import BenchConfigError
+from hil.run.tasks import make_workcell
 from sim_backends.emulated_arm import EmulatedArmError, EmulatorOptions, WireFaults, make_emulated_arm
 from sim_backends.mjpeg_camera import MjpegCameraServer
 from sim_backends.workcell import WorkCell
@@ -50,9 +50,12 @@ class BenchTwin:
         self.world = self.cell.to_point_world()
         self.lock = threading.Lock()
         self.arm = bench.arm.dh
-        task = PickPlaceConfig(x_ref=bench.reference_pixel)
         top = max((o.visible_height for o in self.cell.objects), default=0.035)
-        self.mount = gripper_mount(bench, task.z_move, top)
+        try:  # the gripper camera is mounted for the scenario's controller's travel height, as in `hil run`
+            travel = controller_class(scenario.controller).travel_height
+        except UnknownController as exc:
+            raise BenchConfigError(f"{scenario.path}: scenario.controller: {exc}") from None
+        self.mount = gripper_mount(bench, travel, top)
         self.overhead_pose = overhead_camera_pose(bench.overhead_height, bench.overhead_above)
         rng_over, rng_grip = np.random.default_rng(self.seed), np.random.default_rng(self.seed + 1)
         over_cam, grip_cam = pinhole_model(bench.overhead), pinhole_model(bench.gripper)
@@ -172,27 +175,17 @@ def serve_bench(bench: BenchConfig, scenario: ScenarioConfig, *, seed: int | Non
     """`hil emulate bench`: print the device and camera URLs, serve until SIGINT/SIGTERM, report placements."""
     plan = WireFaults(corrupt=corrupt, drop=drop, seed=seed or 0)
     twin = BenchTwin(bench, scenario, seed=seed, fps=fps, faults=plan)
-    stopped = threading.Event()
-
-    def _stop(signum: int, frame: object) -> None:
-        stopped.set()
-
-    previous = {s: signal.signal(s, _stop) for s in (signal.SIGINT, signal.SIGTERM)}
-    try:
-        with twin:
-            # The first line is the same contract as `hil emulate pulse-card`: "device: PATH".
-            print(f"device: {twin.device_path}")
-            print(f"camera overhead: {twin.camera_url('overhead')}")
-            print(f"camera gripper: {twin.camera_url('gripper')}")
-            if write_bench is not None:
-                write_bench.write_text(twin.physical_bench_text())
-                print(f"bench file: {write_bench}")
-            print(f"emulated bench: {len(twin.cell.objects)} objects, seed {twin.seed}, cameras at {fps:g} fps; "
-                  "Ctrl-C stops it", flush=True)
-            stopped.wait()
-    finally:
-        for s, handler in previous.items():
-            signal.signal(s, handler)
+    with twin, until_signal() as stopped:
+        # The first line is the same contract as `hil emulate pulse-card`: "device: PATH".
+        print(f"device: {twin.device_path}")
+        print(f"camera overhead: {twin.camera_url('overhead')}")
+        print(f"camera gripper: {twin.camera_url('gripper')}")
+        if write_bench is not None:
+            write_bench.write_text(twin.physical_bench_text())
+            print(f"bench file: {write_bench}")
+        print(f"emulated bench: {len(twin.cell.objects)} objects, seed {twin.seed}, cameras at {fps:g} fps; "
+              "Ctrl-C stops it", flush=True)
+        stopped.wait()
     done = twin.placements()
     for p in done:
         print(f"placement: {p['object']} -> {p['hole'] or 'nowhere'}: {'correct' if p['correct'] else 'wrong'} "

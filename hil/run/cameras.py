@@ -12,7 +12,7 @@ import contextlib
 import time
 from collections.abc import Callable
 
-from drivers.cameras import Camera, CameraError, LatestFrameCamera
+from drivers.cameras import Camera, CameraError, Frame, LatestFrameCamera
 from hil.run.config import BenchConfig, CameraConfig
 from hil.run.config_files import BenchConfigError
 from sim_backends.pinhole import GripperCameraMount, PinholeCamera
@@ -42,6 +42,22 @@ def _exposure_clock(latency_s: float) -> Callable[[], float]:
     return lambda: camera_clock() - latency_s
 
 
+class NamedCamera:
+    """A camera whose failures carry the bench's name for it: the fault's device is `camera/<name>`."""
+
+    def __init__(self, camera: Camera, name: str) -> None:
+        self.camera, self.name = camera, name
+
+    def read(self) -> Frame:
+        """The camera's next frame; a `CameraError` is re-raised naming this camera."""
+        try:
+            return self.camera.read()
+        except CameraError as exc:
+            if exc.name is not None:
+                raise
+            raise CameraError(exc.source, exc.reason, name=self.name) from exc
+
+
 def open_physical_cameras(bench: BenchConfig, stack: contextlib.ExitStack) -> dict[str, Camera]:
     """Open the overhead and gripper cameras (released by `stack`); one line naming the key if one fails.
 
@@ -60,5 +76,5 @@ def open_physical_cameras(bench: BenchConfig, stack: contextlib.ExitStack) -> di
         if (w, h) != (cfg.width, cfg.height):
             raise BenchConfigError(f"{where}: camera {cfg.source} delivers {w}x{h} frames, the bench file says "
                                    f"{cfg.width}x{cfg.height} (the intrinsics belong to that size)")
-        cameras[cfg.name] = cam
+        cameras[cfg.name] = NamedCamera(cam, cfg.name)
     return cameras

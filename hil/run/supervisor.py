@@ -13,15 +13,12 @@ import numpy as np
 
 from control.joint_safety import clamp_to_limits, limit_step
 from control.kinematics import DHArm, tool_pose
+from drivers.errors import BenchFault
 
 
-class SafetyStop(Exception):
-    """The supervisor refused a command: `device` (what tripped) and `cause` (why, with numbers)."""
-
-    def __init__(self, device: str, cause: str) -> None:
-        super().__init__(f"{device}: {cause}")
-        self.device = device
-        self.cause = cause
+class SafetyStop(BenchFault):
+    """The bench refused to go on: `device` (what tripped: `supervisor/...`, `camera/...`, `controller`)
+    and `cause` (why, with numbers)."""
 
 
 @dataclass

@@ -17,6 +17,7 @@ from typing import TextIO
 import numpy as np
 
 from drivers import make_driver
+from drivers.pacing import Pacer
 from drivers.pulse_card import PulseCardDriver
 from hil.emulated.arm import emulated_arm
 from hil.run.config_files import BenchConfigError, builtin_config, driver_entry, load_toml
@@ -80,19 +81,6 @@ def run_demo(bench: Path | None = None, device: str | None = None, out: TextIO =
         print("steps below the card's minimum pulse rate are truncated to zero, so a joint can rest up to "
               "min_velocity x Ts away from its target (the paper's velocity quantisation).", file=out)
     return 0
-
-
-class Pacer:
-    """Wall-clock pacing at a fixed period: `wait()` returns at t0 + k x period."""
-
-    def __init__(self, period: float) -> None:
-        self.period = period
-        self._next = time.monotonic()
-
-    def wait(self) -> None:
-        """Sleep until the next period boundary (at once if already late)."""
-        self._next += self.period
-        time.sleep(max(0.0, self._next - time.monotonic()))
 
 
 def _print_table(driver: PulseCardDriver, rows: list, out: TextIO) -> None:

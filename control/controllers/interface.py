@@ -1,0 +1,137 @@
+"""The one interface every controller of the bench implements (ros2_control's controller, in miniature).
+
+A controller never touches a transport, a clock or a file. Once per run it gets a
+`ControllerSetup` (the arm it drives, in SI units); per object a `PickPlaceTask`; per control
+period a `ControllerInput` (the measured joint state with `planned`, and the gripper camera's
+detections when it asked for them) and it returns a `ControllerOutput`: a desired tool pose (the
+bench solves the arm's IK) or joint targets, the gripper command, and named internals the bench
+records. Controllers are chosen by name from the scenario file (`control.controllers.registry`).
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from typing import Any, ClassVar, Literal
+
+import numpy as np
+
+from control.kinematics import DHArm, ToolPose
+from control.task import GripperCommand, PickPlaceTask
+from control.vision.pipeline import Detection
+
+Status = Literal["running", "done", "failed"]
+OrientationEstimator = Callable[..., Any]
+
+
+@dataclass(frozen=True)
+class ControllerSetup:
+    """What a controller learns once about the bench it drives (SI units, pixels).
+
+    `arm` is the D-H model (forward kinematics of the tool); `period_s` the control period Ts;
+    `slowest_joint_speed` [rad/s] the slowest non-zero speed of the arm's coarsest joint (below it a
+    command is truncated to no motion: a stepper's start rate, a servo's one count per period);
+    `lever_arm` [m per rad] how far the tool moves per radian of any one joint, at most;
+    `reference_pixel` [px] where an object right under the jaws appears in the gripper camera at the
+    travel height; `state_timeout_periods` how long one step of the task may last; `options` the
+    scenario's free-form settings for this controller.
+    """
+
+    arm: DHArm
+    period_s: float
+    joint_names: tuple[str, ...]
+    slowest_joint_speed: float
+    lever_arm: float
+    reference_pixel: tuple[float, float]
+    state_timeout_periods: int = 1500
+    options: Mapping[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True, eq=False)
+class ControllerInput:
+    """One period's measurements: joint state [rad, rad/s] and jaw closure (0 open .. 1 closed, None
+    without a gripper); `planned` is where the motion the device accepted ends (a queueing device
+    runs ahead of `positions`); `detections` are the gripper camera's detections of the task's
+    object, re-expressed at the pose the next command starts from (None when not asked for)."""
+
+    period: int
+    time: float
+    period_s: float
+    positions: np.ndarray
+    velocities: np.ndarray
+    planned: np.ndarray
+    gripper: float | None
+    detections: tuple[Detection, ...] | None = None
+
+    @property
+    def stationary(self) -> bool:
+        """At rest: no joint moving and nothing queued in the device (planned == positions)."""
+        return bool(np.all(self.velocities == 0.0) and np.array_equal(self.planned, self.positions))
+
+
+@dataclass(frozen=True)
+class Internal:
+    """A named group of numbers to record this period (`/controller/<group>`)."""
+
+    group: str
+    names: tuple[str, ...]
+    values: tuple[float, ...]
+
+
+@dataclass(frozen=True)
+class Event:
+    """Something the controller wants in the run's log: a level and a message."""
+
+    level: Literal["INFO", "WARNING", "ERROR"]
+    message: str
+
+
+@dataclass(frozen=True, eq=False)
+class ControllerOutput:
+    """One period's command: exactly one of `pose` (desired tool pose) and `joints` (targets [rad])
+    unless the task has ended (`status` done or failed: nothing is sent that period); the gripper
+    command; `state` the controller's state name (for messages and the object's final state);
+    `internals` and `events` to record."""
+
+    gripper: GripperCommand
+    status: Status
+    state: str
+    pose: ToolPose | None = None
+    joints: np.ndarray | None = None
+    internals: tuple[Internal, ...] = ()
+    events: tuple[Event, ...] = ()
+
+    def __post_init__(self) -> None:
+        if self.status == "running" and (self.pose is None) == (self.joints is None):
+            raise ValueError("ControllerOutput: a running controller gives exactly one of pose and joints")
+
+
+class Controller(ABC):
+    """A pick-and-place controller: one task (object) at a time, one `step` per control period.
+
+    Class attributes say what it needs from the bench: `vision_labels`, the shape model's label set
+    its detections use; `orientation`, the estimator of an object's angle in the image (None: no
+    angle); `travel_height` [m], the tool height it looks down from with the gripper camera (the
+    emulated camera mount is placed for it).
+    """
+
+    name: ClassVar[str]
+    vision_labels: ClassVar[str]
+    orientation: ClassVar[OrientationEstimator | None] = None
+    travel_height: ClassVar[float]
+
+    def __init__(self, setup: ControllerSetup) -> None:
+        self.setup = setup
+
+    @abstractmethod
+    def begin(self, task: PickPlaceTask) -> None:
+        """Start the pick-and-place of one object."""
+
+    @abstractmethod
+    def wants_view(self) -> bool:
+        """Whether this period's input must carry the gripper camera's detections (it costs a frame)."""
+
+    @abstractmethod
+    def step(self, inp: ControllerInput) -> ControllerOutput:
+        """One control period."""

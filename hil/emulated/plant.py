@@ -1,0 +1,99 @@
+"""The emulated plant: the simulated world behind the emulated arm's real transport.
+
+The arm is the bench file's emulated arm (chosen by its driver's name) served on its real
+transport, with the driver opened on it exactly as on hardware; the world (`PointWorld`) steps
+from the arm's TRUE motor positions and jaw closure; both cameras are rendered from it and stamped
+on the bench clock. The world is also the judge of where each released object really went.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from control.kinematics import yaw_of
+from drivers import ArmDriver, JointState
+from hil.emulated.arm import emulated_arm
+from hil.emulated.synthetic_camera import SyntheticCamera
+from hil.run.cameras import pinhole_model
+from hil.run.config import BenchConfig
+from hil.run.plant import Judgement, Plant
+from sim_backends.emulated_arm import EmulatedArm
+from sim_backends.workcell import WorkCell
+from sim_backends.workcell.render import overhead_camera_pose
+
+
+class EmulatedPlant(Plant):
+    """The emulated arm, the point world and two synthetic cameras (seeded: `seed`, `seed + 1`)."""
+
+    trains_missing_model = True
+
+    def __init__(self, bench: BenchConfig, cell: WorkCell, stack: contextlib.ExitStack, *, seed: int = 0,
+                 now: Callable[[], float] = time.monotonic) -> None:
+        super().__init__(bench, cell, stack, seed=seed, now=now)
+        self.world = cell.to_point_world()
+        self.overhead_pose = overhead_camera_pose(bench.overhead_height, bench.overhead_above)
+        self._gripper_pose: Callable[[], np.ndarray] = lambda: np.eye(4)
+        pose = self.overhead_pose
+        self.overhead = SyntheticCamera.of_workcell(self.scene, lambda: pose, now, pinhole_model(bench.overhead),
+                                                    seed=seed, source="overhead")
+        self.gripper = SyntheticCamera.of_workcell(self.scene, lambda: self._gripper_pose(), now,
+                                                   pinhole_model(bench.gripper), seed=seed + 1, source="gripper")
+        self.arm: EmulatedArm | None = None
+        self._judged = 0
+
+    def connect(self, *, realtime: bool, faults: Any = None) -> ArmDriver:
+        """Start the emulated arm behind its transport (lockstep or real time) and open its driver."""
+        self.arm, driver = self.stack.enter_context(emulated_arm(
+            self.bench.driver, mode="realtime" if realtime else "lockstep", period_s=self.bench.period_s,
+            faults=faults))
+        self.driver = driver
+        return driver
+
+    @property
+    def device(self) -> str:
+        """"emulated <driver>"."""
+        return f"emulated {self.bench.driver.get('driver', 'arm')}"
+
+    def scene(self) -> WorkCell:
+        """The work cell with the objects where the world has them now."""
+        return self.cell.with_point_world(self.world)
+
+    def set_gripper_camera_pose(self, pose: Callable[[], np.ndarray]) -> None:
+        """The gripper camera renders from `pose()` (the loop's FK of the true joints and the mount)."""
+        self._gripper_pose = pose
+
+    def camera_now(self) -> float:
+        """The bench clock: frames are rendered and stamped in the period they are used in."""
+        return self.now()
+
+    def state_time(self, state: JointState) -> float:
+        """The bench clock (lockstep: the period the state is used in)."""
+        return self.now()
+
+    def true_joints(self, measured: JointState) -> np.ndarray:
+        """The emulated motors' positions [rad]."""
+        assert self.arm is not None, "connect() first"
+        return self.arm.true_joint_angles()
+
+    def advance(self, tool: np.ndarray) -> None:
+        """Step the world with the tool where the true joints put it and the jaws as closed as they are."""
+        assert self.arm is not None, "connect() first"
+        closure = self.arm.true_gripper_closure()
+        assert closure is not None  # run_bench refuses a bench without a gripper
+        self.world.step(tool[:3, 3], yaw_of(tool), closure)
+
+    def judge(self, name: str, done: bool) -> list[Judgement]:
+        """Every release since the last call, as the world saw it (the ground truth)."""
+        new = self.world.placements[self._judged:]
+        self._judged = len(self.world.placements)
+        return [Judgement(p.object, p.hole, p.correct, "world", p.reason) for p in new]
+
+    def inject(self, fault: str, joint: str | None = None) -> None:
+        """A device fault of the emulated arm (its `FAULTS`; any other is refused with one line)."""
+        assert self.arm is not None, "connect() first"
+        self.arm.inject(fault, joint)

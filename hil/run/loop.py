@@ -1,0 +1,201 @@
+"""The run loop: one control period = sense, decide, supervise, act, record (../shared/DESIGN.md).
+
+`BenchLoop` drives an assembled bench (`BenchParts`) one object at a time: the controller decides
+from the measured joint state and, when it asks, the gripper camera's detections re-expressed at
+the pose the next command starts from; a desired tool pose goes through the arm model's IK; the
+supervisor bounds every command; the driver moves the arm; the plant advances the world; telemetry
+records it all. The loop knows no device, controller or plant kind: each is behind its interface.
+"""
+
+from __future__ import annotations
+
+import bisect
+import collections
+import dataclasses
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from control.controllers import Controller, ControllerInput, ControllerOutput
+from control.kinematics import ToolPose, forward, yaw_of
+from control.task import GripperCommand, PickPlaceTask, gripper_closure
+from control.vision.latency import reproject_on_plane, rotate_image_angle
+from control.vision.pipeline import Detection, ShapeDetector
+from drivers import ArmDriver, JointState
+from hil.run.arm_model import ArmModel
+from hil.run.clocks import LockstepClock
+from hil.run.plant import Judgement, Plant
+from hil.run.supervisor import SafetyStop, Supervisor
+from hil.run.telemetry import Telemetry
+from hil.run.trajectory import min_jerk
+from sim_backends.pinhole import GripperCameraMount
+from sim_backends.workcell.layout import SceneObject
+
+#: a test and fault hook: called at the start of every period with (period, the plant)
+Injector = Callable[[int, Plant], None]
+
+
+@dataclass
+class BenchParts:
+    """An assembled bench: everything the loop drives, each behind its interface."""
+
+    plant: Plant
+    driver: ArmDriver
+    controller: Controller
+    arm: ArmModel
+    supervisor: Supervisor
+    telemetry: Telemetry
+    clock: LockstepClock
+    detector: ShapeDetector
+    mount: GripperCameraMount
+    gripper_matrix: np.ndarray
+    gripper_dist: np.ndarray
+
+
+class BenchLoop:
+    """The assembled bench, stepped one period at a time."""
+
+    def __init__(self, parts: BenchParts, *, period_s: float, max_periods: int, inject: Injector | None = None,
+                 progress: Callable[[], None] | None = None) -> None:
+        self.parts = parts
+        self.plant, self.driver, self.controller, self.arm = parts.plant, parts.driver, parts.controller, parts.arm
+        self.supervisor, self.telemetry, self.clock, self.mount = parts.supervisor, parts.telemetry, parts.clock, \
+            parts.mount
+        self.period_s, self.max_periods, self.inject, self.progress = period_s, max_periods, inject, progress
+        self.cameras = {"overhead": self.plant.overhead, "gripper": self.plant.gripper}
+        # known when the plant places the camera itself; else solved by the table calibration
+        self.overhead_pose: np.ndarray | None = self.plant.overhead_pose
+        self.plant.set_gripper_camera_pose(self.gripper_pose)
+        self.state: JointState = self.driver.read()
+        self.jaw_target = self.state.gripper if self.state.gripper is not None else 0.0
+        self.q_cmd = self.state.positions.copy()
+        self.joint_history: collections.deque[tuple[float, np.ndarray]] = collections.deque(
+            [(self.plant.state_time(self.state), self.state.positions.copy())],
+            maxlen=max(8, round(2.0 / period_s)))
+
+    def gripper_pose(self) -> np.ndarray:
+        """The gripper camera's world pose from FK of the TRUE joint angles."""
+        return self.mount.camera_pose(forward(self.arm.dh, self.plant.true_joints(self.state)))
+
+    def log(self, level: str, source: str, message: str) -> None:
+        """An /events entry stamped with the current period."""
+        self.telemetry.log(level, source, message)
+
+    # --- one period ----------------------------------------------------------------------------
+    def act(self, q_target: np.ndarray, gripper: GripperCommand = "hold") -> None:
+        """Supervise, write (joints and gripper), read, advance the world, record, tick the clock."""
+        if self.inject is not None:
+            self.inject(self.clock.periods, self.plant)
+        q_cmd, _limited = self.supervisor.joints(q_target, self.state.planned)
+        self.q_cmd = q_cmd
+        closure = gripper_closure(gripper)
+        self.driver.write(q_cmd, self.period_s, gripper=closure)
+        self.jaw_target = self.jaw_target if closure is None else closure
+        self.state = self.driver.read()
+        if self.state.faults and self.driver.last_error is not None:
+            # a latched device fault is reported by read (the data stays readable); it ends the run
+            raise self.driver.last_error
+        true = forward(self.arm.dh, self.plant.true_joints(self.state))
+        self.plant.advance(true)
+        frames = [("world", "tool", true), ("world", "camera_gripper", self.mount.camera_pose(true))]
+        if self.overhead_pose is not None:
+            frames.append(("world", "camera_overhead", self.overhead_pose))
+        self.telemetry.period(q_target, q_cmd, self.state, self.jaw_target, frames, self.cameras)
+        self.clock.tick()
+        # when the measured state held, on the camera clock (lockstep: the period it is used in)
+        self.joint_history.append((self.plant.state_time(self.state), self.state.positions.copy()))
+        if self.progress is not None and self.clock.periods % 250 == 0:
+            self.progress()
+        if self.clock.periods >= self.max_periods:
+            raise SafetyStop("bench/clock", f"scenario.max_periods {self.max_periods} reached")
+
+    def move_to(self, pose: ToolPose, duration: float = 2.0) -> None:
+        """Joint-space minimum-jerk move (the approach to the ready pose)."""
+        ik = self.arm.solve(pose, self.state.positions)
+        if not ik.ok or ik.q is None:
+            raise SafetyStop("controller", f"ready pose unreachable: {ik.reason}")
+        for q in min_jerk(self.state.positions, ik.q, duration, self.period_s):
+            self.act(q)
+        for _ in range(10):
+            self.act(ik.q)
+
+    # --- sensing -------------------------------------------------------------------------------
+    def observe(self, obj: SceneObject) -> tuple[Detection, ...]:
+        """The gripper camera's detections of `obj` (same colour and label), each re-expressed at the
+        pose the next command starts from (control/vision/latency.py)."""
+        frame = self.plant.gripper.read()
+        now = self.plant.camera_now()
+        self.supervisor.camera("gripper", frame.stamp, now)
+        dets = [d for d in self.parts.detector(frame.image) if d.colour == obj.colour and d.label == obj.kind]
+        if not dets:
+            return ()
+        moved = [self._reexpress(d, frame.stamp, obj.position[2] + obj.visible_height) for d in dets]
+        self.telemetry.gripper_frame(now - frame.stamp, max(shift for _d, shift in moved))
+        return tuple(d for d, _shift in moved)
+
+    def _reexpress(self, det: Detection, stamp: float, plane_z: float) -> tuple[Detection, float]:
+        """`det` as seen from where the accepted motion ends, and how far [px] its centroid moved."""
+        pixel, angle = np.array(det.centroid), det.angle
+        q_then = self.joints_at(stamp)
+        shift = 0.0
+        if np.array_equal(q_then, self.state.planned):  # the arm has not moved since the exposure
+            return det, shift
+        then, ahead = forward(self.arm.dh, q_then), forward(self.arm.dh, self.state.planned)
+        moved = reproject_on_plane(pixel, self.parts.gripper_matrix, self.parts.gripper_dist,
+                                   self.mount.camera_pose(then), self.mount.camera_pose(ahead), plane_z)
+        if moved is not None:
+            shift, pixel = float(np.hypot(*(moved - pixel))), moved
+        if angle is not None:
+            angle = rotate_image_angle(angle, yaw_of(then), yaw_of(ahead))
+        return dataclasses.replace(det, centroid=(float(pixel[0]), float(pixel[1])), angle=angle), shift
+
+    def joints_at(self, stamp: float) -> np.ndarray:
+        """The measured joints at `stamp` (the camera clock), interpolated in the recent history;
+        the oldest or newest entry outside it."""
+        history = self.joint_history
+        if stamp >= history[-1][0]:
+            return history[-1][1]
+        if stamp <= history[0][0]:
+            return history[0][1]
+        stamps = [h[0] for h in history]
+        i = bisect.bisect_right(stamps, stamp)
+        (t0, q0), (t1, q1) = history[i - 1], history[i]
+        w = (stamp - t0) / (t1 - t0) if t1 > t0 else 1.0
+        return q0 + w * (q1 - q0)
+
+    # --- one object ----------------------------------------------------------------------------
+    def pick_and_place(self, obj: SceneObject, task: PickPlaceTask) -> ControllerOutput:
+        """One object, one task of the controller, to its end (done or failed); the last output."""
+        name = obj.name
+        self.controller.begin(task)
+        self.log("INFO", "task", f"{name}: start ({task.kind} at ({task.object_xy[0]:.3f}, {task.object_xy[1]:.3f}) m "
+                 f"to the hole at ({task.hole_xy[0]:.3f}, {task.hole_xy[1]:.3f}) m)")
+        while True:
+            st = self.state
+            detections = self.observe(obj) if self.controller.wants_view() else None
+            out = self.controller.step(ControllerInput(self.clock.periods, self.clock.now(), self.period_s,
+                                                       st.positions, st.velocities, st.planned, st.gripper,
+                                                       detections))
+            for event in out.events:
+                self.log(event.level, "task", f"{name}: {event.message}")
+            self.telemetry.internals(out.internals)
+            if out.status != "running":
+                return out
+            if out.joints is not None:
+                self.act(out.joints, out.gripper)
+                continue
+            pose = out.pose
+            assert pose is not None
+            ik = self.arm.solve(pose, self.state.positions)
+            if not ik.ok or ik.q is None:
+                raise SafetyStop("controller", f"{name} in {out.state}: desired pose ({pose.x:.3f}, "
+                                 f"{pose.y:.3f}, {pose.z:.3f}) m unreachable: {ik.reason}")
+            self.act(ik.q, out.gripper)
+
+    def judge(self, name: str, out: ControllerOutput) -> list[Judgement]:
+        """Where the object went, by the plant's judge; each also to /events."""
+        judged = self.plant.judge(name, out.status == "done")
+        for j in judged:
+            self.log("INFO" if j.correct else "WARNING", "judge", f"{j.object}: {j.reason}")
+        return judged
