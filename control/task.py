@@ -5,27 +5,18 @@ object. Each control period it takes a `TaskObservation` and the sampling time T
 `TaskCommand`: the desired end-effector pose of eq. 10 (pitch fixed at -pi/2, Assumption A1),
 a gripper command and a record of every internal of the reactive law that produced it.
 
-States, in order (a sphere skips ALIGN_WITH_HOLE, and the skip is written in the reason):
-
-    MOVE_ABOVE_OBJECT  PBVS (f2) to (x_obj, y_obj, Z_move), the overhead camera's estimate
-    ALIGN_OBJECT       IBVS (f1, M(theta_e), eq. 8) at Z_move to X_ref; a cube also turns the
-                       wrist to its orientation (eq. 9, image-based line)
-    DESCEND_TO_PICK    f2 straight down to Z_pick (gripper held open)
-    GRIP               close the gripper, holding the pose
-    LIFT               f2 straight up to Z_move
-    MOVE_TO_HOLE       PBVS (f2) to (x_hole, y_hole, Z_move); a cube also turns to theta_s
-                       (eq. 9, position-based line)
-    ALIGN_WITH_HOLE    cube only: wrist to theta_s within epsilon of f3, holding the position
-    DESCEND_TO_PLACE   f2 straight to Z_place_ball or Z_place_cube
-    RELEASE            open the gripper, holding the pose
-    RETREAT            f2 straight up to Z_move
-    DONE / FAILED      terminal; the command holds the current pose
+The states are the rows of `PICK_PLACE_STATES`, in sequence order: one `StateRow` per state
+gives the state that follows it, the gripper command, the law (each period's desired pose and
+whether the subtask is finished, with its status) and the object kinds the state is for; DONE
+and FAILED are rows too, whose law holds the current pose. `state_row` looks a row up.
 
 Switching rule (Remark 1): the machine leaves a state only when its subtask is finished AND the
 arm has been stationary for `stationary_periods_required` consecutive periods; at most one
-switch per period. Failures (object lost for too long, a state's timeout) switch to FAILED at
-once, without waiting for stationarity. Every switch appends a `Transition` whose reason says
-why, in words and numbers.
+switch per period. It switches to the first row along `next` that is for the task's kind
+(`next_state`), and the reason names every row passed over with its `skip_reason`: a sphere
+skips ALIGN_WITH_HOLE, which is for cubes only. Failures (object lost for too long, a state's
+timeout) switch to FAILED at once, without waiting for stationarity. Every switch appends a
+`Transition` whose reason says why, in words and numbers.
 
 Every motion is a reactive law, so bounded and smooth: f2 on the 3-D error e_w = X_t - X_e to
 the state's target point X_t (vertical motions keep the x, y latched when the state began), f1
@@ -43,7 +34,7 @@ from __future__ import annotations
 
 import enum
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -67,11 +58,14 @@ from control.reactive_laws import (
 )
 
 __all__ = [
+    "PICK_PLACE_STATES",
     "GripperCommand",
     "ObjectKind",
     "PickPlaceConfig",
     "PickPlaceStateMachine",
     "PickPlaceTask",
+    "StateLaw",
+    "StateRow",
     "TaskCommand",
     "TaskInternals",
     "TaskObservation",
@@ -79,6 +73,8 @@ __all__ = [
     "Transition",
     "gripper_closure",
     "jaw_reports",
+    "next_state",
+    "state_row",
     "table_v_functions",
 ]
 
@@ -127,36 +123,6 @@ class TaskState(enum.Enum):
     def terminal(self) -> bool:
         """True for DONE and FAILED."""
         return self in (TaskState.DONE, TaskState.FAILED)
-
-
-_S = TaskState
-_NEXT: dict[TaskState, TaskState] = {
-    _S.MOVE_ABOVE_OBJECT: _S.ALIGN_OBJECT,
-    _S.ALIGN_OBJECT: _S.DESCEND_TO_PICK,
-    _S.DESCEND_TO_PICK: _S.GRIP,
-    _S.GRIP: _S.LIFT,
-    _S.LIFT: _S.MOVE_TO_HOLE,
-    _S.MOVE_TO_HOLE: _S.ALIGN_WITH_HOLE,  # a sphere goes to DESCEND_TO_PLACE instead
-    _S.ALIGN_WITH_HOLE: _S.DESCEND_TO_PLACE,
-    _S.DESCEND_TO_PLACE: _S.RELEASE,
-    _S.RELEASE: _S.RETREAT,
-    _S.RETREAT: _S.DONE,
-}
-
-_GRIPPER: dict[TaskState, GripperCommand] = {
-    _S.MOVE_ABOVE_OBJECT: "open",
-    _S.ALIGN_OBJECT: "open",
-    _S.DESCEND_TO_PICK: "open",
-    _S.GRIP: "close",
-    _S.LIFT: "hold",
-    _S.MOVE_TO_HOLE: "hold",
-    _S.ALIGN_WITH_HOLE: "hold",
-    _S.DESCEND_TO_PLACE: "hold",
-    _S.RELEASE: "open",
-    _S.RETREAT: "hold",
-    _S.DONE: "hold",
-    _S.FAILED: "hold",
-}
 
 
 def table_v_functions(kind: Literal["hardware_aware", "ideal"] = "hardware_aware",
@@ -448,9 +414,9 @@ class TaskCommand:
     transition: Transition | None = None
 
 
-@dataclass
+@dataclass(frozen=True)
 class _Law:
-    """A state's law for one period: the reactive record and whether the subtask is finished."""
+    """A state's law for one period: the command, its reactive record and whether the subtask is finished."""
 
     law: Literal["ibvs", "pbvs", "none"]
     step: ReactiveStep | None
@@ -475,6 +441,229 @@ def _cmp(value: float, limit: float) -> str:
     return "<=" if value <= limit else ">"
 
 
+# -- the laws of the states: (machine, obs, Ts) -> _Law, command and finished together -------------
+
+
+def _pbvs(m: PickPlaceStateMachine, obs: TaskObservation, ts: float, target: np.ndarray, yaw: float,
+          period: float) -> ReactiveStep:
+    """One PBVS period: f2 on e_w to `target`, f3 on the yaw error to `yaw` (modulo `period`)."""
+    return pbvs_step(target, obs.x_e, yaw, obs.theta_e, m.config.f2, m.config.f3, ts, period=period)
+
+
+def _pbvs_law(step: ReactiveStep, target: np.ndarray, yaw: float, finished: bool, status: str) -> _Law:
+    return _Law("pbvs", step, step.desired, target, yaw, finished=finished, status=status)
+
+
+def _move_to(m: PickPlaceStateMachine, obs: TaskObservation, ts: float, target: np.ndarray, yaw: float,
+             period: float, where: str) -> _Law:
+    """PBVS to `target` at `yaw`; finished when |e_w| <= position_tolerance."""
+    step = _pbvs(m, obs, ts, target, yaw, period)
+    e, tol = step.position_error_norm, m.config.position_tolerance
+    return _pbvs_law(step, target, yaw, e <= tol, f"position error {_mm(e)} {_cmp(e, tol)} {_mm(tol)} {where}")
+
+
+def _vertical(m: PickPlaceStateMachine, obs: TaskObservation, ts: float, z: float) -> tuple[np.ndarray, ReactiveStep]:
+    """f2 straight to height `z`, keeping the x, y and yaw latched when the state began: (X_t, step)."""
+    target = np.array([m._hold_xy[0], m._hold_xy[1], z])
+    return target, _pbvs(m, obs, ts, target, m._hold_yaw, NO_SYMMETRY_PERIOD)
+
+
+def _depth(m: PickPlaceStateMachine, obs: TaskObservation, z: float, name: str) -> tuple[bool, str]:
+    """Whether |Z_e - z| <= depth_tolerance, and the status saying so."""
+    e, tol = abs(float(obs.x_e[2]) - z), m.config.depth_tolerance
+    return e <= tol, f"depth error {_mm(e)} {_cmp(e, tol)} {_mm(tol)} at {name} {z:.3f} m"
+
+
+def _vertical_to(m: PickPlaceStateMachine, obs: TaskObservation, ts: float, z: float, name: str) -> _Law:
+    """f2 straight to height `z` (named `name` in the status); finished within depth_tolerance."""
+    target, step = _vertical(m, obs, ts, z)
+    finished, status = _depth(m, obs, z, name)
+    return _pbvs_law(step, target, m._hold_yaw, finished, status)
+
+
+def _move_above_object(m: PickPlaceStateMachine, obs: TaskObservation, ts: float) -> _Law:
+    """PBVS (f2) to (x_obj, y_obj, Z_move), the overhead camera's estimate, holding the yaw."""
+    xy = m.task.object_xy
+    target = np.array([*xy, m.config.z_move])
+    where = f"above the object's overhead estimate ({xy[0]:.3f}, {xy[1]:.3f}) m"
+    return _move_to(m, obs, ts, target, m._hold_yaw, NO_SYMMETRY_PERIOD, where)
+
+
+def _align_object(m: PickPlaceStateMachine, obs: TaskObservation, ts: float) -> _Law:
+    """IBVS (f1, M(theta_e), eq. 8) at Z_move to X_ref; a cube also turns the wrist to its orientation
+    (eq. 9, image-based line). Counts the periods without the object and fails past the tolerance."""
+    cfg, cube = m.config, m.task.kind == "cube"
+    eps1, eps3 = float(cfg.f1.params.epsilon), float(cfg.f3.params.epsilon)
+    pixel, angle = obs.object_pixel, obs.object_angle
+    seen = pixel is not None and (angle is not None or not cube)
+    if cube and angle is not None:
+        e_th = orientation_error_ibvs(angle, cfg.theta_ref, period=CUBE_PERIOD)
+        target_yaw = None
+    else:
+        e_th = orientation_error_pbvs(m._hold_yaw, obs.theta_e, period=NO_SYMMETRY_PERIOD)
+        target_yaw = m._hold_yaw
+    omega = angular_velocity(e_th, cfg.f3)
+    if pixel is not None:
+        e_i = image_error(np.asarray(cfg.x_ref), pixel)
+        norm = math.hypot(float(e_i[0]), float(e_i[1]))
+        speed = float(cfg.f1(norm))
+        v = ibvs_velocity(e_i, obs.theta_e, cfg.f1)
+    else:
+        e_i, norm, speed, v = np.zeros(2), 0.0, 0.0, np.zeros(3)
+    x_d, theta_d = pose_update(obs.x_e, obs.theta_e, v, omega, ts)
+    x_d[2] = cfg.z_move  # Remark 2: Z_d = Z_move while moving; M(theta_e) has no z row
+    pose = DesiredPose.from_position(x_d, theta_d)
+    step = ReactiveStep("ibvs", e_i, norm, speed, e_th, v, omega, pose)
+
+    if not seen:
+        m.lost_periods += 1
+        what = "object not seen by the gripper camera" if pixel is None else "cube orientation unknown"
+        status = f"{what} for {m.lost_periods} consecutive periods"
+        failure = None
+        if m.lost_periods > cfg.lost_object_tolerance_periods:
+            failure = (f"object lost: {what} for {m.lost_periods} consecutive periods "
+                       f"(tolerance {cfg.lost_object_tolerance_periods}) in ALIGN_OBJECT")
+        return _Law("ibvs", step, pose, None, target_yaw, finished=False, status=status, failure=failure,
+                    object_seen=seen)
+    m.lost_periods = 0
+    finished = norm <= eps1
+    status = f"image error {norm:.1f} px {_cmp(norm, eps1)} {eps1:.1f} px"
+    if cube:
+        a = abs(e_th)
+        finished = finished and a <= eps3
+        status += f" and orientation error {_deg(a)} {_cmp(a, eps3)} {_deg(eps3)}"
+    return _Law("ibvs", step, pose, None, target_yaw, finished=finished, status=status, object_seen=seen)
+
+
+def _descend_to_pick(m: PickPlaceStateMachine, obs: TaskObservation, ts: float) -> _Law:
+    """f2 straight down to Z_pick; finished there with the gripper open."""
+    z = m.config.z_pick
+    target, step = _vertical(m, obs, ts, z)
+    at_depth, status = _depth(m, obs, z, "Z_pick")
+    status += ", gripper open" if obs.gripper_open else ", gripper not open"
+    return _pbvs_law(step, target, m._hold_yaw, at_depth and obs.gripper_open, status)
+
+
+def _grip(m: PickPlaceStateMachine, obs: TaskObservation, ts: float) -> _Law:
+    """Hold the pose at Z_pick while the gripper closes; finished when it reports closed."""
+    target, step = _vertical(m, obs, ts, m.config.z_pick)
+    status = "gripper closed" if obs.gripper_closed else "gripper not closed"
+    return _pbvs_law(step, target, m._hold_yaw, obs.gripper_closed, status)
+
+
+def _up_to_z_move(m: PickPlaceStateMachine, obs: TaskObservation, ts: float) -> _Law:
+    """f2 straight up to Z_move (LIFT, RETREAT)."""
+    return _vertical_to(m, obs, ts, m.config.z_move, "Z_move")
+
+
+def _move_to_hole(m: PickPlaceStateMachine, obs: TaskObservation, ts: float) -> _Law:
+    """PBVS (f2) to (x_hole, y_hole, Z_move); a cube also turns to theta_s (eq. 9, position-based line)."""
+    task = m.task
+    target = np.array([*task.hole_xy, m.config.z_move])
+    where = f"above the hole ({task.hole_xy[0]:.3f}, {task.hole_xy[1]:.3f}) m"
+    if task.kind == "cube":
+        return _move_to(m, obs, ts, target, float(task.hole_theta), CUBE_PERIOD, where)  # type: ignore[arg-type]
+    return _move_to(m, obs, ts, target, m._hold_yaw, NO_SYMMETRY_PERIOD, where)
+
+
+def _align_with_hole(m: PickPlaceStateMachine, obs: TaskObservation, ts: float) -> _Law:
+    """Wrist to theta_s within epsilon of f3 (mod 90 deg), holding the position above the hole."""
+    cfg, task = m.config, m.task
+    target = np.array([*task.hole_xy, cfg.z_move])
+    theta_s = float(task.hole_theta) if task.hole_theta is not None else m._hold_yaw
+    step = _pbvs(m, obs, ts, target, theta_s, CUBE_PERIOD)
+    e_th, eps3 = abs(step.orientation_error), float(cfg.f3.params.epsilon)
+    e_w, tol = step.position_error_norm, cfg.position_tolerance
+    status = (f"orientation error {_deg(e_th)} {_cmp(e_th, eps3)} {_deg(eps3)} to the hole orientation "
+              f"{_deg(theta_s)} (mod 90 deg) and position error {_mm(e_w)} {_cmp(e_w, tol)} {_mm(tol)}")
+    return _pbvs_law(step, target, theta_s, e_th <= eps3 and e_w <= tol, status)
+
+
+def _descend_to_place(m: PickPlaceStateMachine, obs: TaskObservation, ts: float) -> _Law:
+    """f2 straight to Z_place_ball or Z_place_cube."""
+    kind = m.task.kind
+    name = "Z_place_cube" if kind == "cube" else "Z_place_ball"
+    return _vertical_to(m, obs, ts, m.config.z_place(kind), name)
+
+
+def _release(m: PickPlaceStateMachine, obs: TaskObservation, ts: float) -> _Law:
+    """Hold the pose at the release height while the gripper opens; finished when it reports open."""
+    target, step = _vertical(m, obs, ts, m.config.z_place(m.task.kind))
+    status = "gripper open" if obs.gripper_open else "gripper not open"
+    return _pbvs_law(step, target, m._hold_yaw, obs.gripper_open, status)
+
+
+def _hold(m: PickPlaceStateMachine, obs: TaskObservation, ts: float) -> _Law:
+    """Terminal: command the current pose, no reactive law."""
+    pose = DesiredPose.from_position(obs.x_e, obs.theta_e)
+    return _Law("none", None, pose, None, None, finished=True, status=m.state.name)
+
+
+# -- the state table --------------------------------------------------------------------------------
+
+StateLaw = Callable[["PickPlaceStateMachine", TaskObservation, float], _Law]
+"""A state's law for one period: (machine, observation, Ts) -> command and whether the subtask is finished."""
+
+
+@dataclass(frozen=True)
+class StateRow:
+    """One state of the pick-and-place, whole: where it goes next, what the gripper does, its law.
+
+    `next` is the state that follows in the sequence (None for DONE and FAILED); `gripper` the
+    command sent every period of the state; `law` computes each period's command and whether the
+    subtask is finished, with its status in words and numbers; `applies_to` the object kinds the
+    state is for: a task of another kind passes over the row, and the switch's reason says so
+    with `skip_reason`.
+    """
+
+    state: TaskState
+    next: TaskState | None
+    gripper: GripperCommand
+    law: StateLaw
+    applies_to: tuple[ObjectKind, ...] = ("sphere", "cube")
+    skip_reason: str = ""
+
+
+_S = TaskState
+PICK_PLACE_STATES: tuple[StateRow, ...] = (
+    StateRow(_S.MOVE_ABOVE_OBJECT, _S.ALIGN_OBJECT, "open", _move_above_object),
+    StateRow(_S.ALIGN_OBJECT, _S.DESCEND_TO_PICK, "open", _align_object),
+    StateRow(_S.DESCEND_TO_PICK, _S.GRIP, "open", _descend_to_pick),
+    StateRow(_S.GRIP, _S.LIFT, "close", _grip),
+    StateRow(_S.LIFT, _S.MOVE_TO_HOLE, "hold", _up_to_z_move),
+    StateRow(_S.MOVE_TO_HOLE, _S.ALIGN_WITH_HOLE, "hold", _move_to_hole),
+    StateRow(_S.ALIGN_WITH_HOLE, _S.DESCEND_TO_PLACE, "hold", _align_with_hole, applies_to=("cube",),
+             skip_reason="a sphere needs no wrist alignment for its round hole"),
+    StateRow(_S.DESCEND_TO_PLACE, _S.RELEASE, "hold", _descend_to_place),
+    StateRow(_S.RELEASE, _S.RETREAT, "open", _release),
+    StateRow(_S.RETREAT, _S.DONE, "hold", _up_to_z_move),
+    StateRow(_S.DONE, None, "hold", _hold),
+    StateRow(_S.FAILED, None, "hold", _hold),
+)
+"""The pick-and-place, one row per state, in sequence order (the machine starts at the first)."""
+
+_ROWS: dict[TaskState, StateRow] = {row.state: row for row in PICK_PLACE_STATES}
+
+
+def state_row(state: TaskState) -> StateRow:
+    """The row of `state` in `PICK_PLACE_STATES`."""
+    return _ROWS[state]
+
+
+def next_state(state: TaskState, kind: ObjectKind) -> tuple[TaskState, tuple[StateRow, ...]]:
+    """The state after `state` for an object of `kind`: the first row along `next` that applies to
+    `kind`; also the rows passed over on the way (whose `skip_reason` the switch reports)."""
+    skipped: list[StateRow] = []
+    nxt = state_row(state).next
+    while nxt is not None:
+        row = state_row(nxt)
+        if kind in row.applies_to:
+            return row.state, tuple(skipped)
+        skipped.append(row)
+        nxt = row.next
+    raise ValueError(f"no state for a {kind} after {state.name}")
+
+
 class PickPlaceStateMachine:
     """One pick-and-place of one object, one `step` per control period (Remarks 1-2, eqs. 8-10).
 
@@ -491,7 +680,7 @@ class PickPlaceStateMachine:
             raise ValueError(f"config must be a PickPlaceConfig, got {config!r}")
         self.task = task
         self.config = config
-        self.state = TaskState.MOVE_ABOVE_OBJECT
+        self.state = PICK_PLACE_STATES[0].state
         self.history: list[Transition] = []
         self.period = 0
         self.periods_in_state = 0
@@ -523,7 +712,7 @@ class PickPlaceStateMachine:
             self._started = True
             self._enter(self.state, obs)
         if self.state.terminal:
-            return self._terminal_command(obs)
+            return self._command(self._law(obs, dt))
 
         self.periods_in_state += 1
         law = self._law(obs, dt)
@@ -532,11 +721,9 @@ class PickPlaceStateMachine:
         if law.failure is not None:
             transition = self._switch(k, TaskState.FAILED, law.failure, obs)
         elif law.finished and self.stationary_count >= need:
+            nxt, skipped = next_state(self.state, self.task.kind)
             reason = f"{law.status}, stationary for {self.stationary_count} periods"
-            nxt = _NEXT[self.state]
-            if self.state is TaskState.MOVE_TO_HOLE and self.task.kind == "sphere":
-                nxt = TaskState.DESCEND_TO_PLACE
-                reason += "; ALIGN_WITH_HOLE skipped: a sphere needs no wrist alignment for its round hole"
+            reason += "".join(f"; {row.state.name} skipped: {row.skip_reason}" for row in skipped)
             transition = self._switch(k, nxt, reason, obs)
         elif self.periods_in_state >= self.config.timeout_for(self.state):
             limit = self.config.timeout_for(self.state)
@@ -547,17 +734,20 @@ class PickPlaceStateMachine:
                 k, TaskState.FAILED, f"timeout: {self.state.name} not finished after {limit} periods ({waiting})", obs)
 
         if transition is not None:
-            if self.state.terminal:
-                return self._terminal_command(obs, transition)
             law = self._law(obs, dt)
+            if self.state.terminal:
+                return self._command(law, transition)
         if not self._finite(law.pose):
             transition = self._switch(k, TaskState.FAILED, f"internal error: non-finite desired pose in "
                                                             f"{self.state.name}", obs)
-            return self._terminal_command(obs, transition)
-        return TaskCommand(pose=law.pose, gripper=_GRIPPER[self.state], state=self.state,
-                           internals=self._internals(law), transition=transition)
+            return self._command(self._law(obs, dt), transition)
+        return self._command(law, transition)
 
     # -- bookkeeping --------------------------------------------------------------------------
+
+    def _law(self, obs: TaskObservation, ts: float) -> _Law:
+        """The current state's law for this period (its row's `law`)."""
+        return state_row(self.state).law(self, obs, ts)
 
     def _update_stationary(self, obs: TaskObservation) -> None:
         if not obs.stationary:
@@ -588,134 +778,12 @@ class PickPlaceStateMachine:
     def _finite(pose: DesiredPose) -> bool:
         return bool(np.all(np.isfinite(pose.as_vector())))
 
-    def _internals(self, law: _Law) -> TaskInternals:
+    def _command(self, law: _Law, transition: Transition | None = None) -> TaskCommand:
+        """The period's command: the law's pose, the state's gripper command, the internals."""
         target = None if law.target is None else np.array(law.target, dtype=float)
-        return TaskInternals(state=self.state, law=law.law, reactive=law.step, target=target,
-                             target_yaw=law.target_yaw, stationary_count=self.stationary_count,
-                             periods_in_state=self.periods_in_state, lost_periods=self.lost_periods,
-                             object_seen=law.object_seen)
-
-    def _terminal_command(self, obs: TaskObservation, transition: Transition | None = None) -> TaskCommand:
-        pose = DesiredPose.from_position(obs.x_e, obs.theta_e)
-        law = _Law("none", None, pose, None, None, finished=True, status=self.state.name)
-        return TaskCommand(pose=pose, gripper=_GRIPPER[self.state], state=self.state,
-                           internals=self._internals(law), transition=transition)
-
-    # -- the laws of each state -----------------------------------------------------------------
-
-    def _law(self, obs: TaskObservation, ts: float) -> _Law:
-        cfg, task, s = self.config, self.task, self.state
-        cube = task.kind == "cube"
-        if s is _S.MOVE_ABOVE_OBJECT:
-            target = np.array([*task.object_xy, cfg.z_move])
-            law = self._pbvs(obs, ts, target, self._hold_yaw, NO_SYMMETRY_PERIOD)
-            where = f"above the object's overhead estimate ({task.object_xy[0]:.3f}, {task.object_xy[1]:.3f}) m"
-            return self._position_done(law, where)
-        if s is _S.ALIGN_OBJECT:
-            return self._align_object(obs, ts)
-        if s is _S.DESCEND_TO_PICK:
-            law = self._vertical(obs, ts, cfg.z_pick, "Z_pick")
-            if not obs.gripper_open:
-                law.finished = False
-            law.status += ", gripper open" if obs.gripper_open else ", gripper not open"
-            return law
-        if s is _S.GRIP:
-            law = self._vertical(obs, ts, cfg.z_pick, "Z_pick")
-            law.finished = obs.gripper_closed
-            law.status = "gripper closed" if obs.gripper_closed else "gripper not closed"
-            return law
-        if s is _S.LIFT:
-            return self._vertical(obs, ts, cfg.z_move, "Z_move")
-        if s is _S.MOVE_TO_HOLE:
-            target = np.array([*task.hole_xy, cfg.z_move])
-            if cube:
-                law = self._pbvs(obs, ts, target, float(task.hole_theta), CUBE_PERIOD)  # type: ignore[arg-type]
-            else:
-                law = self._pbvs(obs, ts, target, self._hold_yaw, NO_SYMMETRY_PERIOD)
-            where = f"above the hole ({task.hole_xy[0]:.3f}, {task.hole_xy[1]:.3f}) m"
-            return self._position_done(law, where)
-        if s is _S.ALIGN_WITH_HOLE:
-            target = np.array([*task.hole_xy, cfg.z_move])
-            theta_s = float(task.hole_theta) if task.hole_theta is not None else self._hold_yaw
-            law = self._pbvs(obs, ts, target, theta_s, CUBE_PERIOD)
-            assert law.step is not None
-            e_th, eps3 = abs(law.step.orientation_error), float(cfg.f3.params.epsilon)
-            e_w, tol = law.step.position_error_norm, cfg.position_tolerance
-            law.finished = e_th <= eps3 and e_w <= tol
-            law.status = (f"orientation error {_deg(e_th)} {_cmp(e_th, eps3)} {_deg(eps3)} to the hole orientation "
-                          f"{_deg(theta_s)} (mod 90 deg) and position error {_mm(e_w)} {_cmp(e_w, tol)} {_mm(tol)}")
-            return law
-        if s is _S.DESCEND_TO_PLACE:
-            name = "Z_place_cube" if cube else "Z_place_ball"
-            return self._vertical(obs, ts, cfg.z_place(task.kind), name)
-        if s is _S.RELEASE:
-            law = self._vertical(obs, ts, cfg.z_place(task.kind), "Z_place")
-            law.finished = obs.gripper_open
-            law.status = "gripper open" if obs.gripper_open else "gripper not open"
-            return law
-        if s is _S.RETREAT:
-            return self._vertical(obs, ts, cfg.z_move, "Z_move")
-        raise AssertionError(f"no law for state {s}")  # pragma: no cover
-
-    def _pbvs(self, obs: TaskObservation, ts: float, target: np.ndarray, yaw: float, period: float) -> _Law:
-        step = pbvs_step(target, obs.x_e, yaw, obs.theta_e, self.config.f2, self.config.f3, ts, period=period)
-        return _Law("pbvs", step, step.desired, target, yaw, finished=False, status="")
-
-    def _position_done(self, law: _Law, where: str) -> _Law:
-        assert law.step is not None
-        e, tol = law.step.position_error_norm, self.config.position_tolerance
-        law.finished = e <= tol
-        law.status = f"position error {_mm(e)} {_cmp(e, tol)} {_mm(tol)} {where}"
-        return law
-
-    def _vertical(self, obs: TaskObservation, ts: float, z: float, name: str) -> _Law:
-        """f2 straight to height `z`, keeping the x, y and yaw latched when the state began."""
-        target = np.array([self._hold_xy[0], self._hold_xy[1], z])
-        law = self._pbvs(obs, ts, target, self._hold_yaw, NO_SYMMETRY_PERIOD)
-        e, tol = abs(float(obs.x_e[2]) - z), self.config.depth_tolerance
-        law.finished = e <= tol
-        law.status = f"depth error {_mm(e)} {_cmp(e, tol)} {_mm(tol)} at {name} {z:.3f} m"
-        return law
-
-    def _align_object(self, obs: TaskObservation, ts: float) -> _Law:
-        """IBVS at Z_move (eq. 8 with M(theta_e); a cube also turns by eq. 9's image-based line)."""
-        cfg, cube = self.config, self.task.kind == "cube"
-        eps1, eps3 = float(cfg.f1.params.epsilon), float(cfg.f3.params.epsilon)
-        pixel, angle = obs.object_pixel, obs.object_angle
-        seen = pixel is not None and (angle is not None or not cube)
-        if cube and angle is not None:
-            e_th = orientation_error_ibvs(angle, cfg.theta_ref, period=CUBE_PERIOD)
-            target_yaw = None
-        else:
-            e_th = orientation_error_pbvs(self._hold_yaw, obs.theta_e, period=NO_SYMMETRY_PERIOD)
-            target_yaw = self._hold_yaw
-        omega = angular_velocity(e_th, cfg.f3)
-        if pixel is not None:
-            e_i = image_error(np.asarray(cfg.x_ref), pixel)
-            norm = math.hypot(float(e_i[0]), float(e_i[1]))
-            speed = float(cfg.f1(norm))
-            v = ibvs_velocity(e_i, obs.theta_e, cfg.f1)
-        else:
-            e_i, norm, speed, v = np.zeros(2), 0.0, 0.0, np.zeros(3)
-        x_d, theta_d = pose_update(obs.x_e, obs.theta_e, v, omega, ts)
-        x_d[2] = cfg.z_move  # Remark 2: Z_d = Z_move while moving; M(theta_e) has no z row
-        pose = DesiredPose.from_position(x_d, theta_d)
-        step = ReactiveStep("ibvs", e_i, norm, speed, e_th, v, omega, pose)
-        law = _Law("ibvs", step, pose, None, target_yaw, finished=False, status="", object_seen=seen)
-
-        if not seen:
-            self.lost_periods += 1
-            what = "object not seen by the gripper camera" if pixel is None else "cube orientation unknown"
-            law.status = f"{what} for {self.lost_periods} consecutive periods"
-            if self.lost_periods > cfg.lost_object_tolerance_periods:
-                law.failure = (f"object lost: {what} for {self.lost_periods} consecutive periods "
-                               f"(tolerance {cfg.lost_object_tolerance_periods}) in ALIGN_OBJECT")
-            return law
-        self.lost_periods = 0
-        law.finished = norm <= eps1
-        law.status = f"image error {norm:.1f} px {_cmp(norm, eps1)} {eps1:.1f} px"
-        if cube:
-            a = abs(e_th)
-            law.finished = law.finished and a <= eps3
-            law.status += f" and orientation error {_deg(a)} {_cmp(a, eps3)} {_deg(eps3)}"
-        return law
+        internals = TaskInternals(state=self.state, law=law.law, reactive=law.step, target=target,
+                                  target_yaw=law.target_yaw, stationary_count=self.stationary_count,
+                                  periods_in_state=self.periods_in_state, lost_periods=self.lost_periods,
+                                  object_seen=law.object_seen)
+        return TaskCommand(pose=law.pose, gripper=state_row(self.state).gripper, state=self.state,
+                           internals=internals, transition=transition)

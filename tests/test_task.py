@@ -18,6 +18,7 @@ import pytest
 
 from control.reactive import TABLE_V_F1_IDEAL, TABLE_V_F3, ReactiveFunction, ReactiveParams
 from control.task import (
+    PICK_PLACE_STATES,
     PickPlaceConfig,
     PickPlaceStateMachine,
     PickPlaceTask,
@@ -26,6 +27,8 @@ from control.task import (
     TaskState,
     gripper_closure,
     jaw_reports,
+    next_state,
+    state_row,
     table_v_functions,
 )
 
@@ -505,3 +508,55 @@ def test_gripper_commands_map_to_closure_targets() -> None:
         gripper_closure("grab")  # type: ignore[arg-type]
     assert jaw_reports(1.0) == (True, False) and jaw_reports(0.0) == (False, True)
     assert jaw_reports(0.5) == (False, False) and jaw_reports(None) == (False, False)
+
+
+# -- the state table ---------------------------------------------------------------------------------
+
+
+def test_state_table_has_one_row_per_state() -> None:
+    assert [row.state for row in PICK_PLACE_STATES] == list(TaskState)
+    assert all(state_row(row.state) is row for row in PICK_PLACE_STATES)
+    assert all((row.next is None) == row.state.terminal for row in PICK_PLACE_STATES)
+    assert all(row.applies_to for row in PICK_PLACE_STATES)
+    assert all(row.skip_reason for row in PICK_PLACE_STATES if set(row.applies_to) != {"sphere", "cube"})
+
+
+def test_every_next_chain_reaches_done() -> None:
+    for row in PICK_PLACE_STATES:
+        if row.state.terminal:
+            continue
+        seen, state = [row.state], row.next
+        while state is not None and state not in seen:
+            seen.append(state)
+            state = state_row(state).next
+        assert seen[-1] is S.DONE, (row.state, seen)
+
+
+@pytest.mark.parametrize(("kind", "sequence"), [("sphere", SPHERE_SEQUENCE), ("cube", CUBE_SEQUENCE)])
+def test_next_state_skips_the_rows_not_for_the_kind(kind: str, sequence: list[TaskState]) -> None:
+    chain, skipped = [PICK_PLACE_STATES[0].state], []
+    while not chain[-1].terminal:
+        nxt, passed = next_state(chain[-1], kind)  # type: ignore[arg-type]
+        chain.append(nxt)
+        skipped += [(chain[-2], row.state) for row in passed]
+    assert chain == sequence
+    assert skipped == ([(S.MOVE_TO_HOLE, S.ALIGN_WITH_HOLE)] if kind == "sphere" else [])
+    assert state_row(S.ALIGN_WITH_HOLE).applies_to == ("cube",)
+    assert state_row(S.ALIGN_WITH_HOLE).skip_reason == "a sphere needs no wrist alignment for its round hole"
+    with pytest.raises(ValueError, match="DONE"):
+        next_state(S.DONE, kind)  # type: ignore[arg-type]
+
+
+def test_gripper_column_is_what_each_state_commands() -> None:
+    runs = [run(Plant("sphere")), run(Plant("cube", object_yaw=0.3)),
+            run(Plant("sphere", gripper_stuck=True), PickPlaceConfig(state_timeouts={S.GRIP: 40}))]
+    commanded: dict[TaskState, set[str]] = {}
+    for r in runs:
+        for cmd in r.commands:
+            commanded.setdefault(cmd.state, set()).add(cmd.gripper)
+    assert set(commanded) == set(TaskState)
+    assert commanded == {row.state: {row.gripper} for row in PICK_PLACE_STATES}
+    # Open until the grasp, close to grip, open to release, otherwise leave the jaws alone.
+    assert {s for s, g in commanded.items() if g == {"open"}} == {S.MOVE_ABOVE_OBJECT, S.ALIGN_OBJECT,
+                                                                   S.DESCEND_TO_PICK, S.RELEASE}
+    assert {s for s, g in commanded.items() if g == {"close"}} == {S.GRIP}
