@@ -60,6 +60,7 @@ from control.reactive_laws import (
 __all__ = [
     "PICK_PLACE_STATES",
     "GripperCommand",
+    "LawStep",
     "ObjectKind",
     "PickPlaceConfig",
     "PickPlaceStateMachine",
@@ -415,7 +416,7 @@ class TaskCommand:
 
 
 @dataclass(frozen=True)
-class _Law:
+class LawStep:
     """A state's law for one period: the command, its reactive record and whether the subtask is finished."""
 
     law: Literal["ibvs", "pbvs", "none"]
@@ -441,7 +442,7 @@ def _cmp(value: float, limit: float) -> str:
     return "<=" if value <= limit else ">"
 
 
-# -- the laws of the states: (machine, obs, Ts) -> _Law, command and finished together -------------
+# -- the laws of the states: (machine, obs, Ts) -> LawStep, command and finished together -------------
 
 
 def _pbvs(m: PickPlaceStateMachine, obs: TaskObservation, ts: float, target: np.ndarray, yaw: float,
@@ -450,12 +451,12 @@ def _pbvs(m: PickPlaceStateMachine, obs: TaskObservation, ts: float, target: np.
     return pbvs_step(target, obs.x_e, yaw, obs.theta_e, m.config.f2, m.config.f3, ts, period=period)
 
 
-def _pbvs_law(step: ReactiveStep, target: np.ndarray, yaw: float, finished: bool, status: str) -> _Law:
-    return _Law("pbvs", step, step.desired, target, yaw, finished=finished, status=status)
+def _pbvs_law(step: ReactiveStep, target: np.ndarray, yaw: float, finished: bool, status: str) -> LawStep:
+    return LawStep("pbvs", step, step.desired, target, yaw, finished=finished, status=status)
 
 
 def _move_to(m: PickPlaceStateMachine, obs: TaskObservation, ts: float, target: np.ndarray, yaw: float,
-             period: float, where: str) -> _Law:
+             period: float, where: str) -> LawStep:
     """PBVS to `target` at `yaw`; finished when |e_w| <= position_tolerance."""
     step = _pbvs(m, obs, ts, target, yaw, period)
     e, tol = step.position_error_norm, m.config.position_tolerance
@@ -474,14 +475,14 @@ def _depth(m: PickPlaceStateMachine, obs: TaskObservation, z: float, name: str) 
     return e <= tol, f"depth error {_mm(e)} {_cmp(e, tol)} {_mm(tol)} at {name} {z:.3f} m"
 
 
-def _vertical_to(m: PickPlaceStateMachine, obs: TaskObservation, ts: float, z: float, name: str) -> _Law:
+def _vertical_to(m: PickPlaceStateMachine, obs: TaskObservation, ts: float, z: float, name: str) -> LawStep:
     """f2 straight to height `z` (named `name` in the status); finished within depth_tolerance."""
     target, step = _vertical(m, obs, ts, z)
     finished, status = _depth(m, obs, z, name)
     return _pbvs_law(step, target, m._hold_yaw, finished, status)
 
 
-def _move_above_object(m: PickPlaceStateMachine, obs: TaskObservation, ts: float) -> _Law:
+def _move_above_object(m: PickPlaceStateMachine, obs: TaskObservation, ts: float) -> LawStep:
     """PBVS (f2) to (x_obj, y_obj, Z_move), the overhead camera's estimate, holding the yaw."""
     xy = m.task.object_xy
     target = np.array([*xy, m.config.z_move])
@@ -489,7 +490,7 @@ def _move_above_object(m: PickPlaceStateMachine, obs: TaskObservation, ts: float
     return _move_to(m, obs, ts, target, m._hold_yaw, NO_SYMMETRY_PERIOD, where)
 
 
-def _align_object(m: PickPlaceStateMachine, obs: TaskObservation, ts: float) -> _Law:
+def _align_object(m: PickPlaceStateMachine, obs: TaskObservation, ts: float) -> LawStep:
     """IBVS (f1, M(theta_e), eq. 8) at Z_move to X_ref; a cube also turns the wrist to its orientation
     (eq. 9, image-based line). Counts the periods without the object and fails past the tolerance."""
     cfg, cube = m.config, m.task.kind == "cube"
@@ -523,7 +524,7 @@ def _align_object(m: PickPlaceStateMachine, obs: TaskObservation, ts: float) -> 
         if m.lost_periods > cfg.lost_object_tolerance_periods:
             failure = (f"object lost: {what} for {m.lost_periods} consecutive periods "
                        f"(tolerance {cfg.lost_object_tolerance_periods}) in ALIGN_OBJECT")
-        return _Law("ibvs", step, pose, None, target_yaw, finished=False, status=status, failure=failure,
+        return LawStep("ibvs", step, pose, None, target_yaw, finished=False, status=status, failure=failure,
                     object_seen=seen)
     m.lost_periods = 0
     finished = norm <= eps1
@@ -532,10 +533,10 @@ def _align_object(m: PickPlaceStateMachine, obs: TaskObservation, ts: float) -> 
         a = abs(e_th)
         finished = finished and a <= eps3
         status += f" and orientation error {_deg(a)} {_cmp(a, eps3)} {_deg(eps3)}"
-    return _Law("ibvs", step, pose, None, target_yaw, finished=finished, status=status, object_seen=seen)
+    return LawStep("ibvs", step, pose, None, target_yaw, finished=finished, status=status, object_seen=seen)
 
 
-def _descend_to_pick(m: PickPlaceStateMachine, obs: TaskObservation, ts: float) -> _Law:
+def _descend_to_pick(m: PickPlaceStateMachine, obs: TaskObservation, ts: float) -> LawStep:
     """f2 straight down to Z_pick; finished there with the gripper open."""
     z = m.config.z_pick
     target, step = _vertical(m, obs, ts, z)
@@ -544,19 +545,19 @@ def _descend_to_pick(m: PickPlaceStateMachine, obs: TaskObservation, ts: float) 
     return _pbvs_law(step, target, m._hold_yaw, at_depth and obs.gripper_open, status)
 
 
-def _grip(m: PickPlaceStateMachine, obs: TaskObservation, ts: float) -> _Law:
+def _grip(m: PickPlaceStateMachine, obs: TaskObservation, ts: float) -> LawStep:
     """Hold the pose at Z_pick while the gripper closes; finished when it reports closed."""
     target, step = _vertical(m, obs, ts, m.config.z_pick)
     status = "gripper closed" if obs.gripper_closed else "gripper not closed"
     return _pbvs_law(step, target, m._hold_yaw, obs.gripper_closed, status)
 
 
-def _up_to_z_move(m: PickPlaceStateMachine, obs: TaskObservation, ts: float) -> _Law:
+def _up_to_z_move(m: PickPlaceStateMachine, obs: TaskObservation, ts: float) -> LawStep:
     """f2 straight up to Z_move (LIFT, RETREAT)."""
     return _vertical_to(m, obs, ts, m.config.z_move, "Z_move")
 
 
-def _move_to_hole(m: PickPlaceStateMachine, obs: TaskObservation, ts: float) -> _Law:
+def _move_to_hole(m: PickPlaceStateMachine, obs: TaskObservation, ts: float) -> LawStep:
     """PBVS (f2) to (x_hole, y_hole, Z_move); a cube also turns to theta_s (eq. 9, position-based line)."""
     task = m.task
     target = np.array([*task.hole_xy, m.config.z_move])
@@ -566,7 +567,7 @@ def _move_to_hole(m: PickPlaceStateMachine, obs: TaskObservation, ts: float) -> 
     return _move_to(m, obs, ts, target, m._hold_yaw, NO_SYMMETRY_PERIOD, where)
 
 
-def _align_with_hole(m: PickPlaceStateMachine, obs: TaskObservation, ts: float) -> _Law:
+def _align_with_hole(m: PickPlaceStateMachine, obs: TaskObservation, ts: float) -> LawStep:
     """Wrist to theta_s within epsilon of f3 (mod 90 deg), holding the position above the hole."""
     cfg, task = m.config, m.task
     target = np.array([*task.hole_xy, cfg.z_move])
@@ -579,29 +580,29 @@ def _align_with_hole(m: PickPlaceStateMachine, obs: TaskObservation, ts: float) 
     return _pbvs_law(step, target, theta_s, e_th <= eps3 and e_w <= tol, status)
 
 
-def _descend_to_place(m: PickPlaceStateMachine, obs: TaskObservation, ts: float) -> _Law:
+def _descend_to_place(m: PickPlaceStateMachine, obs: TaskObservation, ts: float) -> LawStep:
     """f2 straight to Z_place_ball or Z_place_cube."""
     kind = m.task.kind
     name = "Z_place_cube" if kind == "cube" else "Z_place_ball"
     return _vertical_to(m, obs, ts, m.config.z_place(kind), name)
 
 
-def _release(m: PickPlaceStateMachine, obs: TaskObservation, ts: float) -> _Law:
+def _release(m: PickPlaceStateMachine, obs: TaskObservation, ts: float) -> LawStep:
     """Hold the pose at the release height while the gripper opens; finished when it reports open."""
     target, step = _vertical(m, obs, ts, m.config.z_place(m.task.kind))
     status = "gripper open" if obs.gripper_open else "gripper not open"
     return _pbvs_law(step, target, m._hold_yaw, obs.gripper_open, status)
 
 
-def _hold(m: PickPlaceStateMachine, obs: TaskObservation, ts: float) -> _Law:
+def _hold(m: PickPlaceStateMachine, obs: TaskObservation, ts: float) -> LawStep:
     """Terminal: command the current pose, no reactive law."""
     pose = DesiredPose.from_position(obs.x_e, obs.theta_e)
-    return _Law("none", None, pose, None, None, finished=True, status=m.state.name)
+    return LawStep("none", None, pose, None, None, finished=True, status=m.state.name)
 
 
 # -- the state table --------------------------------------------------------------------------------
 
-StateLaw = Callable[["PickPlaceStateMachine", TaskObservation, float], _Law]
+StateLaw = Callable[["PickPlaceStateMachine", TaskObservation, float], LawStep]
 """A state's law for one period: (machine, observation, Ts) -> command and whether the subtask is finished."""
 
 
@@ -745,7 +746,7 @@ class PickPlaceStateMachine:
 
     # -- bookkeeping --------------------------------------------------------------------------
 
-    def _law(self, obs: TaskObservation, ts: float) -> _Law:
+    def _law(self, obs: TaskObservation, ts: float) -> LawStep:
         """The current state's law for this period (its row's `law`)."""
         return state_row(self.state).law(self, obs, ts)
 
@@ -778,7 +779,7 @@ class PickPlaceStateMachine:
     def _finite(pose: DesiredPose) -> bool:
         return bool(np.all(np.isfinite(pose.as_vector())))
 
-    def _command(self, law: _Law, transition: Transition | None = None) -> TaskCommand:
+    def _command(self, law: LawStep, transition: Transition | None = None) -> TaskCommand:
         """The period's command: the law's pose, the state's gripper command, the internals."""
         target = None if law.target is None else np.array(law.target, dtype=float)
         internals = TaskInternals(state=self.state, law=law.law, reactive=law.step, target=target,
