@@ -80,46 +80,61 @@ _DELETE = object()
 @pytest.mark.parametrize(
     ("path", "value", "message"),
     [
-        ("baudrate", 12345, r"'baudrate' = 12345 outside|'baudrate' = 12345 is not a Dynamixel baud rate"),
-        ("baudrate", 250_000, r"'baudrate' = 250000 is not a Dynamixel baud rate"),
-        ("retries", -1, r"'retries' = -1 outside \[0, 20\]"),
-        ("watchdog", 3.0, r"'watchdog' = 3.0 outside"),
-        ("watchdog", 0.01, r"'watchdog' = 0.01 s is below the Bus Watchdog's 0.02 s unit"),
-        ("return_delay", 0.001, r"'return_delay' = 0.001 outside"),
-        ("fast_sync_read", "yes", r"'fast_sync_read' must be true or false"),
-        ("latency_timer", -0.001, r"'latency_timer' = -0.001 outside"),
-        ("baud", 1, r"unknown key 'baud'"),
-        ("joints", [], r"'joints' must be a non-empty list"),
-        ("joints.0.id", _DELETE, r"joints\[0\]: missing key 'id'"),
-        ("joints.0.id", 253, r"joints\[0\]: 'id' = 253 outside \[0, 252\]"),
-        ("joints.0.id", True, r"joints\[0\]: 'id' must be an integer"),
-        ("joints.1.id", 1, r"servo 'id' 1 is used twice"),
-        ("gripper.id", 3, r"servo 'id' 3 is used twice"),
-        ("joints.0.model", "XL430-W250", r"joints\[0\]: 'model' = 'XL430-W250' is not a servo this driver knows"),
-        ("joints.0.model", _DELETE, r"joints\[0\]: missing key 'model'"),
-        ("joints.0.lower", 3.0, r"joints\[0\]: 'lower' \(3.0\) must be below 'upper'"),
-        ("joints.0.lower", -3.2, r"joints\[0\]: 'lower' is servo position -38 .* position mode covers 0..4095"),
-        ("joints.0.lower", math.nan, r"joints\[0\]: 'lower' must be a finite number"),
-        ("joints.0.lower", 0.5, r"joints\[0\]: joint zero must lie within \['lower', 'upper'\]"),
-        ("joints.0.gear_ratio", 0, r"joints\[0\]: 'gear_ratio' = 0 must be positive"),
-        ("joints.0.gear_ratio", "two", r"joints\[0\]: 'gear_ratio' must be a positive number or \[num, den\]"),
-        ("joints.0.gear_ratio", [3, 0], r"joints\[0\]: 'gear_ratio' must be a positive number or \[num, den\]"),
-        ("joints.0.gear_ratio", [3, 1], r"joints\[0\]: 'lower' is servo position .* through gear_ratio 3"),
-        ("joints.0.homing_offset", 2.0, r"joints\[0\]: 'homing_offset' = 2.0 rad is 1304 counts"),
-        ("joints.0.max_velocity", 0.001, r"joints\[0\]: 'max_velocity' is 0 counts of 0.229 rpm"),
-        ("joints.0.max_velocity", 30.0, r"joints\[0\]: 'max_velocity' is 1251 counts"),
-        ("joints.0.max_acceleration", 0.0, r"joints\[0\]: 'max_acceleration' is 0 counts of 214.577 rpm\^2"),
-        ("joints.0.current_limit", 5.0, r"joints\[0\]: 'current_limit' is 1859 counts of 2.69 mA.*3.209 A"),
-        ("joints.0.invert_dir", 1, r"joints\[0\]: 'invert_dir' must be true or false"),
-        ("joints.0.gear", 2, r"joints\[0\]: unknown key 'gear'"),
-        ("joints.1.name", "base", r"joint names must be unique"),
-        ("joints.1.name", "gripper", r"a joint may not be named 'gripper' when there is a gripper"),
-        ("gripper.closed", 0.0, r"gripper: 'open' \(0.0\) and 'closed' \(0.0\) must be at least one count"),
-        ("gripper.closed", 4.0, r"gripper: 'closed' = 4.0 rad is servo position 4656"),
-        ("gripper.grasp_current", _DELETE, r"gripper: missing key 'grasp_current'"),
-        ("gripper.current_limit", 0.2, r"gripper: 'grasp_current' \(0.3 A\) must not exceed 'current_limit'"),
-        ("gripper.squeeze", 1.0, r"gripper: unknown key 'squeeze'"),
-        ("gripper", "yes", r"gripper: expected a table, got str"),
+        ("baudrate", 12345, r"baudrate: expected a Dynamixel baud rate \(9600, 57600, .*\), got 12345$"),
+        ("baudrate", 250_000, r"baudrate: expected a Dynamixel baud rate .*, got 250000$"),
+        ("retries", -1, r"retries: expected a value >= 0, got -1$"),
+        ("watchdog", 3.0, r"watchdog: expected a value <= 2.54, got 3.0$"),
+        ("watchdog", 0.01, r"watchdog: expected 0 \(off\) or at least the Bus Watchdog's 0.02 s unit, got 0.01$"),
+        ("return_delay", 0.001, r"return_delay: expected a value <= 0.000508, got 0.001$"),
+        ("fast_sync_read", "yes", r"fast_sync_read: expected true or false, got 'yes'$"),
+        ("latency_timer", -0.001, r"latency_timer: expected a value >= 0.0, got -0.001$"),
+        ("baud", 1, r"baud: expected one of baudrate, driver, .*, got unknown key 'baud'$"),
+        ("joints", [], r"joints: expected a non-empty list, got \[\]$"),
+        ("joints.0.id", _DELETE, r"joints\[0\]\.id: expected a value \(the key is required\), got nothing$"),
+        ("joints.0.id", 253, r"joints\[0\]\.id: expected a value <= 252, got 253$"),
+        ("joints.0.id", True, r"joints\[0\]\.id: expected an integer, got True$"),
+        ("joints.1.id", 1, r"joints\[1\]\.id: expected an ID no other servo on the bus has, got 1$"),
+        ("gripper.id", 3, r"gripper\.id: expected an ID no other servo on the bus has, got 3$"),
+        ("joints.0.model", "XL430-W250", r"joints\[0\]\.model: expected a servo this driver knows \(XM430-W350\), "
+                                         r"got 'XL430-W250'$"),
+        ("joints.0.model", _DELETE, r"joints\[0\]\.model: expected a value \(the key is required\), got nothing$"),
+        ("joints.0.lower", 3.0, r"joints\[0\]\.lower: expected a value below upper \(2.967\), got 3.0$"),
+        ("joints.0.lower", -3.2, r"joints\[0\]\.lower: expected a limit within one servo turn .*position mode covers "
+                                 r"0..4095 .*servo position -38\), got -3.2$"),
+        ("joints.0.lower", math.nan, r"joints\[0\]\.lower: expected a finite number, got nan$"),
+        ("joints.0.lower", 0.5, r"joints\[0\]\.lower: expected limits with joint zero between them, got 0.5$"),
+        ("joints.0.gear_ratio", 0, r"joints\[0\]\.gear_ratio: expected a positive gear ratio, got 0$"),
+        ("joints.0.gear_ratio", "two", r"joints\[0\]\.gear_ratio: expected a positive number or \[num, den\], "
+                                       r"got 'two'$"),
+        ("joints.0.gear_ratio", [3, 0], r"joints\[0\]\.gear_ratio: expected a positive number or \[num, den\], "
+                                        r"got \[3, 0\]$"),
+        ("joints.0.gear_ratio", [3, 1], r"joints\[0\]\.lower: expected a limit within one servo turn through "
+                                        r"gear_ratio 3 "),
+        ("joints.0.homing_offset", 2.0, r"joints\[0\]\.homing_offset: expected an offset within \+-1.5708 rad .*"
+                                        r"this is 1304\), got 2.0$"),
+        ("joints.0.max_velocity", 0.001, r"joints\[0\]\.max_velocity: expected 1..1023 counts of 0.229 rpm .*"
+                                         r"this is 0\), got 0.001$"),
+        ("joints.0.max_velocity", 30.0, r"joints\[0\]\.max_velocity: expected 1..1023 counts .*this is 1251\), "
+                                        r"got 30.0$"),
+        ("joints.0.max_acceleration", 0.0, r"joints\[0\]\.max_acceleration: expected 1..32767 counts of "
+                                           r"214.577 rpm\^2 .*this is 0\), got 0.0$"),
+        ("joints.0.current_limit", 5.0, r"joints\[0\]\.current_limit: expected 1..1193 counts of 2.69 mA "
+                                        r"\(at most 3.209 A; this is 1859\), got 5.0$"),
+        ("joints.0.invert_dir", 1, r"joints\[0\]\.invert_dir: expected true or false, got 1$"),
+        ("joints.0.gear", 2, r"joints\[0\]\.gear: expected one of .*gear_ratio.*, got unknown key 'gear'$"),
+        ("joints.1.name", "base", r"joints\[1\]\.name: expected a name no other joint has, got 'base'$"),
+        ("joints.1.name", "gripper", r"joints\[1\]\.name: expected a name other than 'gripper' \(there is a "
+                                     r"gripper\), got 'gripper'$"),
+        ("gripper.closed", 0.0, r"gripper\.closed: expected a value at least one count \(0.00153398 rad\) from open "
+                                r"\(0.0\), got 0.0$"),
+        ("gripper.closed", 4.0, r"gripper\.closed: expected an angle within \+-pi of the centre .*servo position "
+                                r"4656\), got 4.0$"),
+        ("gripper.grasp_current", _DELETE, r"gripper\.grasp_current: expected a value \(the key is required\), "
+                                           r"got nothing$"),
+        ("gripper.current_limit", 0.2, r"gripper\.grasp_current: expected a current <= current_limit \(0.2 A\), "
+                                       r"got 0.3$"),
+        ("gripper.squeeze", 1.0, r"gripper\.squeeze: expected one of closed, .*, got unknown key 'squeeze'$"),
+        ("gripper", "yes", r"gripper: expected a table, got 'yes'$"),
     ],
 )
 def test_bad_config_is_one_line_naming_the_key(entry: dict[str, Any], path: str, value: Any, message: str) -> None:
@@ -127,7 +142,7 @@ def test_bad_config_is_one_line_naming_the_key(entry: dict[str, Any], path: str,
     with pytest.raises(ConfigError, match=message) as info:
         DynamixelConfig.from_mapping(entry, "bench.toml [driver]")
     assert "\n" not in str(info.value)
-    assert str(info.value).startswith("bench.toml [driver]")
+    assert str(info.value).startswith("bench.toml [driver]: ")
 
 
 def test_optional_keys_default(entry: dict[str, Any]) -> None:

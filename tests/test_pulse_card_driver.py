@@ -79,13 +79,16 @@ def test_unknown_driver_lists_available(arm_entry: dict[str, Any]) -> None:
 @pytest.mark.parametrize(
     ("change", "message"),
     [
-        ({"joints": []}, "'joints' must be a non-empty list"),
-        ({"baudrate": "fast"}, "'baudrate' must be an integer"),
-        ({"retries": -1}, r"'retries' = -1 outside"),
-        ({"joints": [{"name": "j", "lower": 1.0, "upper": 0.0}]}, r"joints\[0\].*'lower' \(1.0\) must be below"),
-        ({"joints": [{"name": "j", "lower": -1, "upper": 1, "microsteps": 3}]}, "power of two"),
-        ({"joints": [{"lower": -1, "upper": 1}]}, r"joints\[0\]: missing key 'name'"),
-        ({"joints": [{"name": "j", "lower": -1, "upper": 1, "gear_ratio": [1, 0]}]}, "gear_ratio"),
+        ({"joints": []}, r"joints: expected a non-empty list, got \[\]$"),
+        ({"baudrate": "fast"}, r"baudrate: expected an integer, got 'fast'$"),
+        ({"retries": -1}, r"retries: expected a value >= 0, got -1$"),
+        ({"joints": [{"name": "j", "lower": 1.0, "upper": 0.0}]},
+         r"joints\[0\]\.lower: expected a value below upper \(0.0\), got 1.0$"),
+        ({"joints": [{"name": "j", "lower": -1, "upper": 1, "microsteps": 3}]},
+         r"joints\[0\]\.microsteps: expected a power of two, got 3$"),
+        ({"joints": [{"lower": -1, "upper": 1}]}, r"joints\[0\]\.name: expected a value \(the key is required\)"),
+        ({"joints": [{"name": "j", "lower": -1, "upper": 1, "gear_ratio": [1, 0]}]},
+         r"joints\[0\]\.gear_ratio: expected a positive number or \[num, den\], got \[1, 0\]$"),
     ],
 )
 def test_bad_config_is_named(arm_entry: dict[str, Any], change: dict, message: str) -> None:

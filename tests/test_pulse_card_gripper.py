@@ -49,16 +49,20 @@ def _drive(driver: PulseCardDriver, gripper: float | None, periods: int) -> list
 @pytest.mark.parametrize(
     ("gripper", "message"),
     [
-        ({"closed": 1.2}, r"gripper: missing key 'open'"),
-        ({"open": 0.0}, r"gripper: missing key 'closed'"),
-        ({"open": 0.5, "closed": 0.5}, r"gripper: 'open' \(0.5\) and 'closed' \(0.5\) must differ"),
-        ({"open": 0.0, "closed": 0.001}, r"gripper: 'open' \(0.0\) and 'closed' \(0.001\) are less than one step"),
-        ({"open": "wide", "closed": 1.2}, r"gripper: 'open' must be a finite number, got 'wide'"),
-        ({"open": 0.0, "closed": 1.2, "microsteps": 3}, r"gripper: 'microsteps' = 3 must be a power of two"),
-        ({"open": 0.0, "closed": 1.2, "max_velocity": 0.0}, r"gripper: 'max_velocity' = 0.0 outside"),
-        ({"open": 0.0, "closed": 1.2, "min_velocity": 20.0}, r"gripper: 'min_velocity' must not exceed"),
-        ({"open": 0.0, "closed": 1.2, "gear_ratio": [1, 0]}, r"gripper: 'gear_ratio' must be a positive number"),
-        ("jaws", r"gripper: expected a table, got str"),
+        ({"closed": 1.2}, r"gripper\.open: expected a value \(the key is required\), got nothing$"),
+        ({"open": 0.0}, r"gripper\.closed: expected a value \(the key is required\), got nothing$"),
+        ({"open": 0.5, "closed": 0.5}, r"gripper\.closed: expected a value other than open \(0.5\), got 0.5$"),
+        ({"open": 0.0, "closed": 0.001}, r"gripper\.closed: expected a value at least one step \(0.00392699 rad\) "
+                                         r"from open \(0.0\), got 0.001$"),
+        ({"open": "wide", "closed": 1.2}, r"gripper\.open: expected a number, got 'wide'$"),
+        ({"open": 0.0, "closed": 1.2, "microsteps": 3}, r"gripper\.microsteps: expected a power of two, got 3$"),
+        ({"open": 0.0, "closed": 1.2, "max_velocity": 0.0}, r"gripper\.max_velocity: expected a value >= 1e-06, "
+                                                            r"got 0.0$"),
+        ({"open": 0.0, "closed": 1.2, "min_velocity": 20.0}, r"gripper\.min_velocity: expected a value <= "
+                                                             r"max_velocity \(1.0\), got 20.0$"),
+        ({"open": 0.0, "closed": 1.2, "gear_ratio": [1, 0]}, r"gripper\.gear_ratio: expected a positive number "
+                                                             r"or \[num, den\], got \[1, 0\]$"),
+        ("jaws", r"gripper: expected a table, got 'jaws'$"),
     ],
 )
 def test_bad_gripper_table_is_one_line_naming_the_key(arm_entry: dict[str, Any], gripper: Any,
@@ -70,11 +74,12 @@ def test_bad_gripper_table_is_one_line_naming_the_key(arm_entry: dict[str, Any],
 
 def test_gripper_counts_as_an_axis_and_takes_its_name(arm_entry: dict[str, Any]) -> None:
     eight = [dict(arm_entry["joints"][0], name=f"j{i}") for i in range(8)]
-    with pytest.raises(ConfigError, match="8 entries and a gripper; the card drives at most 8 axes"):
+    with pytest.raises(ConfigError, match=r"joints: expected at most 7 joints besides the gripper \(the card drives "
+                                          r"8 axes\), got 8$"):
         make_driver({**arm_entry, "joints": eight}, "/dev/ttyUSB9")
     named = copy.deepcopy(arm_entry)
     named["joints"][4]["name"] = "gripper"
-    with pytest.raises(ConfigError, match="a joint may not be named 'gripper'"):
+    with pytest.raises(ConfigError, match=r"joints\[4\]\.name: expected a name other than 'gripper'"):
         make_driver(named, "/dev/ttyUSB9")
 
 

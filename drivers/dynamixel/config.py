@@ -20,21 +20,26 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from fractions import Fraction
 from functools import cached_property
-from typing import Any
+from typing import Any, Self
 
-from drivers.config_table import ConfigTable
+from pydantic import Field, ValidationError, field_validator, model_validator
+
+from drivers.config_schema import GearRatio, Schema, bad_value, error_line
 from drivers.dynamixel.control_table import (
     BAUD_RATES,
     CENTRE_COUNTS,
     COUNTS_PER_REV,
     HOMING_OFFSET_POSITION_MODE,
     MODELS,
+    OPERATING_MODE_CURRENT_POSITION,
+    OPERATING_MODE_POSITION,
     RAD_PER_COUNT,
     RETURN_DELAY_UNIT,
     WATCHDOG_UNIT,
     Model,
     acceleration_counts,
     current_counts,
+    position_counts,
     return_delay_counts,
     velocity_counts,
     watchdog_counts,
@@ -43,14 +48,6 @@ from drivers.errors import ConfigError
 
 GRIPPER_NAME = "gripper"
 """The gripper's name in fault messages (no joint may take it when there is a gripper)."""
-
-_DRIVER_KEYS = frozenset({"driver", "baudrate", "retries", "watchdog", "return_delay", "fast_sync_read",
-                          "latency_timer", "joints", "gripper"})
-_JOINT_KEYS = frozenset({"name", "id", "model", "lower", "upper", "gear_ratio", "invert_dir", "homing_offset",
-                         "max_velocity", "max_acceleration", "current_limit"})
-_GRIPPER_KEYS = frozenset({"id", "model", "open", "closed", "max_velocity", "max_acceleration", "grasp_current",
-                           "current_limit", "homing_offset"})
-
 
 @dataclass(frozen=True)
 class Servo:
@@ -195,154 +192,219 @@ class DynamixelConfig:
 
     @classmethod
     def from_mapping(cls, entry: Mapping[str, Any], source: str = "dynamixel driver config") -> DynamixelConfig:
-        """Validate a config entry; raises ConfigError naming `source`, the key and the problem."""
-        r = _Table(entry, source, _DRIVER_KEYS)
-        joints_raw = entry.get("joints")
-        if not isinstance(joints_raw, list) or not joints_raw:
-            raise ConfigError(source, "'joints' must be a non-empty list of joint tables")
-        joints = tuple(_joint(t, f"{source}: joints[{i}]") for i, t in enumerate(joints_raw))
-        names = [j.name for j in joints]
-        if len(set(names)) != len(names):
-            raise ConfigError(source, f"joint names must be unique, got {names}")
-        gripper_raw = entry.get("gripper")
-        gripper = None if gripper_raw is None else _gripper(gripper_raw, f"{source}: gripper")
-        if gripper is not None and GRIPPER_NAME in names:
-            raise ConfigError(source, f"a joint may not be named '{GRIPPER_NAME}' when there is a gripper")
-        ids = [j.id for j in joints] + ([gripper.id] if gripper else [])
-        duplicates = sorted({i for i in ids if ids.count(i) > 1})
-        if duplicates:
-            raise ConfigError(source, f"servo 'id' {duplicates[0]} is used twice; every servo needs its own ID")
-        baudrate = r.integer("baudrate", 1_000_000, low=9600, high=4_500_000)
-        if baudrate not in BAUD_RATES.values():
-            rates = ", ".join(str(b) for b in BAUD_RATES.values())
-            raise ConfigError(source, f"'baudrate' = {baudrate} is not a Dynamixel baud rate ({rates})")
-        watchdog = r.number("watchdog", 0.5, low=0.0, high=127 * WATCHDOG_UNIT)
-        if 0 < watchdog < WATCHDOG_UNIT:
-            raise ConfigError(source, f"'watchdog' = {watchdog} s is below the Bus Watchdog's 0.02 s unit "
-                              "(0 turns it off)")
-        return cls(
-            joints=joints,
-            gripper=gripper,
-            baudrate=baudrate,
-            retries=r.integer("retries", 2, low=0, high=20),
-            watchdog=watchdog,
-            return_delay=r.number("return_delay", 0.0, low=0.0, high=254 * RETURN_DELAY_UNIT),
-            fast_sync_read=r.boolean("fast_sync_read", True),
-            latency_timer=r.number("latency_timer", 0.016, low=0.0, high=0.1),
-        )
+        """Validate a config entry; raises ConfigError naming `source`, the key and the problem (one line)."""
+        try:
+            table = _Entry.model_validate(entry)
+        except ValidationError as exc:
+            raise ConfigError(source, error_line(exc, model=_Entry)) from None
+        return cls(joints=tuple(j.to_joint() for j in table.joints),
+                   gripper=None if table.gripper is None else table.gripper.to_gripper(),
+                   baudrate=table.baudrate, retries=table.retries, watchdog=table.watchdog,
+                   return_delay=table.return_delay, fast_sync_read=table.fast_sync_read,
+                   latency_timer=table.latency_timer)
 
 
-class _Table(ConfigTable):
-    """A servo table: the generic reads, plus a servo's model, bus ID and counts."""
+# --- the [driver] table's schema ----------------------------------------------------------------
 
-    def model(self) -> Model:
-        name = self.string("model")
+class _Servo(Schema):
+    """What every servo table has: bus ID, model, Homing Offset [rad of the shaft], speed limits."""
+
+    id: int = Field(ge=0, le=252)
+    model: str
+    homing_offset: float = 0.0
+    max_velocity: float = Field(1.0, ge=0.0)
+    max_acceleration: float = Field(5.0, ge=0.0)
+
+    @field_validator("model")
+    @classmethod
+    def _known_model(cls, name: str) -> str:
         if name not in MODELS:
-            raise ConfigError(self.where, f"'model' = {name!r} is not a servo this driver knows "
-                              f"(known: {', '.join(MODELS)})")
-        return MODELS[name]
+            raise ValueError(f"a servo this driver knows ({', '.join(MODELS)})")
+        return name
 
-    def servo_id(self) -> int:
-        return self.integer("id", None, low=0, high=252)
-
-    def counts(self, key: str, value: int, low: int, high: int, unit: str, si: str) -> int:
-        """Refuse a SI value whose count falls outside the item's range (or rounds to 0 where 0 means 'none')."""
-        if not low <= value <= high:
-            raise ConfigError(self.where, f"'{key}' is {value} counts of {unit}, outside the servo's {low}..{high}"
-                              f" ({si})")
+    @field_validator("homing_offset")
+    @classmethod
+    def _position_mode_offset(cls, value: float) -> float:
+        limit = HOMING_OFFSET_POSITION_MODE
+        if not -limit <= round(value / RAD_PER_COUNT) <= limit:
+            raise ValueError(f"an offset within +-{limit * RAD_PER_COUNT:.4f} rad (in position mode the servo "
+                             f"ignores offsets beyond +-{limit} counts; this is {round(value / RAD_PER_COUNT)})")
         return value
 
+    @property
+    def servo_model(self) -> Model:
+        """The servo's model (its control table)."""
+        return MODELS[self.model]
 
-def _speed_limits(r: _Table, shaft_per_unit: float, model: Model) -> dict[str, Any]:
-    """max_velocity, max_acceleration [per unit of the key] -> Velocity Limit, Profile Velocity/Acceleration."""
-    max_velocity = r.number("max_velocity", 1.0, low=0.0)
-    max_acceleration = r.number("max_acceleration", 5.0, low=0.0)
-    velocity_item, accel_item = model["Velocity Limit"], model["Profile Acceleration"]
-    # 0 would mean "no profile" (infinite speed or acceleration) to the servo: at least one count
-    velocity = r.counts("max_velocity", velocity_counts(max_velocity * shaft_per_unit), 1, velocity_item.high,
-                        "0.229 rpm", "1 count is 0.02398 rad/s of the servo shaft")
-    acceleration = r.counts("max_acceleration", acceleration_counts(max_acceleration * shaft_per_unit), 1,
-                            accel_item.high, "214.577 rpm^2", "1 count is 0.3745 rad/s^2 of the servo shaft")
-    return {"max_velocity": max_velocity, "max_acceleration": max_acceleration,
-            "velocity_counts": velocity, "acceleration_counts": acceleration}
+    @property
+    def homing_counts(self) -> int:
+        """Homing Offset [counts]."""
+        return round(self.homing_offset / RAD_PER_COUNT)
 
+    def speed_counts(self, shaft_per_unit: float) -> tuple[int, int]:
+        """Velocity Limit (= Profile Velocity) and Profile Acceleration counts of max_velocity and max_acceleration,
+        `shaft_per_unit` servo shaft radians per radian of the key (the gear ratio of a joint)."""
+        return (velocity_counts(self.max_velocity * shaft_per_unit),
+                acceleration_counts(self.max_acceleration * shaft_per_unit))
 
-def _homing_offset(r: _Table) -> tuple[float, int]:
-    value = r.number("homing_offset", 0.0)
-    counts = round(value / RAD_PER_COUNT)
-    limit = HOMING_OFFSET_POSITION_MODE
-    if not -limit <= counts <= limit:
-        raise ConfigError(r.where, f"'homing_offset' = {value} rad is {counts} counts; in position mode the servo "
-                          f"ignores offsets outside -{limit}..{limit} counts (+-{limit * RAD_PER_COUNT:.4f} rad)")
-    return value, counts
+    def check_counts(self, key: str, counts: int, item: str, unit: str, si: str) -> None:
+        """Refuse a SI value whose count falls outside 1..the item's high (0 would mean none, or no limit)."""
+        high = self.servo_model[item].high
+        if not 1 <= counts <= high:
+            raise bad_value(f"1..{high} counts of {unit} ({si}; this is {counts})", getattr(self, key), key)
 
+    def check_speeds(self, shaft_per_unit: float) -> None:
+        """Refuse max_velocity or max_acceleration outside the servo's profile range."""
+        velocity, acceleration = self.speed_counts(shaft_per_unit)
+        self.check_counts("max_velocity", velocity, "Velocity Limit", "0.229 rpm",
+                          "1 count is 0.02398 rad/s of the servo shaft")
+        self.check_counts("max_acceleration", acceleration, "Profile Acceleration", "214.577 rpm^2",
+                          "1 count is 0.3745 rad/s^2 of the servo shaft")
 
-def _current(r: _Table, key: str, default: float | None, model: Model) -> tuple[float, int]:
-    value = r.number(key, default, low=0.0)
-    counts = r.counts(key, current_counts(value), 1, model["Current Limit"].high, "2.69 mA",
-                      f"at most {model.max_current:.3f} A")
-    return value, counts
+    def check_current(self, key: str) -> None:
+        """Refuse a current [A] whose count falls outside the servo's Current Limit range."""
+        self.check_counts(key, current_counts(getattr(self, key)), "Current Limit", "2.69 mA",
+                          f"at most {self.servo_model.max_current:.3f} A")
 
-
-def _joint(table: Any, where: str) -> ServoJoint:
-    r = _Table(table, where, _JOINT_KEYS)
-    name = r.string("name")
-    servo_id = r.servo_id()
-    model = r.model()
-    lower = r.number("lower", None)
-    upper = r.number("upper", None)
-    if not lower < upper:
-        raise ConfigError(where, f"'lower' ({lower}) must be below 'upper' ({upper})")
-    gear = r.gear("gear_ratio")
-    invert = r.boolean("invert_dir", False)
-    homing, homing_counts = _homing_offset(r)
-    speeds = _speed_limits(r, float(gear), model)
-    current, current_limit = _current(r, "current_limit", model.max_current, model)
-    # position limits: inside [lower, upper] (ceil/floor), and inside the one turn of position mode
-    sign = -1 if invert else 1
-    per_count = RAD_PER_COUNT / float(gear)
-    ends = sorted((CENTRE_COUNTS + sign * lower / per_count, CENTRE_COUNTS + sign * upper / per_count))
-    low, high = math.ceil(ends[0] - 1e-9), math.floor(ends[1] + 1e-9)
-    for key, counts in (("lower", low), ("upper", high)):
-        if not 0 <= counts <= COUNTS_PER_REV - 1:
-            raise ConfigError(where, f"'{key}' is servo position {counts} through gear_ratio {gear}; position mode "
-                              f"covers 0..{COUNTS_PER_REV - 1} (one servo turn about the centre 2048)")
-    if low > CENTRE_COUNTS or high < CENTRE_COUNTS:
-        raise ConfigError(where, f"joint zero must lie within ['lower', 'upper'], got [{lower}, {upper}]")
-    servo = Servo(servo_id, model, homing_counts, speeds["velocity_counts"], speeds["velocity_counts"],
-                  speeds["acceleration_counts"], current_limit, low, high, operating_mode=3)
-    return ServoJoint(name=name, lower=lower, upper=upper, gear=gear, invert_dir=invert, homing_offset=homing,
-                      max_velocity=speeds["max_velocity"], max_acceleration=speeds["max_acceleration"],
-                      current_limit=current, servo=servo)
+    def servo(self, shaft_per_unit: float, current_limit: float, low: int, high: int, mode: int) -> Servo:
+        """The counts the driver writes to this servo."""
+        velocity, acceleration = self.speed_counts(shaft_per_unit)
+        return Servo(self.id, self.servo_model, self.homing_counts, velocity, velocity, acceleration,
+                     current_counts(current_limit), low, high, operating_mode=mode)
 
 
-def _gripper(table: Any, where: str) -> ServoGripper:
-    r = _Table(table, where, _GRIPPER_KEYS)
-    servo_id = r.servo_id()
-    model = r.model()
-    open_, closed = r.number("open", None), r.number("closed", None)
-    homing, homing_counts = _homing_offset(r)
-    speeds = _speed_limits(r, 1.0, model)
-    grasp, grasp_counts = _current(r, "grasp_current", None, model)
-    current, current_counts_ = _current(r, "current_limit", grasp, model)
-    if grasp_counts > current_counts_:
-        raise ConfigError(where, f"'grasp_current' ({grasp} A) must not exceed 'current_limit' ({current} A)")
-    ends = {}
-    for key, value in (("open", open_), ("closed", closed)):
-        counts = CENTRE_COUNTS + round(value / RAD_PER_COUNT)
-        if not 0 <= counts <= COUNTS_PER_REV - 1:
-            raise ConfigError(where, f"'{key}' = {value} rad is servo position {counts}; position mode covers "
-                              f"0..{COUNTS_PER_REV - 1} (+-pi about the centre)")
-        ends[key] = counts
-    if ends["open"] == ends["closed"]:
-        raise ConfigError(where, f"'open' ({open_}) and 'closed' ({closed}) must be at least one count "
-                          f"({RAD_PER_COUNT:.6g} rad) apart")
-    servo = Servo(servo_id, model, homing_counts, speeds["velocity_counts"], speeds["velocity_counts"],
-                  speeds["acceleration_counts"], current_counts_, min(ends.values()), max(ends.values()),
-                  operating_mode=5)
-    return ServoGripper(open=open_, closed=closed, max_velocity=speeds["max_velocity"],
-                        max_acceleration=speeds["max_acceleration"], grasp_current=grasp,
-                        current_limit=current, homing_offset=homing, servo=servo)
+class _Joint(_Servo):
+    """One [[driver.joints]] table: a servo with a name, the joint limits [rad], its gear and direction."""
+
+    name: str = Field(min_length=1)
+    lower: float
+    upper: float
+    gear_ratio: GearRatio = Fraction(1)
+    invert_dir: bool = False
+    current_limit: float | None = Field(None, ge=0.0)
+    """[A]; None: the model's largest Current Limit."""
+
+    @model_validator(mode="after")
+    def _limits(self) -> Self:
+        if not self.lower < self.upper:
+            raise bad_value(f"a value below upper ({self.upper})", self.lower, "lower")
+        for key, counts in zip(("lower", "upper"), self.position_limits(), strict=True):
+            if not 0 <= counts <= COUNTS_PER_REV - 1:
+                raise bad_value(f"a limit within one servo turn through gear_ratio {self.gear_ratio} (position "
+                                f"mode covers 0..{COUNTS_PER_REV - 1} about the centre {CENTRE_COUNTS}; this is "
+                                f"servo position {counts})", getattr(self, key), key)
+        low, high = self.position_limits()
+        if low > CENTRE_COUNTS or high < CENTRE_COUNTS:
+            key = "lower" if low > CENTRE_COUNTS else "upper"
+            raise bad_value("limits with joint zero between them", getattr(self, key), key)
+        self.check_speeds(float(self.gear_ratio))
+        if self.current_limit is not None:
+            self.check_current("current_limit")
+        return self
+
+    @property
+    def amperes(self) -> float:
+        """The Current Limit [A]."""
+        return self.servo_model.max_current if self.current_limit is None else self.current_limit
+
+    def position_limits(self) -> tuple[int, int]:
+        """Min/Max Position Limit [counts]: inside [lower, upper] (ceil/floor) through the gear and direction."""
+        sign = -1 if self.invert_dir else 1
+        per_count = RAD_PER_COUNT / float(self.gear_ratio)
+        ends = sorted((CENTRE_COUNTS + sign * self.lower / per_count, CENTRE_COUNTS + sign * self.upper / per_count))
+        return math.ceil(ends[0] - 1e-9), math.floor(ends[1] + 1e-9)
+
+    def to_joint(self) -> ServoJoint:
+        low, high = self.position_limits()
+        servo = self.servo(float(self.gear_ratio), self.amperes, low, high, OPERATING_MODE_POSITION)
+        return ServoJoint(name=self.name, lower=self.lower, upper=self.upper, gear=self.gear_ratio,
+                          invert_dir=self.invert_dir, homing_offset=self.homing_offset,
+                          max_velocity=self.max_velocity, max_acceleration=self.max_acceleration,
+                          current_limit=self.amperes, servo=servo)
+
+
+class _Gripper(_Servo):
+    """The [driver.gripper] table: a servo, the shaft angles [rad from its centre] of the open and closed jaw,
+    and the squeeze current [A]."""
+
+    open: float
+    closed: float
+    grasp_current: float = Field(ge=0.0)
+    current_limit: float | None = Field(None, ge=0.0)
+    """[A]; None: grasp_current."""
+
+    @model_validator(mode="after")
+    def _jaw(self) -> Self:
+        self.check_speeds(1.0)
+        self.check_current("grasp_current")
+        if self.current_limit is not None:
+            self.check_current("current_limit")
+            if current_counts(self.grasp_current) > current_counts(self.current_limit):
+                raise bad_value(f"a current <= current_limit ({self.current_limit} A)", self.grasp_current,
+                                "grasp_current")
+        for key in ("open", "closed"):
+            counts = position_counts(getattr(self, key))
+            if not 0 <= counts <= COUNTS_PER_REV - 1:
+                raise bad_value(f"an angle within +-pi of the centre (position mode covers 0..{COUNTS_PER_REV - 1}; "
+                                f"this is servo position {counts})", getattr(self, key), key)
+        if position_counts(self.open) == position_counts(self.closed):
+            raise bad_value(f"a value at least one count ({RAD_PER_COUNT:.6g} rad) from open ({self.open})",
+                            self.closed, "closed")
+        return self
+
+    def to_gripper(self) -> ServoGripper:
+        amperes = self.grasp_current if self.current_limit is None else self.current_limit
+        ends = (position_counts(self.open), position_counts(self.closed))
+        servo = self.servo(1.0, amperes, min(ends), max(ends), OPERATING_MODE_CURRENT_POSITION)
+        return ServoGripper(open=self.open, closed=self.closed, max_velocity=self.max_velocity,
+                            max_acceleration=self.max_acceleration, grasp_current=self.grasp_current,
+                            current_limit=amperes, homing_offset=self.homing_offset, servo=servo)
+
+
+class _Entry(Schema):
+    """The [driver] table of a Dynamixel bench."""
+
+    driver: str = "dynamixel"
+    baudrate: int = 1_000_000
+    retries: int = Field(2, ge=0, le=20)
+    watchdog: float = Field(0.5, ge=0.0, le=127 * WATCHDOG_UNIT)
+    return_delay: float = Field(0.0, ge=0.0, le=254 * RETURN_DELAY_UNIT)
+    fast_sync_read: bool = True
+    latency_timer: float = Field(0.016, ge=0.0, le=0.1)
+    joints: list[_Joint] = Field(min_length=1)
+    gripper: _Gripper | None = None
+
+    @field_validator("baudrate")
+    @classmethod
+    def _dynamixel_rate(cls, value: int) -> int:
+        if value not in BAUD_RATES.values():
+            raise ValueError(f"a Dynamixel baud rate ({', '.join(str(b) for b in BAUD_RATES.values())})")
+        return value
+
+    @field_validator("watchdog")
+    @classmethod
+    def _watchdog_unit(cls, value: float) -> float:
+        if 0 < value < WATCHDOG_UNIT:
+            raise ValueError(f"0 (off) or at least the Bus Watchdog's {WATCHDOG_UNIT} s unit")
+        return value
+
+    @model_validator(mode="after")
+    def _one_bus(self) -> Self:
+        names = [j.name for j in self.joints]
+        for i, name in enumerate(names):
+            if name in names[:i]:
+                raise bad_value("a name no other joint has", name, "joints", i, "name")
+            if name == GRIPPER_NAME and self.gripper is not None:
+                raise bad_value(f"a name other than {GRIPPER_NAME!r} (there is a gripper)", name, "joints", i, "name")
+        servos: list[tuple[tuple[str | int, ...], int]] = [(("joints", i), j.id) for i, j in enumerate(self.joints)]
+        if self.gripper is not None:
+            servos.append((("gripper",), self.gripper.id))
+        seen: set[int] = set()
+        for where, servo_id in servos:
+            if servo_id in seen:
+                raise bad_value("an ID no other servo on the bus has", servo_id, *where, "id")
+            seen.add(servo_id)
+        return self
 
 
 __all__ = ["GRIPPER_NAME", "DynamixelConfig", "Servo", "ServoGripper", "ServoJoint"]

@@ -2,8 +2,8 @@
 
 A configuration entry (a TOML table or a dict) names every joint with its limits and its
 drive train, and optionally a parallel-jaw gripper (`gripper`: a drive train plus the axis
-angles of the open and the closed jaw); this module validates it with messages that name the
-key, and converts it into the card's AXIS_CONFIG values.
+angles of the open and the closed jaw); this module validates it (the pydantic schema at the
+end, one-line errors that name the key) and converts it into the card's AXIS_CONFIG values.
 """
 
 from __future__ import annotations
@@ -13,9 +13,11 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from fractions import Fraction
 from functools import cached_property
-from typing import Any
+from typing import Any, Self
 
-from drivers.config_table import ConfigTable
+from pydantic import Field, ValidationError, field_validator, model_validator
+
+from drivers.config_schema import GearRatio, Schema, bad_value, error_line
 from drivers.errors import ConfigError
 from drivers.pulse_card.wire import AxisConfig
 
@@ -152,79 +154,132 @@ class PulseCardConfig:
 
     @classmethod
     def from_mapping(cls, entry: Mapping[str, Any], source: str = "driver config") -> PulseCardConfig:
-        """Validate a config entry; raises ConfigError naming `source`, the key and the problem."""
-        reader = ConfigTable(entry, source)
-        joints_raw = entry.get("joints")
-        if not isinstance(joints_raw, list) or not joints_raw:
-            raise ConfigError(source, "'joints' must be a non-empty list of joint tables")
-        gripper_raw = entry.get("gripper")
-        axes = len(joints_raw) + (gripper_raw is not None)
-        if axes > 8:
-            with_gripper = " and a gripper" if gripper_raw is not None else ""
-            raise ConfigError(source, f"'joints' has {len(joints_raw)} entries{with_gripper}; "
-                              "the card drives at most 8 axes")
-        joints = tuple(_joint(j, f"{source}: joints[{i}]") for i, j in enumerate(joints_raw))
-        names = [j.name for j in joints]
-        if len(set(names)) != len(names):
-            raise ConfigError(source, f"joint names must be unique, got {names}")
-        gripper = None if gripper_raw is None else _gripper(gripper_raw, f"{source}: gripper")
-        if gripper is not None and GRIPPER_AXIS_NAME in names:
-            raise ConfigError(source, f"a joint may not be named '{GRIPPER_AXIS_NAME}' when there is a gripper")
-        return cls(
-            joints=joints,
-            gripper=gripper,
-            baudrate=reader.integer("baudrate", 1_000_000, low=1200),
-            reply_timeout=reader.number("reply_timeout", 0.05, low=1e-3, high=5.0),
-            retries=reader.integer("retries", 3, low=0, high=20),
-            watchdog=reader.number("watchdog", 0.5, low=0.0, high=65.0),
-            zero_on_configure=reader.boolean("zero_on_configure", False),
-        )
+        """Validate a config entry; raises ConfigError naming `source`, the key and the problem (one line)."""
+        try:
+            table = _Entry.model_validate(entry)
+        except ValidationError as exc:
+            raise ConfigError(source, error_line(exc, model=_Entry)) from None
+        return cls(joints=tuple(j.to_joint() for j in table.joints),
+                   gripper=None if table.gripper is None else table.gripper.to_gripper(),
+                   baudrate=table.baudrate, reply_timeout=table.reply_timeout, retries=table.retries,
+                   watchdog=table.watchdog, zero_on_configure=table.zero_on_configure)
 
 
-def _drive_train(r: ConfigTable, where: str) -> dict[str, Any]:
-    """The stepper keys a joint and the gripper share, as StepperJoint fields."""
-    microsteps = r.integer("microsteps", 8, low=1, high=256)
-    if microsteps & (microsteps - 1):
-        raise ConfigError(where, f"'microsteps' = {microsteps} must be a power of two")
-    drive = {
-        "steps_per_rev": r.integer("steps_per_rev", 200, low=1, high=65535),
-        "microsteps": microsteps,
-        "gear": r.gear("gear_ratio", max_term=65535),
-        "invert_dir": r.boolean("invert_dir", False),
-        "max_velocity": r.number("max_velocity", 1.0, low=1e-6),
-        "max_acceleration": r.number("max_acceleration", 5.0, low=1e-6),
-        "min_velocity": r.number("min_velocity", 0.0, low=0.0),
-        "stall_tolerance": r.number("stall_tolerance", 0.0, low=0.0),
-    }
-    if drive["min_velocity"] > drive["max_velocity"]:
-        raise ConfigError(where, "'min_velocity' must not exceed 'max_velocity'")
-    return drive
+# --- the [driver] table's schema ----------------------------------------------------------------
+
+MAX_AXES = 8
+"""Axes the card drives: the joints and the gripper's."""
 
 
-def _joint(table: Any, where: str) -> StepperJoint:
-    r = ConfigTable(table, where)
-    name = r.string("name")
-    lower = r.number("lower", None)
-    upper = r.number("upper", None)
-    if not lower < upper:
-        raise ConfigError(where, f"'lower' ({lower}) must be below 'upper' ({upper})")
-    joint = StepperJoint(name=name, lower=lower, upper=upper, **_drive_train(r, where),
-                         home=r.number("home", 0.0), soft_limits=r.boolean("soft_limits", True))
-    if not joint.lower <= joint.home <= joint.upper:
-        raise ConfigError(where, f"'home' ({joint.home}) must lie within [lower, upper]")
-    return joint
+class _DriveTrain(Schema):
+    """The stepper keys a joint and the gripper share."""
+
+    steps_per_rev: int = Field(200, ge=1, le=65535)
+    microsteps: int = Field(8, ge=1, le=256)
+    gear_ratio: GearRatio = Fraction(1)
+    invert_dir: bool = False
+    max_velocity: float = Field(1.0, ge=1e-6)
+    max_acceleration: float = Field(5.0, ge=1e-6)
+    min_velocity: float = Field(0.0, ge=0.0)
+    stall_tolerance: float = Field(0.0, ge=0.0)
+
+    @field_validator("microsteps")
+    @classmethod
+    def _power_of_two(cls, value: int) -> int:
+        if value & (value - 1):
+            raise ValueError("a power of two")
+        return value
+
+    @field_validator("gear_ratio")
+    @classmethod
+    def _card_terms(cls, gear: Fraction) -> Fraction:
+        if gear.numerator > 65535 or gear.denominator > 65535:
+            raise ValueError("a gear ratio whose terms are at most 65535 (the card's 16-bit registers)")
+        return gear
+
+    @model_validator(mode="after")
+    def _start_rate(self) -> Self:
+        if self.min_velocity > self.max_velocity:
+            raise bad_value(f"a value <= max_velocity ({self.max_velocity})", self.min_velocity, "min_velocity")
+        return self
+
+    def drive_train(self) -> dict[str, Any]:
+        """The drive train as StepperJoint fields."""
+        return {"steps_per_rev": self.steps_per_rev, "microsteps": self.microsteps, "gear": self.gear_ratio,
+                "invert_dir": self.invert_dir, "max_velocity": self.max_velocity,
+                "max_acceleration": self.max_acceleration, "min_velocity": self.min_velocity,
+                "stall_tolerance": self.stall_tolerance}
 
 
-def _gripper(table: Any, where: str) -> StepperGripper:
-    r = ConfigTable(table, where)
-    open_, closed = r.number("open", None), r.number("closed", None)
-    if open_ == closed:
-        raise ConfigError(where, f"'open' ({open_}) and 'closed' ({closed}) must differ")
-    axis = StepperJoint(name=GRIPPER_AXIS_NAME, lower=min(open_, closed), upper=max(open_, closed),
-                        **_drive_train(r, where), home=0.0, soft_limits=True)
-    gripper = StepperGripper(axis, open_, closed)
-    lo, hi = gripper.travel_steps
-    if lo >= hi:
-        raise ConfigError(where, f"'open' ({open_}) and 'closed' ({closed}) are less than one step "
-                          f"({axis.step_angle:.6g} rad) apart")
-    return gripper
+class _Joint(_DriveTrain):
+    """One [[driver.joints]] table: a name, the joint limits [rad] and home [rad], its drive train."""
+
+    name: str = Field(min_length=1)
+    lower: float
+    upper: float
+    home: float = 0.0
+    soft_limits: bool = True
+
+    @model_validator(mode="after")
+    def _limits(self) -> Self:
+        if not self.lower < self.upper:
+            raise bad_value(f"a value below upper ({self.upper})", self.lower, "lower")
+        if not self.lower <= self.home <= self.upper:
+            raise bad_value(f"a value within [lower, upper] = [{self.lower}, {self.upper}]", self.home, "home")
+        return self
+
+    def to_joint(self) -> StepperJoint:
+        return StepperJoint(name=self.name, lower=self.lower, upper=self.upper, **self.drive_train(),
+                            home=self.home, soft_limits=self.soft_limits)
+
+
+class _Gripper(_DriveTrain):
+    """The [driver.gripper] table: the axis angles [rad] of the open and closed jaw, its drive train."""
+
+    open: float
+    closed: float
+
+    @model_validator(mode="after")
+    def _travel(self) -> Self:
+        if self.open == self.closed:
+            raise bad_value(f"a value other than open ({self.open})", self.closed, "closed")
+        gripper = self.to_gripper()
+        lo, hi = gripper.travel_steps
+        if lo >= hi:
+            raise bad_value(f"a value at least one step ({gripper.axis.step_angle:.6g} rad) from open ({self.open})",
+                            self.closed, "closed")
+        return self
+
+    def to_gripper(self) -> StepperGripper:
+        axis = StepperJoint(name=GRIPPER_AXIS_NAME, lower=min(self.open, self.closed),
+                            upper=max(self.open, self.closed), **self.drive_train(), home=0.0, soft_limits=True)
+        return StepperGripper(axis, self.open, self.closed)
+
+
+class _Entry(Schema):
+    """The [driver] table of a pulse-card bench."""
+
+    driver: str = "pulse_card"
+    baudrate: int = Field(1_000_000, ge=1200, le=2**31 - 1)
+    reply_timeout: float = Field(0.05, ge=1e-3, le=5.0)
+    retries: int = Field(3, ge=0, le=20)
+    watchdog: float = Field(0.5, ge=0.0, le=65.0)
+    zero_on_configure: bool = False
+    joints: list[_Joint] = Field(min_length=1)
+    gripper: _Gripper | None = None
+
+    @model_validator(mode="after")
+    def _axes(self) -> Self:
+        joints = MAX_AXES - (self.gripper is not None)
+        if len(self.joints) > joints:
+            with_gripper = " besides the gripper" if self.gripper is not None else ""
+            raise bad_value(f"at most {joints} joints{with_gripper} (the card drives {MAX_AXES} axes)",
+                            len(self.joints), "joints")
+        names = [j.name for j in self.joints]
+        for i, name in enumerate(names):
+            if name in names[:i]:
+                raise bad_value("a name no other joint has", name, "joints", i, "name")
+            if name == GRIPPER_AXIS_NAME and self.gripper is not None:
+                raise bad_value(f"a name other than {GRIPPER_AXIS_NAME!r} (the gripper's axis)", name,
+                                "joints", i, "name")
+        return self
