@@ -49,10 +49,10 @@ def test_no_arm_table_is_tsai_with_default_lengths(tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize(("arm", "message"), [
-    ('[arm]\nmodel = "scara"\n', r"arm.model: unknown arm model 'scara' \(known: tsai_5dof\)"),
-    ('[arm]\nd1 = -0.3\n', r"arm.d1: expected a positive length in metres, got -0.3"),
-    ('[arm]\nd1 = "tall"\n', r"arm.d1: expected a positive length in metres, got 'tall'"),
-    ('[arm]\nd7 = 0.1\n', r"arm.d7: unknown key for model tsai_5dof \(known: a1, a2, d1, d2\)"),
+    ('[arm]\nmodel = "scara"\n', r"bench.toml: arm.model: expected a known arm model \(tsai_5dof\), got 'scara'$"),
+    ('[arm]\nd1 = -0.3\n', r"bench.toml: arm.d1: expected a value > 0.0, got -0.3$"),
+    ('[arm]\nd1 = "tall"\n', r"bench.toml: arm.d1: expected a number, got 'tall'$"),
+    ('[arm]\nd7 = 0.1\n', r"bench.toml: arm.d7: expected one of a1, a2, d1, d2, got unknown key 'd7'$"),
 ])
 def test_bad_arm_table_is_one_line_naming_file_and_key(tmp_path: Path, arm: str, message: str,
                                                        capsys: pytest.CaptureFixture[str]) -> None:
@@ -70,12 +70,14 @@ def test_a_driver_with_other_than_five_joints_is_refused_for_tsai(tmp_path: Path
     end = text.index("# The parallel-jaw gripper")
     path = tmp_path / "four.toml"
     path.write_text(text[:start] + text[end:])
-    with pytest.raises(ConfigFileError, match=r"four.toml: arm.model: tsai_5dof has 5 joints, the driver names 4"):
+    with pytest.raises(ConfigFileError, match=r"four.toml: arm.model: expected an arm model for the driver's 4 joints "
+                                              r"\(tsai_5dof has 5\), got 'tsai_5dof'$"):
         load_bench(path)
 
 
 def test_a_bad_driver_table_is_refused_when_the_bench_file_loads(tmp_path: Path) -> None:
     path = tmp_path / "bad.toml"
     path.write_text(builtin_config("dynamixel_5dof.toml").read_text().replace("id = 3\n", "id = 300\n", 1))
-    with pytest.raises(ConfigFileError, match=r"bad.toml: .*'id' = 300 outside \[0, 252\]"):
+    with pytest.raises(ConfigFileError, match=r"bad.toml: .*\[driver\]: joints\[2\]\.id: expected a value <= 252, "
+                                              r"got 300$"):
         load_bench(path)

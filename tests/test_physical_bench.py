@@ -138,14 +138,22 @@ def test_a_card_that_is_not_there_is_a_fault_with_a_closed_recording(tmp_path: P
 
 
 @pytest.mark.parametrize(("edit", "message"), [
-    ({'clock = "realtime"': 'clock = "lockstep"'}, r"bench\.clock: a physical bench runs on the wall clock"),
-    ({"fx = 600.0": "fx = -1.0"}, r"bench\.cameras\.overhead\.fx: must be positive"),
-    ({"cx = 320.0": "cx = 900.0"}, r"bench\.cameras\.overhead: principal point \(900\.0, 240\.0\) lies outside"),
-    ({"distortion = [0.0, 0.0, 0.0, 0.0, 0.0]": 'distortion = ["a"]'}, r"overhead\.distortion: expected up to 5"),
+    ({'clock = "realtime"': 'clock = "lockstep"'},
+     r"bench\.clock: expected \"realtime\" on a physical bench \(it runs on the wall clock\), got 'lockstep'$"),
+    ({"fx = 600.0": "fx = -1.0"}, r"bench\.cameras\.overhead\.fx: expected a value > 0\.0, got -1\.0$"),
+    ({"cx = 320.0": "cx = 900.0"},
+     r"bench\.cameras\.overhead\.cx: expected a principal point inside the 640x480 image, 0 <= cx < 640, got 900\.0$"),
+    ({"distortion = [0.0, 0.0, 0.0, 0.0, 0.0]": 'distortion = ["a"]'},
+     r"bench\.cameras\.overhead\.distortion\[0\]: expected a number, got 'a'$"),
+    ({"distortion = [0.0, 0.0, 0.0, 0.0, 0.0]": "distortion = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]"},
+     r"bench\.cameras\.overhead\.distortion: expected a list of at most 5 items, got \[0\.0, "),
     ({"reference_pixel = [320.0, 320.0]": "reference_pixel = [320.0, 700.0]"},
-     r"gripper\.reference_pixel: \[320\.0, 700\.0\] lies outside the 640x480 image"),
-    ({"mount_above = 0.05": "mount_above = 0.05\nlens = 3"}, r"bench\.cameras\.gripper\.lens: unknown key"),
-    ({"latency_s = 0.0": "latency_s = -0.1"}, r"bench\.cameras\.gripper\.latency_s: must be 0\.\.1 s"),
+     r"bench\.cameras\.gripper\.reference_pixel: expected a pixel \[u, v\] inside the 640x480 image, "
+     r"got \[320\.0, 700\.0\]$"),
+    ({"mount_above = 0.05": "mount_above = 0.05\nlens = 3"},
+     r"bench\.cameras\.gripper\.lens: expected one of cx, cy, .*, got unknown key 'lens'$"),
+    ({"latency_s = 0.0": "latency_s = -0.1"},
+     r"bench\.cameras\.gripper\.latency_s: expected a value >= 0\.0, got -0\.1$"),
 ])
 def test_bad_camera_keys_name_file_and_key(tmp_path: Path, edit: dict[str, str], message: str) -> None:
     path = _bench_file(tmp_path, "/dev/ttyUSB0", 0, 1, **edit)
@@ -159,16 +167,19 @@ def test_camera_sources_follow_the_bench_kind(tmp_path: Path) -> None:
     text = builtin_config("pulse_card_5dof.toml").read_text()
     emulated_with_source = tmp_path / "emu.toml"
     emulated_with_source.write_text(text.replace('source = ""', "source = 0", 1))
-    with pytest.raises(ConfigFileError, match=r"overhead\.source: an emulated bench renders its cameras"):
+    with pytest.raises(ConfigFileError, match=r"emu\.toml: bench\.cameras\.overhead\.source: expected an empty source "
+                                              r"\(an emulated bench renders its cameras\), got 0$"):
         load_bench(emulated_with_source)
     empty = tmp_path / "empty.toml"
     empty.write_text(_bench_file(tmp_path, "/dev/ttyUSB0", 0, 1).read_text().replace("source = 1", 'source = ""'))
-    with pytest.raises(ConfigFileError, match=r"gripper\.source: a physical bench needs the camera's device"):
+    with pytest.raises(ConfigFileError, match=r"empty\.toml: bench\.cameras\.gripper\.source: expected the camera's "
+                                              r"device index, path or URL on a physical bench, .*got ''$"):
         load_bench(empty)
     tangential = tmp_path / "tangential.toml"
     tangential.write_text(text.replace("distortion = [0.0, 0.0, 0.0, 0.0, 0.0]",
                                        "distortion = [0.1, 0.0, 0.01, 0.0, 0.0]", 1))
-    with pytest.raises(ConfigFileError, match=r"model k1 and k2 only"):
+    with pytest.raises(ConfigFileError, match=r"tangential\.toml: bench\.cameras\.overhead\.distortion: expected k1 "
+                                              r"and k2 only, .*what the emulated cameras model"):
         load_bench(tangential)
 
 

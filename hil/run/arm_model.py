@@ -10,13 +10,15 @@ of eqs. 12-18 (control/kinematics/tsai_ik.py).
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, fields
-from typing import Any
+from dataclasses import dataclass
+from typing import Any, Self
 
 import numpy as np
+from pydantic import ConfigDict, Field, ValidationError, ValidationInfo, field_validator, model_validator
 
 from control.kinematics import DHArm, IKResult, ToolPose, TsaiGeometry, solve_tsai, tool_pose, tsai_arm
 from drivers import JointSpec
+from drivers.config_schema import Schema, bad_value, error_line
 
 
 class ArmModelError(ValueError):
@@ -49,17 +51,28 @@ class ArmModel:
         return tool_pose(self.dh, q)
 
 
+class _TsaiLengths(Schema):
+    """The link lengths [m] of [arm] model "tsai_5dof" (unset: TsaiGeometry's); the driver names 5 joints."""
+
+    d1: float = Field(TsaiGeometry.d1, gt=0)
+    a1: float = Field(TsaiGeometry.a1, gt=0)
+    a2: float = Field(TsaiGeometry.a2, gt=0)
+    d2: float = Field(TsaiGeometry.d2, gt=0)
+
+    @model_validator(mode="after")
+    def _five_joints(self, info: ValidationInfo) -> Self:
+        joints = (info.context or {}).get("joints", 5)
+        if joints != 5:
+            raise bad_value(f"an arm model for the driver's {joints} joints (tsai_5dof has 5)", "tsai_5dof", "model")
+        return self
+
+
 def _tsai_5dof(lengths: Mapping[str, Any], joints: Sequence[JointSpec], where: str) -> ArmModel:
-    keys = {f.name for f in fields(TsaiGeometry)} - {"lower", "upper", "joint_names"}
-    extra = sorted(set(lengths) - keys)
-    if extra:
-        raise ArmModelError(f"{where}.{extra[0]}: unknown key for model tsai_5dof (known: {', '.join(sorted(keys))})")
-    for key, value in lengths.items():
-        if isinstance(value, bool) or not isinstance(value, int | float) or not value > 0:
-            raise ArmModelError(f"{where}.{key}: expected a positive length in metres, got {value!r}")
-    if len(joints) != 5:
-        raise ArmModelError(f"{where}.model: tsai_5dof has 5 joints, the driver names {len(joints)}")
-    geometry = TsaiGeometry(**{k: float(v) for k, v in lengths.items()},
+    try:
+        arm = _TsaiLengths.model_validate(lengths, context={"joints": len(joints)})
+    except ValidationError as exc:
+        raise ArmModelError(error_line(exc, prefix=where, model=_TsaiLengths)) from None
+    geometry = TsaiGeometry(d1=arm.d1, a1=arm.a1, a2=arm.a2, d2=arm.d2,
                             lower=tuple(j.lower for j in joints), upper=tuple(j.upper for j in joints),
                             joint_names=tuple(j.name for j in joints))
     return ArmModel("tsai_5dof", tsai_arm(geometry),
@@ -72,9 +85,28 @@ ARM_MODELS: dict[str, Callable[[Mapping[str, Any], Sequence[JointSpec], str], Ar
 }
 
 
+class _ArmTable(Schema):
+    """The [arm] table's `model` key, the family whose own schema then reads the table's other keys."""
+
+    model_config = ConfigDict(extra="allow")
+
+    model: str = "tsai_5dof"
+
+    @field_validator("model")
+    @classmethod
+    def _known_family(cls, name: str) -> str:
+        if name not in ARM_MODELS:
+            raise ValueError(f"a known arm model ({', '.join(ARM_MODELS)})")
+        return name
+
+
 def arm_model(table: Mapping[str, Any], joints: Sequence[JointSpec], where: str = "arm") -> ArmModel:
-    """The ArmModel an [arm] table (`model` plus its lengths) describes, on the driver's joints."""
-    model = table.get("model", "tsai_5dof")
-    if model not in ARM_MODELS:
-        raise ArmModelError(f"{where}.model: unknown arm model {model!r} (known: {', '.join(ARM_MODELS)})")
-    return ARM_MODELS[model]({k: v for k, v in table.items() if k != "model"}, joints, where)
+    """The ArmModel an [arm] table (`model` plus its lengths) describes, on the driver's joints.
+
+    Raises ArmModelError, one line `<where>.<key>: expected ..., got ...`.
+    """
+    try:
+        family = _ArmTable.model_validate(table).model
+    except ValidationError as exc:
+        raise ArmModelError(error_line(exc, prefix=where)) from None
+    return ARM_MODELS[family]({k: v for k, v in table.items() if k != "model"}, joints, where)
