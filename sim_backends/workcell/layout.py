@@ -16,13 +16,16 @@ from __future__ import annotations
 
 import math
 import tomllib
-from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import MISSING, dataclass, field, fields, replace
+from collections.abc import Mapping, Sequence
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
-from typing import Any, Literal
+from typing import Annotated, Any, ClassVar, Literal, Self
 
 import numpy as np
+import tomlkit
+from pydantic import AfterValidator, Field, PositiveFloat, Strict, ValidationError, field_validator, model_validator
 
+from sim_backends.config_schema import Pair, Schema, bad_value, error_line
 from sim_backends.point_world import PointHole, PointObject, PointWorld
 
 ObjectKind = Literal["sphere", "cube"]
@@ -453,101 +456,167 @@ def random_workcell(seed: int, *, colours: Sequence[str] = COLOURS, kinds: Seque
 
 # --- TOML ---------------------------------------------------------------------------------------
 
-_SECTIONS: dict[str, type] = {"objects": SceneObject, "boxes": Box, "targets": Target, "cables": Cable,
-                              "clutter": Clutter, "markers": Marker}
-_CHOICES: dict[tuple[type, str], tuple[str, ...]] = {(SceneObject, "kind"): ("sphere", "cube"),
-                                                     (Target, "shape"): TARGET_SHAPES}
+def _palette_colour(name: str) -> str:
+    if name not in PALETTE:
+        raise ValueError(f"a colour of the palette ({', '.join(PALETTE)})")
+    return name
 
 
-def _convert(where: str, cls: type, raw: Any) -> Any:
-    if not isinstance(raw, Mapping):
-        raise WorkCellError(f"{where}: must be a table, got {type(raw).__name__}")
-    known = {f.name: f for f in fields(cls)}
-    unknown = sorted(set(raw) - set(known))
-    if unknown:
-        raise WorkCellError(f"{where}: unknown key {unknown[0]!r} (known: {', '.join(known)})")
-    values: dict[str, Any] = {}
-    for name, value in raw.items():
-        key = f"{where}.{name}"
-        if name in ("name", "colour", "kind", "shape", "floor_colour"):
-            if not isinstance(value, str):
-                raise WorkCellError(f"{key}: must be a string, got {value!r}")
-            choices = _CHOICES.get((cls, name))
-            if choices and value not in choices:
-                raise WorkCellError(f"{key}: must be one of {', '.join(choices)}, got {value!r}")
-            if name.endswith("colour") and value not in PALETTE:
-                raise WorkCellError(f"{key}: unknown colour {value!r} (known: {', '.join(PALETTE)})")
-            values[name] = value
-        elif name == "id":
-            if not isinstance(value, int) or isinstance(value, bool) or not 0 <= value < 50:
-                raise WorkCellError(f"{key}: must be an integer marker id 0..49, got {value!r}")
-            values[name] = value
-        elif name == "points":
-            try:
-                pts = tuple((float(p[0]), float(p[1])) for p in value if len(p) == 2)
-            except (TypeError, ValueError, IndexError):
-                pts = ()
-            if len(pts) != len(value) or len(pts) < 2 or not all(map(math.isfinite, sum(pts, ()))):
-                raise WorkCellError(f"{key}: must be a list of at least two [x, y] pairs [m]")
-            values[name] = pts
-        elif name in ("position", "centre") or (cls is Table and name == "size"):
-            n = 3 if cls is SceneObject else 2
-            if cls is SceneObject and isinstance(value, list) and len(value) == 2:
-                value = [*value, 0.0]
-            if not isinstance(value, list) or len(value) != n or not all(_is_number(v) for v in value):
-                raise WorkCellError(f"{key}: must be a list of {n} numbers [m], got {value!r}")
-            values[name] = tuple(float(v) for v in value)
-        else:
-            if not _is_number(value):
-                raise WorkCellError(f"{key}: must be a number, got {value!r}")
-            values[name] = float(value)
-    required = [f.name for f in fields(cls) if f.default is MISSING and f.default_factory is MISSING]
-    missing = [n for n in required if n not in values]
-    if missing:
-        raise WorkCellError(f"{where}: missing key {missing[0]!r}")
-    for name, value in values.items():
-        positive = ("size", "width", "height", "side", "wedge_run", "square_hole_side", "round_hole_radius")
-        if name in positive and (min(value) if isinstance(value, tuple) else value) <= 0:
-            raise WorkCellError(f"{where}.{name}: must be positive, got {value!r}")
-    try:
-        return cls(**values)
-    except (TypeError, ValueError) as exc:
-        raise WorkCellError(f"{where}: {exc}") from None
+Colour = Annotated[str, AfterValidator(_palette_colour)]
+"""A colour name of the renderer's PALETTE."""
 
 
-def _is_number(v: Any) -> bool:
-    return isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+class _Item(Schema):
+    """A work-cell item's table; `build()` makes the dataclass it describes (defaults are the dataclass's)."""
+
+    kind_of: ClassVar[type]
+
+    def build(self) -> Any:
+        return self.kind_of(**{k: tuple(v) if isinstance(v, list) else v for k, v in self})
+
+
+class _TableItem(_Item):
+    """[table]: the table's rectangle [m] and colours."""
+
+    kind_of = Table
+    centre: Pair = Table.centre
+    size: Annotated[tuple[PositiveFloat, PositiveFloat], Strict(False)] = Table.size
+    colour: Colour = Table.colour
+    floor_colour: Colour = Table.floor_colour
+
+
+class _ObjectItem(_Item):
+    """[[objects]]: a sphere or cube [m, rad]."""
+
+    kind_of = SceneObject
+    name: str
+    kind: ObjectKind
+    colour: Colour
+    position: Annotated[tuple[float, float, float], Strict(False)]
+    """[x, y, z] or [x, y] on the table (z = 0)."""
+    size: float = Field(SceneObject.size, gt=0)
+    yaw: float = SceneObject.yaw
+
+    @field_validator("position", mode="before")
+    @classmethod
+    def _on_the_table(cls, value: Any) -> Any:
+        return [*value, 0.0] if isinstance(value, list) and len(value) == 2 else value
+
+
+class _BoxItem(_Item):
+    """[[boxes]]: a box with its two holes [m, rad]; the inclined face lies between the table and the top."""
+
+    kind_of = Box
+    name: str
+    colour: Colour
+    position: Pair
+    yaw: float = Box.yaw
+    width: float = Field(Box.width, gt=0)
+    height: float = Field(Box.height, gt=0)
+    round_hole_z: float = Box.round_hole_z
+    wedge_run: float = Field(Box.wedge_run, gt=0)
+    incline: float = Box.incline
+    square_hole_side: float = Field(Box.square_hole_side, gt=0)
+    round_hole_radius: float = Field(Box.round_hole_radius, gt=0)
+
+    @model_validator(mode="after")
+    def _inclined_face(self) -> Self:
+        hi, lo = self.build().wedge_heights
+        face = f"the inclined face ({lo:.3f}..{hi:.3f} m)"
+        if not lo < hi:
+            raise bad_value("an incline between 0 and pi/2 rad", self.incline, "incline")
+        if not lo > 0.0:
+            raise bad_value(f"a round hole high enough that {face} stays above the table", self.round_hole_z,
+                            "round_hole_z")
+        if not hi <= self.height:
+            raise bad_value(f"a box top at or above {face}", self.height, "height")
+        return self
+
+
+class _TargetItem(_Item):
+    """[[targets]]: a planar target [m, rad]."""
+
+    kind_of = Target
+    name: str
+    shape: TargetShape
+    colour: Colour
+    position: Pair
+    size: float = Field(Target.size, gt=0)
+    yaw: float = Target.yaw
+
+
+class _CableItem(_Item):
+    """[[cables]]: a cable's polyline [m]."""
+
+    kind_of = Cable
+    points: list[Pair] = Field(min_length=2)
+    width: float = Field(Cable.width, gt=0)
+    colour: Colour = Cable.colour
+
+
+class _ClutterItem(_Item):
+    """[[clutter]]: a stray blob's polygon [m]."""
+
+    kind_of = Clutter
+    name: str
+    colour: Colour
+    points: list[Pair] = Field(min_length=2)
+
+
+class _MarkerItem(_Item):
+    """[[markers]]: an ArUco marker [m, rad] (all of them replace DEFAULT_MARKERS)."""
+
+    kind_of = Marker
+    id: int = Field(ge=0, le=49)
+    """An ArUco DICT_4X4_50 id."""
+    position: Pair
+    side: float = Field(Marker.side, gt=0)
+    yaw: float = Marker.yaw
+    margin: float = Marker.margin
+
+
+class _CellFile(Schema):
+    """A work-cell file: [table] and the arrays of tables [[objects]], [[boxes]], ... (see `dump_workcell`)."""
+
+    table: _TableItem | None = None
+    objects: list[_ObjectItem] = Field(default_factory=list)
+    boxes: list[_BoxItem] = Field(default_factory=list)
+    targets: list[_TargetItem] = Field(default_factory=list)
+    cables: list[_CableItem] = Field(default_factory=list)
+    clutter: list[_ClutterItem] = Field(default_factory=list)
+    markers: list[_MarkerItem] | None = None
+    """None: DEFAULT_MARKERS."""
+
+    @model_validator(mode="after")
+    def _unique(self) -> Self:
+        names: set[str] = set()
+        for section in ("objects", "boxes", "targets"):
+            for i, item in enumerate(getattr(self, section)):
+                if item.name in names:
+                    raise bad_value("a name no other object, box or target has", item.name, section, i, "name")
+                names.add(item.name)
+        ids = [m.id for m in self.markers or ()]
+        for i, marker_id in enumerate(ids):
+            if marker_id in ids[:i]:
+                raise bad_value("an id no other marker has", marker_id, "markers", i, "id")
+        return self
+
+    def build(self) -> WorkCell:
+        given = {name: value for name, value in self if value is not None}
+        return WorkCell(**{name: value.build() if name == "table" else tuple(item.build() for item in value)
+                           for name, value in given.items()})
+
+
+_SECTIONS: tuple[str, ...] = ("objects", "boxes", "targets", "cables", "clutter", "markers")
+"""The arrays of tables of a work-cell file, in file order (after [table])."""
 
 
 def parse_workcell(data: Mapping[str, Any], source: str = "<workcell>") -> WorkCell:
-    """A work cell from parsed TOML data; errors name `source`, the key and the problem."""
-    unknown = sorted(set(data) - {"table", *_SECTIONS})
-    if unknown:
-        raise WorkCellError(f"{source}: unknown section {unknown[0]!r} (known: table, {', '.join(_SECTIONS)})")
-    kwargs: dict[str, Any] = {}
-    if "table" in data:
-        kwargs["table"] = _convert(f"{source}: table", Table, data["table"])
-    for section, cls in _SECTIONS.items():
-        if section not in data:
-            continue
-        entries = data[section]
-        if not isinstance(entries, list):
-            raise WorkCellError(f"{source}: {section}: must be an array of tables ([[{section}]])")
-        kwargs[section] = tuple(_convert(f"{source}: {section}[{i}]", cls, e) for i, e in enumerate(entries))
-    cell = WorkCell(**kwargs)
-    names = [o.name for o in cell.objects] + [b.name for b in cell.boxes] + [t.name for t in cell.targets]
-    dup = sorted({n for n in names if names.count(n) > 1})
-    if dup:
-        raise WorkCellError(f"{source}: name {dup[0]!r} is used twice")
-    ids = [m.id for m in cell.markers]
-    if len(set(ids)) != len(ids):
-        raise WorkCellError(f"{source}: markers: an id is used twice ({sorted(ids)})")
-    for i, b in enumerate(cell.boxes):
-        hi, lo = b.wedge_heights
-        if not 0.0 < lo < hi <= b.height:
-            raise WorkCellError(f"{source}: boxes[{i}]: the inclined face ({lo:.3f}..{hi:.3f} m) must lie "
-                                f"between the table and the box top ({b.height:.3f} m)")
-    return cell
+    """A work cell from parsed TOML data; errors are one line naming `source`, the key and what was expected."""
+    try:
+        return _CellFile.model_validate(data).build()
+    except ValidationError as exc:
+        raise WorkCellError(error_line(exc, source)) from None
 
 
 def load_workcell(path: str | Path) -> WorkCell:
@@ -564,25 +633,16 @@ def load_workcell(path: str | Path) -> WorkCell:
     return parse_workcell(data, str(path))
 
 
-def _toml_value(v: Any) -> str:
-    if isinstance(v, str):
-        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, int):
-        return str(v)
-    if isinstance(v, float):
-        return repr(v)
-    if isinstance(v, Iterable):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
-    raise TypeError(f"cannot write {v!r} to TOML")
-
-
 def dump_workcell(cell: WorkCell) -> str:
     """The cell as TOML text that `load_workcell` reads back to an equal cell."""
-    lines = ["[table]"] + [f"{f.name} = {_toml_value(getattr(cell.table, f.name))}" for f in fields(Table)]
+    doc = tomlkit.document()
+    doc["table"] = asdict(cell.table)
     for section in _SECTIONS:
-        for item in getattr(cell, section):
-            lines += ["", f"[[{section}]]"]
-            lines += [f"{f.name} = {_toml_value(getattr(item, f.name))}" for f in fields(item)]
-    return "\n".join(lines) + "\n"
+        items = getattr(cell, section)
+        if items:
+            tables = tomlkit.aot()
+            for item in items:
+                tables.append(asdict(item))
+            doc.add(tomlkit.nl())
+            doc[section] = tables
+    return tomlkit.dumps(doc)
