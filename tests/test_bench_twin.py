@@ -9,6 +9,7 @@ import signal
 import subprocess
 import sys
 import time
+import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -16,8 +17,8 @@ import pytest
 
 from drivers.cameras import CameraError, LatestFrameCamera, VideoCaptureCamera
 from hil.cli import main
-from hil.emulated.twin import set_toml_key
-from hil.run.config_files import builtin_config
+from hil.run.config import load_bench
+from hil.run.config_files import builtin_config, set_toml_values
 from recordings import read_recording
 from sim_backends.mjpeg_camera import MjpegCameraServer
 
@@ -58,15 +59,33 @@ def test_unknown_camera_and_failing_renderer_are_clear_camera_errors() -> None:
         assert server.errors == {"cam": "RuntimeError: lens cap on"}
 
 
-def test_set_toml_key_edits_the_right_table_and_keeps_comments() -> None:
-    text = '[bench]\nkind = "emulated"   # the kind\n\n[bench.cameras.gripper]\nsource = ""\n[other]\nsource = 1\n'
-    out = set_toml_key(text, "bench.cameras.gripper", "source", '"http://x/g.mjpg"')
-    out = set_toml_key(out, "bench", "kind", '"physical"')
-    out = set_toml_key(out, "bench", "device", '"/dev/ttyUSB0"')
-    assert out == ('[bench]\ndevice = "/dev/ttyUSB0"\nkind = "physical"   # the kind\n\n[bench.cameras.gripper]\n'
-                   'source = "http://x/g.mjpg"\n[other]\nsource = 1\n')
+def test_set_toml_values_edits_the_right_tables_and_keeps_comments() -> None:
+    text = ('[bench]\nkind = "emulated"   # the kind\n\n[bench.cameras.gripper]\nsource = ""  # URL\n'
+            '[other]\nsource = 1\n')
+    out = set_toml_values(text, {"bench.cameras.gripper": {"source": "http://x/g.mjpg"},
+                                 "bench": {"kind": "physical", "device": "/dev/ttyUSB0", "period_s": 0.01}})
+    assert out == ('[bench]\nkind = "physical"   # the kind\ndevice = "/dev/ttyUSB0"\nperiod_s = 0.01\n\n'
+                   '[bench.cameras.gripper]\nsource = "http://x/g.mjpg"  # URL\n[other]\nsource = 1\n')
+    assert tomllib.loads(out)["bench"]["cameras"]["gripper"]["source"] == "http://x/g.mjpg"
+    assert set_toml_values(text, {"bench": {"kind": 'say "hi"'}}).startswith('[bench]\nkind = "say \\"hi\\""')
     with pytest.raises(ValueError, match=r"no \[bench\.limits\] table"):
-        set_toml_key(text, "bench.limits", "x", "1")
+        set_toml_values(text, {"bench.limits": {"x": 1}})
+    with pytest.raises(ValueError, match=r"no \[bench\.kind\] table"):
+        set_toml_values(text, {"bench.kind": {"x": 1}})
+
+
+def test_a_bench_file_made_physical_keeps_its_comments_and_loads(tmp_path: Path) -> None:
+    text = builtin_config("pulse_card_5dof.toml").read_text()
+    out = set_toml_values(text, {"bench": {"kind": "physical", "device": "/dev/ttyUSB0", "clock": "realtime"},
+                                 "bench.cameras.overhead": {"source": "http://127.0.0.1:1/overhead.mjpg"},
+                                 "bench.cameras.gripper": {"source": 2}})
+    comments = [line for line in text.splitlines() if "#" in line]
+    assert comments and all(c.split("#", 1)[1] in out for c in comments)
+    path = tmp_path / "physical.toml"
+    path.write_text(out)
+    bench = load_bench(path)
+    assert (bench.kind, bench.device, bench.clock) == ("physical", "/dev/ttyUSB0", "realtime")
+    assert (bench.overhead.source, bench.gripper.source) == ("http://127.0.0.1:1/overhead.mjpg", 2)
 
 
 @pytest.mark.timeout(150)

@@ -13,7 +13,6 @@ object really went (`placements`).
 from __future__ import annotations
 
 import json
-import re
 import signal
 import threading
 from pathlib import Path
@@ -27,7 +26,7 @@ from control.task import PickPlaceConfig
 from hil.run.bench_run import make_workcell
 from hil.run.cameras import gripper_mount, pinhole_model
 from hil.run.config import BenchConfig, ScenarioConfig
-from hil.run.config_files import BenchConfigError
+from hil.run.config_files import BenchConfigError, set_toml_values
 from sim_backends.emulated_arm import EmulatedArmError, EmulatorOptions, WireFaults, make_emulated_arm
 from sim_backends.mjpeg_camera import MjpegCameraServer
 from sim_backends.workcell import WorkCell
@@ -85,13 +84,9 @@ class BenchTwin:
 
     def physical_bench_text(self) -> str:
         """The bench file, made physical: kind, device, real-time clock and the two stream URLs."""
-        text = self.bench.path.read_text()
-        text = set_toml_key(text, "bench", "kind", '"physical"')
-        text = set_toml_key(text, "bench", "device", f'"{self.device_path}"')
-        text = set_toml_key(text, "bench", "clock", '"realtime"')
-        for name in ("overhead", "gripper"):
-            text = set_toml_key(text, f"bench.cameras.{name}", "source", f'"{self.camera_url(name)}"')
-        return text
+        cameras = {f"bench.cameras.{name}": {"source": self.camera_url(name)} for name in ("overhead", "gripper")}
+        return set_toml_values(self.bench.path.read_text(), {
+            "bench": {"kind": "physical", "device": self.device_path, "clock": "realtime"}, **cameras})
 
     # --- lifecycle -----------------------------------------------------------------------------
     def start(self) -> BenchTwin:
@@ -138,33 +133,6 @@ class BenchTwin:
     def _world_loop(self) -> None:
         while not self._stop.wait(self.world_period):
             self._step_world()
-
-
-def set_toml_key(text: str, section: str, key: str, value: str) -> str:
-    """`text` with `key = value` in `[section]` (replaced where it is, else added under the header).
-
-    Line-based, so comments and layout survive; the section must exist.
-    """
-    lines = text.splitlines(keepends=True)
-    header = re.compile(r"^\s*\[+\s*([^\]]+?)\s*\]+\s*(#.*)?$")
-    current, start = None, None
-    assign = re.compile(rf"^(\s*){re.escape(key)}\s*=.*?(\s*#.*)?$")
-    for i, line in enumerate(lines):
-        m = header.match(line.rstrip("\n"))
-        if m:
-            current = m.group(1)
-            if current == section:
-                start = i
-            continue
-        if current == section:
-            a = assign.match(line.rstrip("\n"))
-            if a:
-                lines[i] = f"{a.group(1)}{key} = {value}{a.group(2) or ''}\n"
-                return "".join(lines)
-    if start is None:
-        raise ValueError(f"no [{section}] table in the bench file")
-    lines.insert(start + 1, f"{key} = {value}\n")
-    return "".join(lines)
 
 
 def serve_bench(bench: BenchConfig, scenario: ScenarioConfig, *, seed: int | None, fps: float,

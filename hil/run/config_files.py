@@ -1,11 +1,14 @@
-"""Bench configuration files: TOML in, plain dicts out, one clear line on any problem."""
+"""Bench configuration files: TOML in, plain dicts out, one clear line on any problem; TOML edited in place."""
 
 from __future__ import annotations
 
 import tomllib
+from collections.abc import Mapping
 from importlib import resources
 from pathlib import Path
 from typing import Any
+
+import tomlkit
 
 
 class BenchConfigError(Exception):
@@ -37,3 +40,22 @@ def driver_entry(config: dict[str, Any], path: str | Path) -> dict[str, Any]:
     if not isinstance(entry, dict):
         raise BenchConfigError(f"{path}: missing [driver] table")
     return entry
+
+
+def set_toml_values(text: str, updates: Mapping[str, Mapping[str, object]]) -> str:
+    """`text` with `key = value` set in each table: `updates` maps a table's dotted name ("bench.cameras.gripper")
+    to its keys and python values.
+
+    Edited with tomlkit, so comments and layout survive: a value replaces the old one where it is, a new
+    key goes at the end of its table. Every table must exist (ValueError naming it otherwise).
+    """
+    doc = tomlkit.parse(text)
+    for section, values in updates.items():
+        table: Any = doc
+        for name in section.split("."):
+            table = table.get(name) if isinstance(table, Mapping) else None
+        if not isinstance(table, Mapping):
+            raise ValueError(f"no [{section}] table in the TOML text")
+        for key, value in values.items():
+            table[key] = value
+    return tomlkit.dumps(doc)
