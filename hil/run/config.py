@@ -20,6 +20,7 @@ from drivers.config_schema import error_line
 from hil.run.arm_model import ArmModel, ArmModelError, arm_model
 from hil.run.config_files import BenchConfigError, builtin_config, load_toml
 from hil.run.file_schemas import BenchFile, Camera, ScenarioFile
+from sim_backends.workcell import WorkCellError, load_workcell
 
 DEFAULT_BENCH_FILE = "pulse_card_5dof.toml"
 DEFAULT_SCENARIO_FILE = "pick_place_default.toml"
@@ -154,6 +155,11 @@ def load_scenario(path: str | Path | None = None) -> ScenarioConfig:
     except ValidationError as exc:
         raise ConfigFileError(error_line(exc, str(p), model=ScenarioFile)) from None
     sc = file.scenario
+    if sc.workcell not in ("default", "random"):
+        try:  # a bad work-cell file is refused now, before anything starts
+            load_workcell(sc.workcell)
+        except WorkCellError as exc:
+            raise ConfigFileError(str(exc)) from None
     return ScenarioConfig(path=p, workcell=sc.workcell, seed=sc.seed, tasks=tuple(sc.tasks), controller=sc.controller,
                           state_timeout_periods=sc.state_timeout_periods, max_periods=sc.max_periods,
                           min_placed=file.success.min_placed)

@@ -43,7 +43,7 @@ class Camera(Schema):
 
     @field_validator("cx", "cy")
     @classmethod
-    def _inside_image(cls, value: float | None, info: ValidationInfo) -> float | None:
+    def _principal_point_inside(cls, value: float | None, info: ValidationInfo) -> float | None:
         width, height = info.data.get("width"), info.data.get("height")
         if value is None or width is None or height is None:
             return value  # the centre, or the size is wrong (and reported)
@@ -81,7 +81,7 @@ class GripperCamera(Camera):
 
     @field_validator("reference_pixel")
     @classmethod
-    def _inside_image(cls, value: tuple[float, float], info: ValidationInfo) -> tuple[float, float]:
+    def _reference_pixel_inside(cls, value: tuple[float, float], info: ValidationInfo) -> tuple[float, float]:
         width, height = info.data.get("width"), info.data.get("height")
         if width is not None and height is not None and not (0 <= value[0] < width and 0 <= value[1] < height):
             raise ValueError(f"a pixel [u, v] inside the {width}x{height} image")
