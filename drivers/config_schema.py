@@ -7,8 +7,8 @@ of a `ValidationError` into the line the bench prints:
 
     <where>: <dotted.key>: expected <what>, got <value!r>
 
-Here in drivers/ (the lowest layer) so that drivers/ and hil/ share it; sim_backends/ has its own
-few-line twin (sim_backends/config_schema.py), as it may not import drivers/.
+Here in drivers/ so that drivers/ and hil/ share it; sim_backends/ may not import drivers/ and has
+its own reduced twin (sim_backends/config_schema.py).
 """
 
 from __future__ import annotations
@@ -83,15 +83,17 @@ def error_line(exc: ValidationError, where: str = "", model: type[BaseModel] | N
 
 def _expected(kind: str, ctx: dict[str, Any], msg: str) -> str:
     """What an error of pydantic type `kind` says was expected."""
-    if kind in ("value_error", "bad_value"):
-        return str(ctx["error"]) if kind == "value_error" else msg
+    if kind == "bad_value":
+        return msg
+    if kind == "value_error":
+        return str(ctx["error"])
     if kind == "literal_error":
         return ctx["expected"]
-    if kind in ("too_short", "string_too_short", "too_long"):
-        thing = "string" if kind == "string_too_short" else "list"
-        if kind == "too_long":
-            return f"a {thing} of at most {ctx['max_length']} items"
-        return f"a non-empty {thing}" if ctx["min_length"] == 1 else f"a {thing} of at least {ctx['min_length']} items"
+    if kind == "too_long":
+        return f"a list of at most {ctx['max_length']} items"
+    if kind in ("too_short", "string_too_short"):
+        thing, unit = ("string", "characters") if kind == "string_too_short" else ("list", "items")
+        return f"a non-empty {thing}" if ctx["min_length"] == 1 else f"a {thing} of at least {ctx['min_length']} {unit}"
     bound = next((b for b in _BOUNDS if b in ctx), None)
     if bound is not None:
         return f"a value {_BOUNDS[bound]} {ctx[bound]}"

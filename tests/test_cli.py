@@ -100,7 +100,7 @@ def test_bad_bench_file_names_file_and_key(tmp_path: Path, repo_root_toml: str) 
     bad.write_text(repo_root_toml.replace("lower = -1.571", "lower = 2.0", 1))
     result = _run("demo", "--bench", str(bad))
     assert result.returncode == 2
-    assert "joints[1]" in result.stderr and "'lower' (2.0) must be below 'upper'" in result.stderr
+    assert "joints[1].lower: expected a value below upper (1.571), got 2.0" in result.stderr
     assert len(result.stderr.strip().splitlines()) == 1
     broken = tmp_path / "broken.toml"
     broken.write_text("[driver\n")
