@@ -12,14 +12,13 @@ from contextlib import contextmanager
 from typing import Any
 
 from drivers import ArmDriver, make_driver
+from hil.run.builtin_files import DEFAULT_BENCH_FILE
 from hil.run.config_files import BenchConfigError, builtin_config, driver_entry, load_toml
 from sim_backends.emulated_arm import EmulatedArm, EmulatedArmError, EmulatorOptions, make_emulated_arm
 
-DEFAULT_BENCH = "pulse_card_5dof.toml"
 
-
-def default_driver_entry(bench_file: str = DEFAULT_BENCH) -> dict[str, Any]:
-    """The [driver] table of a built-in bench file (default: the 5-DOF pulse-card bench)."""
+def default_driver_entry(bench_file: str = DEFAULT_BENCH_FILE) -> dict[str, Any]:
+    """The [driver] table of a built-in bench file (default: the default bench's)."""
     path = builtin_config(bench_file)
     return driver_entry(load_toml(path), path)
 
