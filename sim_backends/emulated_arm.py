@@ -78,6 +78,9 @@ class EmulatedArm(ABC):
     driver_name: ClassVar[str] = ""
     #: the device faults `inject` can produce
     FAULTS: ClassVar[tuple[str, ...]] = ()
+    #: those of FAULTS that belong to the whole device, so its report can name no joint (a card-wide
+    #: motor-driver fault, a device that falls silent); every other fault is reported on its joint
+    DEVICE_WIDE_FAULTS: ClassVar[frozenset[str]] = frozenset()
 
     def __init__(self, options: EmulatorOptions) -> None:
         self.options = options

@@ -20,9 +20,6 @@ from typing import Any
 import numpy as np
 import pytest
 
-# hil.emulated.arm imported first runs into the import cycle hil.emulated.arm -> hil.run.config_files
-# -> hil.run (its __init__) -> hil.run.bench_run -> hil.emulated.arm; importing hil.run first does not.
-import hil.run  # noqa: F401
 from drivers import (
     ArmDriver,
     DeviceDisconnected,
@@ -585,6 +582,6 @@ def test_an_injected_device_fault_is_reported_naming_the_joint(bench: tuple[Emul
     truth = arm.true_joint_angles()
     time.sleep(0.05)
     np.testing.assert_array_equal(arm.true_joint_angles(), truth)
-    if reported and not any(_names(f, joint.name) for f in reported):
-        pytest.xfail(f"fault {fault!r} injected on {joint.name} is reported as {reported}, naming no joint: "
-                     f"the device latches it for the whole device and its report carries no joint")
+    if reported and fault not in arm.DEVICE_WIDE_FAULTS:  # a joint's fault is reported on that joint
+        assert any(_names(f, joint.name) for f in reported), \
+            f"fault {fault!r} injected on {joint.name} reported as {reported}, naming no joint"

@@ -74,6 +74,7 @@ class EmulatedDynamixelArm(EmulatedArm):
 
     driver_name = "dynamixel"
     FAULTS = (*HARDWARE_ERRORS, "silent")
+    DEVICE_WIDE_FAULTS = frozenset({"silent"})
 
     def __init__(self, joints: list[ServoJoint], gripper: tuple[ServoJoint, float, float] | None, model: dict[int, str],
                  baudrate: int, options: EmulatorOptions) -> None:

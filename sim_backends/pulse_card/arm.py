@@ -56,6 +56,7 @@ class EmulatedPulseCardArm(EmulatedArm):
 
     driver_name = "pulse_card"
     FAULTS = ("stall", "driver_fault", "silent")
+    DEVICE_WIDE_FAULTS = frozenset({"driver_fault", "silent"})  # DRIVER is card-wide (protocol: fault_axes)
 
     def __init__(self, joints: list[tuple[str, StepperMechanics]], gripper: tuple[StepperMechanics, int, int] | None,
                  options: EmulatorOptions) -> None:
