@@ -81,7 +81,7 @@ def test_fault_requests_are_checked_by_name(bench_file: str) -> None:
             arm.inject("meteor")
         with pytest.raises(EmulatedArmError, match=r"has no joint 'tail' \(joints: base, shoulder"):
             arm.inject(arm.FAULTS[0], "tail")
-        assert arm.DEVICE_WIDE_FAULTS <= set(arm.FAULTS) and "silent" in arm.DEVICE_WIDE_FAULTS
+        assert set(arm.FAULTS) >= arm.DEVICE_WIDE_FAULTS and "silent" in arm.DEVICE_WIDE_FAULTS
 
 
 @pytest.mark.parametrize("bench_file", BENCH_FILES)
