@@ -138,7 +138,8 @@ def test_bad_config_and_cli_input_give_one_line_and_exit_2(tmp_path: Path, capsy
     with pytest.raises(ConfigFileError, match=r"bad.toml: scenario.controller"):
         load_scenario(bad)
     for argv in (["run", str(bad)], ["run", "--seed", "x"], ["run", str(tmp_path / "missing.toml")],
-                 ["run", "--bench", str(bad)]):
+                 ["run", "--bench", str(bad)], ["run", "--summary", str(tmp_path / "no" / "run.json")],
+                 ["run", "--out", str(tmp_path / "no" / "run.mcap")]):
         try:
             code = main(argv)
         except SystemExit as exc:  # argparse's own exit

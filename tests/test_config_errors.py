@@ -113,7 +113,7 @@ def test_bench_section_errors(tmp_path: Path, edits: dict[str, Any], key: str, e
     ({"arm.d7": 0.1}, "arm.d7", "one of a1, a2, d1, d2", "unknown key 'd7'"),
     ({"arm.d2": True}, "arm.d2", "a number", "True"),
     ({"arm": "tsai"}, "arm", "a table", "'tsai'"),
-    ({"arm.model": "scara"}, "arm.model", r"a known arm model \(tsai_5dof\)", "'scara'"),
+    ({"arm.model": "scara"}, "arm.model", r"a known arm model \(tsai_5dof, hiwin_ra605\)", "'scara'"),
 ])
 def test_arm_table_errors(tmp_path: Path, edits: dict[str, Any], key: str, expected: str, got: str) -> None:
     path = _write(tmp_path, "bench.toml", _edit(builtin_config(DYNAMIXEL).read_text(), edits))

@@ -36,15 +36,21 @@ def run_cli(scenario: Path | None, bench_path: Path | None, out: Path | None, se
     out = out or Path("run.mcap")
     if not out.parent.is_dir():
         raise BenchConfigError(f"--out {out}: no such directory {out.parent}")
+    if summary is not None and not summary.parent.is_dir():
+        raise BenchConfigError(f"--summary {summary}: no such directory {summary.parent}")
     try:
         result = run_bench(bench, sc, out, seed=seed, realtime=realtime or None, progress=sys.stderr)
     except ModelError as exc:
         print(f"hil run: {exc}", file=sys.stderr)
         return 2
     text = json.dumps(result.summary(), indent=2)
-    if summary is not None:
-        summary.write_text(text + "\n")
     print(text)
+    if summary is not None:
+        try:
+            summary.write_text(text + "\n")
+        except OSError as exc:  # the run and its recording are done; only the copy of the summary failed
+            print(f"hil run: --summary {summary}: cannot write ({exc.strerror or exc})", file=sys.stderr)
+            return 2
     for f in result.faults:
         print(f"hil run: stopped at period {f.period}: {f.device}: {f.cause}", file=sys.stderr)
     return 0 if result.success else 1

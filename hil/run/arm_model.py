@@ -1,24 +1,39 @@
 """The arm's kinematic model from the bench file's [arm] table: D-H table, joint names and limits, IK.
 
 `[arm] model` names a kinematic family (its D-H structure and the inverse kinematics that solve
-it); the table's other keys are that family's link lengths [m]. Joint names and limits are the
-driver's (the [[driver.joints]] tables), so the model, the supervisor and the driver cannot
-disagree about them. One family today: "tsai_5dof", Tsai et al.'s Table I with the closed-form IK
-of eqs. 12-18 (control/kinematics/tsai_ik.py).
+it); the table's other keys are that family's link lengths [m], and `ready = [x, y, z, yaw]` (m,
+rad), the tool-down pose every run starts from. Joint names and limits are the driver's (the
+[[driver.joints]] tables), so the model, the supervisor and the driver cannot disagree about them.
+Families: "tsai_5dof", Tsai et al.'s Table I with the closed-form IK of eqs. 12-18
+(control/kinematics/tsai_ik.py); "hiwin_ra605", Pan et al.'s 6-DOF HIWIN RA605
+(control/kinematics/arms.py) with damped-least-squares IK of the full pose, tool pointing down.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any, Self
+from typing import Annotated, Any, Self
 
 import numpy as np
-from pydantic import ConfigDict, Field, ValidationError, ValidationInfo, field_validator, model_validator
+from pydantic import ConfigDict, Field, Strict, ValidationError, ValidationInfo, field_validator, model_validator
 
-from control.kinematics import DHArm, IKResult, ToolPose, TsaiGeometry, solve_tsai, tool_pose, tsai_arm
+from control.kinematics import (
+    HIWIN_RA605,
+    DHArm,
+    DHLink,
+    IKResult,
+    ToolPose,
+    TsaiGeometry,
+    solve_dls,
+    solve_tsai,
+    tool_pose,
+    tsai_arm,
+)
 from drivers import JointSpec
 from drivers.config_schema import Schema, bad_value, error_line
+from hil.run.trajectory import READY_POSE
 
 
 class ArmModelError(ValueError):
@@ -33,6 +48,8 @@ class ArmModel:
     dh: DHArm
     solve: Callable[[ToolPose, np.ndarray], IKResult]
     """IK: (desired tool pose, current joints [rad]) -> joint angles, or the reason it is unreachable."""
+    ready: ToolPose = READY_POSE
+    """Where every run starts (the tool pointing down)."""
 
     @property
     def joint_names(self) -> tuple[str, ...]:
@@ -79,9 +96,57 @@ def _tsai_5dof(lengths: Mapping[str, Any], joints: Sequence[JointSpec], where: s
                     lambda pose, q: solve_tsai(geometry, pose, q_current=q))
 
 
+_RA605 = {name: value for name, value in zip(("d1", "a1", "a2", "a3", "d4", "d6"),
+                                                (HIWIN_RA605.links[0].d, HIWIN_RA605.links[0].a, HIWIN_RA605.links[1].a,
+                                                 HIWIN_RA605.links[2].a, HIWIN_RA605.links[3].d,
+                                                 HIWIN_RA605.links[5].d), strict=True)}
+
+
+class _Ra605Lengths(Schema):
+    """The link lengths [m] of [arm] model "hiwin_ra605" (unset: Pan et al.'s Table 1); 6 joints."""
+
+    d1: float = Field(_RA605["d1"], gt=0)
+    a1: float = Field(_RA605["a1"], ge=0)
+    a2: float = Field(_RA605["a2"], gt=0)
+    a3: float = Field(_RA605["a3"], ge=0)
+    d4: float = Field(_RA605["d4"], gt=0)
+    d6: float = Field(_RA605["d6"], ge=0)
+
+    @model_validator(mode="after")
+    def _six_joints(self, info: ValidationInfo) -> Self:
+        joints = (info.context or {}).get("joints", 6)
+        if joints != 6:
+            raise bad_value(f"an arm model for the driver's {joints} joints (hiwin_ra605 has 6)", "hiwin_ra605",
+                            "model")
+        return self
+
+
+def tool_down(pose: ToolPose) -> np.ndarray:
+    """The 4x4 tool pose of `pose` with the tool axis pointing down and its x axis at `pose.yaw`."""
+    c, s = np.cos(pose.yaw), np.sin(pose.yaw)
+    t = np.eye(4)
+    t[:3, 0], t[:3, 1], t[:3, 2] = (c, s, 0.0), (s, -c, 0.0), (0.0, 0.0, -1.0)
+    t[:3, 3] = (pose.x, pose.y, pose.z)
+    return t
+
+
+def _hiwin_ra605(lengths: Mapping[str, Any], joints: Sequence[JointSpec], where: str) -> ArmModel:
+    try:
+        arm = _Ra605Lengths.model_validate(lengths, context={"joints": len(joints)})
+    except ValidationError as exc:
+        raise ArmModelError(error_line(exc, prefix=where, model=_Ra605Lengths)) from None
+    shape = HIWIN_RA605.links
+    values = ((arm.a1, arm.d1), (arm.a2, 0.0), (arm.a3, 0.0), (0.0, arm.d4), (0.0, 0.0), (0.0, arm.d6))
+    links = tuple(DHLink(a=a, alpha=k.alpha, d=d, theta_offset=k.theta_offset, lower=j.lower, upper=j.upper,
+                         name=j.name) for k, (a, d), j in zip(shape, values, joints, strict=True))
+    dh = DHArm(name="hiwin_ra605", links=links, tool=np.eye(4))
+    return ArmModel("hiwin_ra605", dh, lambda pose, q: solve_dls(dh, tool_down(pose), q, tol=1e-9))
+
+
 #: kinematic families by name: (link lengths, the driver's joints, where in the file) -> ArmModel
 ARM_MODELS: dict[str, Callable[[Mapping[str, Any], Sequence[JointSpec], str], ArmModel]] = {
     "tsai_5dof": _tsai_5dof,
+    "hiwin_ra605": _hiwin_ra605,
 }
 
 
@@ -91,6 +156,8 @@ class _ArmTable(Schema):
     model_config = ConfigDict(extra="allow")
 
     model: str = "tsai_5dof"
+    ready: Annotated[tuple[float, float, float, float], Strict(False)] = (
+        READY_POSE.x, READY_POSE.y, READY_POSE.z, READY_POSE.yaw)
 
     @field_validator("model")
     @classmethod
@@ -106,7 +173,13 @@ def arm_model(table: Mapping[str, Any], joints: Sequence[JointSpec], where: str 
     Raises ArmModelError, one line `<where>.<key>: expected ..., got ...`.
     """
     try:
-        family = _ArmTable.model_validate(table).model
+        head = _ArmTable.model_validate(table)
     except ValidationError as exc:
         raise ArmModelError(error_line(exc, prefix=where)) from None
-    return ARM_MODELS[family]({k: v for k, v in table.items() if k != "model"}, joints, where)
+    model = ARM_MODELS[head.model]({k: v for k, v in table.items() if k not in ("model", "ready")}, joints, where)
+    ready = ToolPose(*head.ready)
+    check = model.solve(ready, np.zeros(len(joints)))
+    if not check.ok:
+        raise ArmModelError(f"{where}.ready: expected a pose the arm reaches (tool down), got {list(head.ready)}: "
+                            f"{check.reason}")
+    return dataclasses.replace(model, ready=ready)

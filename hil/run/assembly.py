@@ -32,7 +32,6 @@ from hil.run.result import Fault, RunResult
 from hil.run.supervisor import Supervisor
 from hil.run.tasks import RunError, make_workcell, plan_tasks
 from hil.run.telemetry import Telemetry
-from hil.run.trajectory import READY_POSE
 from recordings import Recorder
 
 
@@ -100,7 +99,7 @@ def run_bench(bench: BenchConfig, scenario: ScenarioConfig, out: Path, *, seed: 
             loop.log("INFO", "bench", f"run start: {len(names)} objects, controller {scenario.controller}, "
                      f"clock {clock.name}, seed {seed}, {bench.kind} bench on {plant.device}")
             clock.start()
-            loop.move_to(READY_POSE)
+            loop.move_to(bench.arm.ready)
             image = plant.overhead.read().image
             parts.telemetry.image("overhead", image)
             try:
