@@ -49,7 +49,8 @@ def test_no_arm_table_is_tsai_with_default_lengths(tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize(("arm", "message"), [
-    ('[arm]\nmodel = "scara"\n', r"bench.toml: arm.model: expected a known arm model \(tsai_5dof, hiwin_ra605\), got 'scara'$"),
+    ('[arm]\nmodel = "scara"\n',
+     r"bench.toml: arm.model: expected a known arm model \(tsai_5dof, hiwin_ra605\), got 'scara'$"),
     ('[arm]\nd1 = -0.3\n', r"bench.toml: arm.d1: expected a value > 0.0, got -0.3$"),
     ('[arm]\nd1 = "tall"\n', r"bench.toml: arm.d1: expected a number, got 'tall'$"),
     ('[arm]\nd7 = 0.1\n', r"bench.toml: arm.d7: expected one of a1, a2, d1, d2, got unknown key 'd7'$"),
