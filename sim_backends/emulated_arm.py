@@ -160,6 +160,7 @@ EmulatorFactory = Callable[[Mapping[str, Any], EmulatorOptions], EmulatedArm]
 BUILTIN_EMULATORS: dict[str, str] = {
     "pulse_card": "sim_backends.pulse_card.arm:EmulatedPulseCardArm.from_entry",
     "dynamixel": "sim_backends.dynamixel.arm:EmulatedDynamixelArm.from_entry",
+    "can_arm": "sim_backends.can_drive.arm:EmulatedCanArm.from_entry",
 }
 
 
