@@ -562,14 +562,13 @@ def test_each_injected_fault_produces_what_the_profile_says(fault: str, request:
         for _ in range(4):
             master.period({1: (0x0F, 0), 2: (0x0F, 0)})
         joint = None if fault in arm.DEVICE_WIDE_FAULTS else "shoulder"
+        listener = can.Bus(interface="virtual", channel=arm.bus.channel)  # sees every frame, error frames too
+        request.addfinalizer(listener.shutdown)
         mark = master.mark()
         arm.inject(fault, joint)
         if fault in ("bus_off", "silent"):
             if fault == "bus_off":
-                err = can.Bus(interface="virtual", channel=arm.bus.channel)
-                request.addfinalizer(err.shutdown)
-                arm.inject("bus_off")  # a second one, now that the raw listener is on
-                msg = err.recv(1.0)
+                msg = listener.recv(1.0)
                 assert msg is not None and msg.is_error_frame and msg.arbitration_id & 0x40
             master.net.send_message(0x080, b"")
             time.sleep(0.05)

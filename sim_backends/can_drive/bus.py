@@ -32,7 +32,7 @@ import can
 
 from sim_backends.can_drive.drive import NMT_COMMANDS, DriveCounters, DriveSpec, EmulatedDrive
 from sim_backends.can_drive.faults import CanFaultPlan
-from sim_backends.can_drive.objects import COB_HEARTBEAT, COB_NMT, COB_SDO_RX, HOST_NODE_ID
+from sim_backends.can_drive.objects import COB_HEARTBEAT, COB_NMT, COB_SDO_RX
 
 _log = logging.getLogger(__name__)
 
@@ -292,7 +292,7 @@ class CanDriveBus:
         if cob == drive.rpdo_cob():
             return "rpdo"
         node, ms = drive.consumer()
-        if cob == COB_HEARTBEAT + (node or HOST_NODE_ID) and ms:
+        if ms and cob == COB_HEARTBEAT + node:
             return "heartbeat"
         return None
 

@@ -50,7 +50,6 @@ from canopen.objectdictionary import ODVariable
 from canopen.sdo import SdoAbortedError, SdoServer
 from canopen.sdo.constants import (
     REQUEST_ABORTED,
-    REQUEST_BLOCK_DOWNLOAD,
     REQUEST_BLOCK_UPLOAD,
     REQUEST_DOWNLOAD,
     REQUEST_SEGMENT_DOWNLOAD,
@@ -187,9 +186,7 @@ class _SdoServer(SdoServer):
             elif ccs == REQUEST_ABORTED:
                 self.request_aborted(data)
                 self._buffer = None
-            elif ccs == REQUEST_BLOCK_DOWNLOAD:
-                self.abort(ABORT_COMMAND)
-            else:
+            else:  # block download (not supported), or no such command
                 self._buffer = None
                 self.abort(ABORT_COMMAND)
         except SdoAbortedError as exc:
