@@ -23,6 +23,7 @@ def bounded(kind: type[int] | type[float], accept: Callable[[float], bool], what
 probability = bounded(float, lambda v: 0.0 <= v <= 1.0, "a probability in [0, 1]")
 seed = bounded(int, lambda v: v >= 0, "a seed (an integer >= 0)")
 fps = bounded(float, lambda v: 1.0 <= v <= 240.0, "a frame rate in 1-240 fps")
+tcp_port = bounded(int, lambda v: 0 <= v <= 65535, "a TCP port 0-65535")
 reply_timeout = bounded(float, lambda v: 0.0 < v <= 10.0, "a reply timeout in (0, 10] s")
 #: the pulse card's serial rates
 PULSE_CARD_BAUDRATES = (115_200, 230_400, 460_800, 921_600, 1_000_000, 2_000_000)
@@ -44,4 +45,23 @@ def servo_ids(text: str) -> tuple[int, ...]:
         raise argparse.ArgumentTypeError(f"{text!r} is not a list of servo IDs such as 1-6 or 1,3,5") from None
     if not ids or len(set(ids)) != len(ids) or not all(0 <= i <= 252 for i in ids):
         raise argparse.ArgumentTypeError(f"{text} is not a list of distinct servo IDs 0-252 such as 1-6 or 1,3,5")
+    return tuple(ids)
+
+
+def node_ids(text: str) -> tuple[int, ...]:
+    """An argparse type: CANopen node IDs 1-126 as ``1-6``, ``1,3,5`` or both (``1-3,7``), no repeats
+    (127 is the host's own heartbeat, docs/can_arm_profile.md section 1)."""
+    ids: list[int] = []
+    try:
+        for part in text.split(","):
+            low, dash, high = part.partition("-")
+            first, last = int(low), int(high if dash else low)
+            if last < first:
+                raise ValueError(part)
+            ids += range(first, last + 1)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a list of node IDs such as 1-6 or 1,3,5") from None
+    if not ids or len(set(ids)) != len(ids) or not all(1 <= i <= 126 for i in ids):
+        raise argparse.ArgumentTypeError(f"{text} is not a list of distinct CANopen node IDs 1-126 such as 1-6 or "
+                                         "1,3,5")
     return tuple(ids)

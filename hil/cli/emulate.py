@@ -7,14 +7,26 @@ from typing import Any
 
 from hil.cli import arguments
 
+#: `hil emulate can --arm`: the built-in CAN arms and their bench files (hil/configs/)
+CAN_ARMS = {"tsai5": "can_5dof.toml", "ra605": "can_ra605.toml"}
+
 
 def add_parser(sub: Any) -> None:
     """Register `hil emulate`."""
     emulate = sub.add_parser("emulate", help="serve an emulated device (pulse-card: on a pseudo-terminal; bench: "
-                                             "the card, MJPEG cameras over HTTP and the simulated world)")
-    emulate.add_argument("device", choices=["pulse-card", "bench", "dynamixel"], help="what to emulate")
+                                             "the card, MJPEG cameras over HTTP and the simulated world; can: "
+                                             "CiA 402 drives over socketcand)")
+    emulate.add_argument("device", choices=["pulse-card", "bench", "dynamixel", "can"], help="what to emulate")
     emulate.add_argument("--ids", type=arguments.servo_ids, default=(1, 2, 3, 4, 5, 6), metavar="IDS",
                          help="dynamixel: the servos' IDs, e.g. 1-6 or 1,3,5 (1-6)")
+    emulate.add_argument("--nodes", type=arguments.node_ids, metavar="IDS",
+                         help="can: the drives' node IDs in bus order (joints, then a gripper drive), e.g. 1-6 or "
+                              "1,3,5; fewer IDs emulate only the first drives (default: the bench file's)")
+    emulate.add_argument("--arm", choices=sorted(CAN_ARMS), default="tsai5",
+                         help="can: which built-in CAN arm (tsai5: " + CAN_ARMS["tsai5"] + ", ra605: " +
+                              CAN_ARMS["ra605"] + "; --bench BENCH overrides it)")
+    emulate.add_argument("--port", type=arguments.tcp_port, default=0, metavar="PORT",
+                         help="can: the socketcand TCP port on 127.0.0.1 (0: a free one, printed on the first line)")
     emulate.add_argument("--axes", type=int, default=6, choices=range(1, 9), metavar="N",
                          help="axes 1-8 (6: the built-in bench's 5 joints and its gripper)")
     emulate.add_argument("--mode", choices=["lockstep", "realtime"], default="realtime",
@@ -26,7 +38,8 @@ def add_parser(sub: Any) -> None:
     emulate.add_argument("--drop", type=arguments.probability, default=0.0, metavar="P",
                          help="probability of a lost frame, each direction (0)")
     emulate.add_argument("--bench", dest="bench_file", type=Path, metavar="BENCH",
-                         help="bench: the bench TOML to emulate (default: the built-in one)")
+                         help="bench: the bench TOML to emulate (default: the built-in one); can: the bench file "
+                              "whose [driver] table (driver = \"can_arm\") describes the drives")
     emulate.add_argument("--scenario", type=Path, metavar="SCENARIO",
                          help="bench: the scenario whose work cell the world holds (default: the built-in one)")
     emulate.add_argument("--fps", type=arguments.fps, default=30.0, help="bench: camera frame rate (30)")
@@ -38,6 +51,8 @@ def add_parser(sub: Any) -> None:
 
 
 def _emulate(args: Any) -> int:
+    if args.device == "can":
+        return _emulate_can(args)
     if args.device == "bench":
         from hil.emulated.twin import serve_bench
         from hil.run import load_bench, load_scenario
@@ -52,3 +67,19 @@ def _emulate(args: Any) -> int:
     from hil.emulated.serve import serve_pulse_card
 
     return serve_pulse_card(args.axes, args.mode, args.seed or 0, args.corrupt, args.drop)
+
+
+def _emulate_can(args: Any) -> int:
+    from hil.emulated.serve import serve_can
+    from hil.run.config_files import BenchConfigError, builtin_config, driver_entry, load_toml
+
+    path = args.bench_file if args.bench_file is not None else builtin_config(CAN_ARMS[args.arm])
+    config = load_toml(path)
+    entry = driver_entry(config, path)
+    if entry.get("driver") != "can_arm":
+        raise BenchConfigError(f"{path}: [driver] driver is {entry.get('driver')!r}; hil emulate can needs \"can_arm\"")
+    bench = config.get("bench") if isinstance(config.get("bench"), dict) else {}
+    period_s = float(bench.get("period_s", 0.02))
+    label = f"CAN arm {args.arm}" if args.bench_file is None else f"CAN arm of {path}"
+    return serve_can(entry, args.nodes, args.mode, args.seed or 0, period_s=period_s, corrupt=args.corrupt,
+                     drop=args.drop, port=args.port, label=label)
