@@ -4,6 +4,7 @@ of `hil emulate can --nodes`, and the conformance checker against a bus where no
 from __future__ import annotations
 
 import argparse
+import json
 from pathlib import Path
 
 import pytest
@@ -97,3 +98,37 @@ def test_emulate_can_refuses_a_bench_file_of_another_driver(capsys: pytest.Captu
 
     assert main(["emulate", "can", "--bench", str(builtin_config("dynamixel_5dof.toml"))]) == 2
     assert "needs \"can_arm\"" in capsys.readouterr().err
+
+
+# --- against `hil emulate can` in another process --------------------------------------------------
+@pytest.mark.parametrize("mode", ["realtime", "lockstep"])
+def test_conformance_passes_on_hil_emulate_can(mode: str, capsys: pytest.CaptureFixture[str]) -> None:
+    pytest.importorskip("sim_backends.can_drive", reason="the emulated CiA 402 drives (branch h-canemu)")
+    from emulated_can import emulate_can
+
+    with emulate_can("--nodes", "1-6", "--mode", mode) as emu:
+        code = main(["conformance", "can", emu.device, "--nodes", "1-6", "--json"])
+        *checks, totals = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
+        again = main(["conformance", "can", emu.device])  # everything was restored: it passes twice, nodes found
+        second = capsys.readouterr().out
+        exit_code, rest = emu.interrupt()
+    assert code == 0, checks
+    assert [c["check"] for c in checks] == list(CHECK_NAMES) and all(c["passed"] for c in checks), checks
+    assert totals == {"passed": len(CHECK_NAMES), "failed": 0}
+    assert again == 0, second
+    assert second.splitlines()[0] == "PASS boot_up: nodes 1-6 booted after NMT reset communication"
+    assert exit_code == 0, rest
+
+
+def test_conformance_names_a_missing_node(capsys: pytest.CaptureFixture[str]) -> None:
+    pytest.importorskip("sim_backends.can_drive", reason="the emulated CiA 402 drives (branch h-canemu)")
+    from emulated_can import emulate_can
+
+    with emulate_can("--nodes", "1-3", "--mode", "realtime") as emu:
+        code = main(["conformance", "can", emu.device, "--nodes", "1-3,7"])
+        out = capsys.readouterr().out.splitlines()
+        emu.interrupt()
+    assert code == 1
+    assert out[0].startswith("FAIL boot_up: no boot-up from node 7 within 2 s"), out
+    assert all(line.startswith("PASS ") and line.endswith("node 7 skipped (no boot-up)") for line in out[1:-1]), out
+    assert out[-1] == f"{len(CHECK_NAMES) - 1} passed, 1 failed"

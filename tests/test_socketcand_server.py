@@ -474,3 +474,142 @@ def test_bad_set_up_is_one_line() -> None:
         SocketcandServer("x" * 17)
     with SocketcandServer("busy") as first, pytest.raises(SocketcandError, match="cannot listen"):
         SocketcandServer("busy", port=first.port).start()
+
+
+# --- `hil emulate can` in another process, a canopen master in a third ----------------------------
+_MASTER = textwrap.dedent("""
+    import json, struct, sys, threading, time
+    import canopen
+    from canopen.objectdictionary import ObjectDictionary
+    host, port, channel = sys.argv[1], int(sys.argv[2]), sys.argv[3]
+    nodes = [int(n) for n in sys.argv[4].split(",")]
+    network = canopen.Network()
+    network.connect(interface="socketcand", host=host, port=port, channel=channel)
+    beats, lock = {}, threading.Lock()
+    def on_heartbeat(can_id, data, timestamp):
+        with lock:
+            beats.setdefault(can_id - 0x700, []).append((time.monotonic(), bytes(data).hex()))
+    for n in nodes:
+        network.subscribe(0x700 + n, on_heartbeat)
+    report = {"device_type": {}, "statusword": {}, "producer_ms": {}}
+    for n in nodes:
+        node = network.add_node(canopen.RemoteNode(n, ObjectDictionary()))
+        report["device_type"][n] = struct.unpack("<I", node.sdo.upload(0x1000, 0))[0]
+        report["statusword"][n] = struct.unpack("<H", node.sdo.upload(0x6041, 0))[0]
+        period = struct.unpack("<H", node.sdo.upload(0x1017, 0))[0]
+        report["producer_ms"][n] = period
+        if period == 0:  # no heartbeat until a master asks for one (CiA 301's default)
+            node.sdo.download(0x1017, 0, struct.pack("<H", 100))
+    start = time.monotonic()
+    while time.monotonic() < start + 3 and not all(any(t > start for t, _ in beats.get(n, [])) for n in nodes):
+        time.sleep(0.02)
+    with lock:
+        report["heartbeats"] = {n: [d for t, d in beats.get(n, []) if t > start] for n in nodes}
+    network.disconnect()
+    print(json.dumps(report), flush=True)
+""")
+
+
+def test_emulate_can_serves_the_drives_to_a_canopen_master_in_another_process() -> None:
+    pytest.importorskip("sim_backends.can_drive", reason="the emulated CiA 402 drives (branch h-canemu)")
+    from emulated_can import emulate_can
+
+    with emulate_can("--nodes", "1-6", "--mode", "realtime") as emu:
+        assert emu.device == f"socketcand:127.0.0.1:{emu.port}/{emu.channel}"
+        assert "6 CiA 402 drives" in emu.banner and "realtime mode" in emu.banner
+        env = {**os.environ, "PYTHONPATH": str(ROOT)}
+        master = subprocess.run([sys.executable, "-c", _MASTER, emu.host, str(emu.port), emu.channel, "1,2,3,4,5,6"],
+                                capture_output=True, text=True, env=env, timeout=60)
+        assert master.returncode == 0, master.stderr
+        report = json.loads(master.stdout)
+        code, rest = emu.interrupt()
+    nodes = [str(n) for n in range(1, 7)]
+    assert all(report["device_type"][n] & 0xFFFF == 0x0192 for n in nodes), report["device_type"]
+    assert all(report["statusword"][n] & 0x4F == 0x40 for n in nodes), report["statusword"]  # Switch On Disabled
+    assert all(report["heartbeats"][n] for n in nodes), report["heartbeats"]
+    assert all(d in ("7f", "05", "04") for n in nodes for d in report["heartbeats"][n])
+    assert code == 0, rest
+    assert rest.strip().splitlines()[-1].startswith("can emulator stopped: socketcand 1 connections"), rest
+
+
+class _FakeCanArm:
+    """Stands in for the emulated CAN arm: one virtual channel that echoes every frame with ID + 1."""
+
+    def __init__(self, entry: dict[str, object], options: object) -> None:
+        self.entry, self.options = entry, options
+        self.device = f"virtual:fake-arm-{id(self)}"
+        self.echoed = 0
+        self._stop = threading.Event()
+
+    def start(self) -> _FakeCanArm:
+        self.bus = can.Bus(interface="virtual", channel=self.device.partition(":")[2])
+
+        def echo() -> None:
+            while not self._stop.is_set():
+                msg = self.bus.recv(0.05)
+                if msg is not None:
+                    self.bus.send(can.Message(arbitration_id=msg.arbitration_id + 1, data=msg.data,
+                                              is_extended_id=False))
+                    self.echoed += 1
+
+        self.thread = threading.Thread(target=echo, daemon=True)
+        self.thread.start()
+        return self
+
+    def stop(self) -> None:
+        self._stop.set()
+        self.thread.join()
+        self.bus.shutdown()
+
+    def stats(self) -> dict[str, float]:
+        return {"echoed": self.echoed}
+
+
+def test_serve_can_prints_the_device_first_and_stops_on_sigint(monkeypatch: pytest.MonkeyPatch) -> None:
+    import io
+    import signal
+
+    import sim_backends.emulated_arm as emulated_arm
+    from hil.emulated.serve import serve_can
+    from hil.run.config_files import driver_entry, load_toml
+
+    made: list[_FakeCanArm] = []
+    monkeypatch.setattr(emulated_arm, "make_emulated_arm", lambda entry, options: made.append(
+        _FakeCanArm(entry, options)) or made[-1])
+    bench = ROOT / "tests" / "data" / "can_arm_6.toml"
+    out = io.StringIO()
+    failures: list[BaseException] = []
+
+    def talk() -> None:
+        try:
+            deadline = time.monotonic() + 10
+            while "\n" not in out.getvalue() and time.monotonic() < deadline:
+                time.sleep(0.01)
+            device = out.getvalue().splitlines()[0].removeprefix("device: ")
+            host_port, _, bus_name = device.removeprefix("socketcand:").partition("/")
+            host, _, port = host_port.rpartition(":")
+            client = can.Bus(interface="socketcand", host=host, port=int(port), channel=bus_name)
+            client.send(can.Message(arbitration_id=0x600 + 3, data=b"\x40\x00\x10\x00", is_extended_id=False))
+            reply = client.recv(2.0)
+            assert reply is not None and reply.arbitration_id == 0x604 and bytes(reply.data) == b"\x40\x00\x10\x00"
+            client.shutdown()
+        except BaseException as exc:
+            failures.append(exc)
+        finally:
+            os.kill(os.getpid(), signal.SIGINT)
+
+    helper = threading.Thread(target=talk)
+    helper.start()
+    code = serve_can(driver_entry(load_toml(bench), bench), (11, 12, 13), "lockstep", 7, out=out)
+    helper.join()
+    assert not failures, failures
+    lines = out.getvalue().splitlines()
+    assert code == 0
+    assert re.fullmatch(r"device: socketcand:127\.0\.0\.1:\d+/can0", lines[0]), lines
+    assert lines[1].startswith("emulated can arm: 3 CiA 402 drives (node IDs: base 11, shoulder 12, elbow 13) on "
+                               f"virtual channel {made[0].device.partition(':')[2]}"), lines
+    assert "lockstep mode" in lines[1]
+    assert lines[-1].startswith("can emulator stopped: socketcand 1 connections, 1 frames to the bus, 1 frames to "
+                                "clients") and lines[-1].endswith("drives: echoed 1"), lines
+    assert [j["node_id"] for j in made[0].entry["joints"]] == [11, 12, 13] and "gripper" not in made[0].entry
+    assert made[0].options.mode == "lockstep" and made[0].options.seed == 7
