@@ -20,6 +20,7 @@ DriverFactory = Callable[[Mapping[str, Any], str], ArmDriver]
 BUILTIN_DRIVERS: dict[str, str] = {
     "pulse_card": "drivers.pulse_card.driver:PulseCardDriver.from_config",
     "dynamixel": "drivers.dynamixel.driver:DynamixelDriver.from_config",
+    "can_arm": "drivers.can_arm.driver:CanArmDriver.from_config",
 }
 
 
