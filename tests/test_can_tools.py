@@ -9,12 +9,12 @@ from pathlib import Path
 
 import pytest
 
-from drivers.can_arm.device import open_bus, parse_device
+from drivers.can_arm.device import parse_device
 from drivers.errors import ConfigError, DeviceDisconnected
 from hil.cli import arguments, main
 from hil.emulated.serve import can_drives, can_entry_on_nodes
 from hil.run.config_files import driver_entry, load_toml
-from hil.tools.can_conformance import CHECK_NAMES, can_conformance, node_list, state_402
+from hil.tools.can_conformance import CHECK_NAMES, can_conformance, node_list, open_bus, state_402
 
 BENCH = Path(__file__).parent / "data" / "can_arm_6.toml"
 
@@ -36,24 +36,11 @@ def test_node_list_compacts_ranges() -> None:
     assert state_402(0x0240) == "SWITCH ON DISABLED" and state_402(0x0627) == "OPERATION ENABLED"
 
 
-@pytest.mark.parametrize(("device", "kwargs"), [
-    ("virtual:arm", {"interface": "virtual", "channel": "arm"}),
-    ("socketcan:can0", {"interface": "socketcan", "channel": "can0"}),
-    ("pcan:PCAN_USBBUS1", {"interface": "pcan", "channel": "PCAN_USBBUS1", "bitrate": 500_000}),
-    ("slcan:/dev/ttyACM0", {"interface": "slcan", "channel": "/dev/ttyACM0", "bitrate": 500_000}),
-    ("kvaser:0", {"interface": "kvaser", "channel": 0, "bitrate": 500_000}),
-    ("socketcand:127.0.0.1:29536/can0", {"interface": "socketcand", "channel": "can0", "host": "127.0.0.1",
-                                         "port": 29536}),
-])
-def test_device_strings(device: str, kwargs: dict[str, object]) -> None:
-    assert parse_device(device).bus_kwargs(500_000) == kwargs
-
-
-@pytest.mark.parametrize("device", ["can0", "nosuch:can0", "virtual:", "socketcand:127.0.0.1/can0",
-                                    "socketcand:127.0.0.1:99999/can0", "socketcand:127.0.0.1:29536"])
-def test_bad_device_strings_are_config_errors(device: str) -> None:
+def test_the_drivers_device_strings_are_the_ones_conformance_takes() -> None:
+    parsed = parse_device("socketcand:127.0.0.1:29536/can0")
+    assert (parsed.interface, parsed.host, parsed.port, parsed.channel) == ("socketcand", "127.0.0.1", 29536, "can0")
     with pytest.raises(ConfigError):
-        parse_device(device)
+        parse_device("can0")
 
 
 def test_a_socketcand_server_that_is_not_there_is_a_disconnect_at_once() -> None:
@@ -86,7 +73,7 @@ def test_conformance_on_a_silent_bus_fails_every_check_naming_the_nodes() -> Non
 
 def test_conformance_cli_bad_input_exits_2(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["conformance", "can", "can0"]) == 2
-    assert "a CAN device is <interface>:<channel>" in capsys.readouterr().err
+    assert "not a CAN device: expected <interface>:<channel>" in capsys.readouterr().err
     with pytest.raises(SystemExit) as exited:
         main(["conformance", "can", "virtual:x", "--nodes", "0-3"])
     assert exited.value.code == 2

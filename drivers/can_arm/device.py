@@ -1,87 +1,98 @@
-"""The CAN arm's device strings (docs/can_arm_profile.md section 1): `<interface>:<channel>` -> a python-can bus.
+"""The device string of a CAN arm -> a python-can bus (docs/can_arm_profile.md section 1).
 
-    virtual:NAME                  a python-can virtual channel of this process
-    socketcan:can0                a Linux SocketCAN interface (bit rate set by `ip link`, not here)
-    pcan:PCAN_USBBUS1             PEAK
-    slcan:/dev/ttyACM0            a serial-line CAN adapter
-    kvaser:0                      Kvaser channel 0
-    socketcand:HOST:PORT/CHANNEL  a socketcand server (python-can's `socketcand` client), e.g.
-                                  socketcand:127.0.0.1:29536/can0
+`<interface>:<channel>`, the python-can interface name and its channel:
 
-Any other python-can interface name works the same way (`<interface>:<channel>`). The bit rate
-goes to the interfaces that take one; `virtual`, `socketcan` and `socketcand` have none.
+    virtual:NAME                  python-can's in-process virtual bus (the emulated drives)
+    socketcan:can0                a SocketCAN network interface
+    pcan:PCAN_USBBUS1             a PEAK adapter
+    slcan:/dev/ttyACM0            a serial-line (LAWICEL) adapter; `PORT@BAUD` sets the serial rate
+    kvaser:0                      a Kvaser channel number
+    socketcand:HOST:PORT/CHANNEL  a socketcand server (HOST may be [IPv6]), e.g. socketcand:127.0.0.1:29536/can0
+
+The bit rate goes to the interfaces that set one (pcan, slcan, kvaser); on the others it is the
+network's (`ip link set can0 type can bitrate ...`, the socketcand server's) or meaningless (virtual).
+A string that is none of these is refused with one line.
 """
 
 from __future__ import annotations
 
-import socket
+import re
 from dataclasses import dataclass
+from typing import Any
 
 import can
-from can.interfaces import VALID_INTERFACES
 
 from drivers.errors import ConfigError, DeviceDisconnected
 
-#: interfaces whose bit rate is not ours to set
-NO_BITRATE = frozenset({"virtual", "socketcan", "socketcand", "udp_multicast"})
-_CONNECT_TIMEOUT_S = 2.0
+INTERFACES = ("virtual", "socketcan", "pcan", "slcan", "kvaser", "socketcand")
+"""The python-can interfaces a CAN arm's device string may name."""
+TAKES_BITRATE = frozenset({"pcan", "slcan", "kvaser"})
+"""The interfaces that set the bit rate themselves."""
+
+_FORMS = ("virtual:NAME, socketcan:can0, pcan:PCAN_USBBUS1, slcan:/dev/ttyACM0, kvaser:0 or "
+          "socketcand:HOST:PORT/CHANNEL")
+_PCAN_CHANNEL = re.compile(r"PCAN_[A-Z]+BUS[0-9]+")
+_SOCKETCAND = re.compile(r"(?P<host>\[[0-9A-Fa-f:.]+\]|[^:/\[\]\s]+):(?P<port>[0-9]{1,5})/(?P<channel>\S+)")
 
 
 @dataclass(frozen=True)
 class CanDevice:
-    """A parsed device string: the python-can interface and its `can.Bus` keyword arguments."""
+    """A parsed device string: the python-can interface, its channel and (socketcand) server address."""
 
+    text: str
     interface: str
-    channel: str
+    channel: str | int
     host: str | None = None
     port: int | None = None
 
-    def bus_kwargs(self, bitrate: int) -> dict[str, object]:
-        kwargs: dict[str, object] = {"interface": self.interface, "channel": self.channel}
+    def bus_kwargs(self, bitrate: int) -> dict[str, Any]:
+        """The keyword arguments of `can.Bus` for this device at `bitrate` [bit/s]."""
+        kwargs: dict[str, Any] = {"interface": self.interface, "channel": self.channel}
         if self.interface == "socketcand":
             kwargs.update(host=self.host, port=self.port)
-        elif self.interface == "kvaser" and self.channel.isdigit():
-            kwargs["channel"] = int(self.channel)
-        if self.interface not in NO_BITRATE:
+        if self.interface in TAKES_BITRATE:
             kwargs["bitrate"] = bitrate
+        if self.interface in ("virtual", "socketcan"):
+            kwargs["receive_own_messages"] = False
         return kwargs
+
+    def open(self, bitrate: int) -> can.BusABC:
+        """The bus, open; a missing interface library is a ConfigError, a bus that cannot be opened a
+        DeviceDisconnected, both naming the device."""
+        try:
+            return can.Bus(**self.bus_kwargs(bitrate))
+        except can.CanInterfaceNotImplementedError as exc:
+            raise ConfigError(self.text, f"python-can cannot use interface {self.interface!r} here: {exc}") from None
+        except (can.CanError, OSError, ValueError, TimeoutError) as exc:
+            raise DeviceDisconnected(self.text, f"cannot open the CAN bus: {exc}") from None
 
 
 def parse_device(device: str) -> CanDevice:
-    """`<interface>:<channel>` -> CanDevice; ConfigError (one line, names the string) if it is not one."""
-    interface, sep, channel = device.partition(":")
-    if not sep or not interface or not channel:
-        raise ConfigError(device, "a CAN device is <interface>:<channel>, e.g. virtual:arm, socketcan:can0 or "
-                                  "socketcand:127.0.0.1:29536/can0")
-    if interface not in VALID_INTERFACES:
-        raise ConfigError(device, f"unknown python-can interface {interface!r} (known: "
-                                  f"{', '.join(sorted(VALID_INTERFACES))})")
-    if interface != "socketcand":
-        return CanDevice(interface, channel)
-    address, slash, bus_name = channel.rpartition("/")
-    host, colon, port_text = address.rpartition(":")
-    host = host.strip("[]")
-    if not slash or not colon or not host or not bus_name or not port_text.isdigit() or not 0 < int(port_text) < 65536:
-        raise ConfigError(device, "a socketcand device is socketcand:HOST:PORT/CHANNEL, e.g. "
-                                  "socketcand:127.0.0.1:29536/can0")
-    return CanDevice(interface, bus_name, host, int(port_text))
+    """The `CanDevice` of a device string; anything else is a ConfigError naming it (one line)."""
+    interface, sep, channel = device.partition(":") if isinstance(device, str) else ("", "", "")
+    if not sep or interface not in INTERFACES:
+        raise ConfigError(str(device), f"not a CAN device: expected <interface>:<channel>, one of {_FORMS}")
+    if not channel or channel != channel.strip():
+        raise ConfigError(device, f"{interface}: expected a channel after '{interface}:' without spaces, "
+                          f"got {channel!r}")
+    if interface == "socketcan" and (len(channel) > 15 or "/" in channel or ":" in channel):
+        raise ConfigError(device, f"socketcan: expected a network interface name such as can0, got {channel!r}")
+    if interface == "pcan" and not _PCAN_CHANNEL.fullmatch(channel):
+        raise ConfigError(device, f"pcan: expected a PCAN channel such as PCAN_USBBUS1, got {channel!r}")
+    if interface == "kvaser":
+        if not channel.isdecimal():
+            raise ConfigError(device, f"kvaser: expected a channel number such as 0, got {channel!r}")
+        return CanDevice(device, interface, int(channel))
+    if interface == "socketcand":
+        match = _SOCKETCAND.fullmatch(channel)
+        if match is None:
+            raise ConfigError(device, f"socketcand: expected HOST:PORT/CHANNEL such as 127.0.0.1:29536/can0, "
+                              f"got {channel!r}")
+        port = int(match["port"])
+        if not 1 <= port <= 65535:
+            raise ConfigError(device, f"socketcand: expected a TCP port 1..65535, got {port}")
+        return CanDevice(device, interface, match["channel"], host=match["host"].strip("[]"), port=port)
+    return CanDevice(device, interface, channel)
 
 
-def open_bus(device: str, bitrate: int) -> can.BusABC:
-    """Open the python-can bus `device` names at `bitrate` bit/s (where the interface takes one).
-
-    ConfigError for a string that is no device; DeviceDisconnected when the bus cannot be opened
-    (no such interface or adapter, a socketcand server that does not answer or refuses the channel).
-    """
-    parsed = parse_device(device)
-    if parsed.interface == "socketcand":
-        # python-can's client retries a refused connect for 10 s without pause: ask once first
-        try:
-            socket.create_connection((parsed.host, parsed.port), timeout=_CONNECT_TIMEOUT_S).close()
-        except OSError as exc:
-            raise DeviceDisconnected(device, f"no socketcand server at {parsed.host}:{parsed.port} "
-                                             f"({exc.strerror or exc})") from None
-    try:
-        return can.Bus(**parsed.bus_kwargs(bitrate))  # type: ignore[arg-type]
-    except (can.CanError, OSError, ValueError, ImportError, TimeoutError) as exc:
-        raise DeviceDisconnected(device, f"cannot open the CAN bus ({exc})") from None
+__all__ = ["INTERFACES", "TAKES_BITRATE", "CanDevice", "parse_device"]

@@ -25,6 +25,7 @@ Checks, in order, each over every node that booted (details name the nodes that 
 
 from __future__ import annotations
 
+import socket
 import struct
 import sys
 import threading
@@ -39,7 +40,7 @@ from canopen.objectdictionary import ObjectDictionary
 from canopen.profiles.p402 import State402
 from canopen.sdo import SdoAbortedError, SdoCommunicationError
 
-from drivers.can_arm.device import open_bus
+from drivers.can_arm.device import parse_device
 from drivers.errors import DeviceDisconnected
 from hil.tools.pulse_card_conformance import CheckResult, print_results
 
@@ -57,6 +58,7 @@ _DISCOVERY_QUIET_S = 0.5
 _HOST_HEARTBEAT_S = 0.1
 _SYNC_EVERY_S = 0.01
 _CHECK_HEARTBEAT_MS = 100
+_CONNECT_TIMEOUT_S = 2.0
 
 
 class _Failed(Exception):
@@ -348,6 +350,19 @@ def _check_heartbeat(s: _Session) -> str:
                      f"{nodes_text(ns)} (0x1017 was 0: set to {_CHECK_HEARTBEAT_MS} ms for the check, put back)"
                      for p, ns in by_period.items())
     return f"{text}; NMT state {', '.join(states)}"
+
+
+def open_bus(device: str, bitrate: int) -> can.BusABC:
+    """The bus `device` names (the driver's `parse_device`), open. A socketcand server is asked once
+    first: python-can's client retries a refused connection for 10 s without a pause."""
+    parsed = parse_device(device)
+    if parsed.interface == "socketcand":
+        try:
+            socket.create_connection((parsed.host, parsed.port), timeout=_CONNECT_TIMEOUT_S).close()
+        except OSError as exc:
+            raise DeviceDisconnected(device, f"no socketcand server at {parsed.host}:{parsed.port} "
+                                             f"({exc.strerror or exc})") from None
+    return parsed.open(bitrate)
 
 
 def can_conformance(device: str, nodes: Sequence[int] | None = None, *, bitrate: int = 1_000_000,
