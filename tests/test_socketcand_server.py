@@ -613,3 +613,32 @@ def test_serve_can_prints_the_device_first_and_stops_on_sigint(monkeypatch: pyte
                                 "clients") and lines[-1].endswith("drives: echoed 1"), lines
     assert [j["node_id"] for j in made[0].entry["joints"]] == [11, 12, 13] and "gripper" not in made[0].entry
     assert made[0].options.mode == "lockstep" and made[0].options.seed == 7
+
+
+def test_the_can_arm_driver_runs_the_emulated_arm_through_socketcand() -> None:
+    """The bench's own CAN driver, in this process, on `hil emulate can` in another, real time."""
+    pytest.importorskip("sim_backends.can_drive", reason="the emulated CiA 402 drives (branch h-canemu)")
+    import numpy as np
+    from emulated_can import emulate_can
+
+    from drivers import make_driver
+    from hil.run.config_files import builtin_config, driver_entry, load_toml
+
+    path = builtin_config("can_5dof.toml")
+    if not path.exists():
+        path = ROOT / "tests" / "data" / "can_arm_6.toml"
+    entry = driver_entry(load_toml(path), path)
+    periods, goal = 50, 0.05
+    with emulate_can("--mode", "realtime") as emu, make_driver(entry, emu.device) as driver:
+        driver.configure()
+        driver.enable()
+        start = time.monotonic()
+        for k in range(periods):
+            driver.write(np.full(len(driver.joints), goal * (k + 1) / periods), 0.02, gripper=1.0)
+            state = driver.read()
+            time.sleep(max(0.0, start + (k + 1) * 0.02 - time.monotonic()))
+        driver.disable()
+        counters = driver.counters
+    assert not state.faults
+    assert np.allclose(state.positions, goal, atol=0.01), state.positions
+    assert counters.missed_tpdos == 0 and counters.syncs >= periods, counters
