@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import json
 import threading
+from collections.abc import Callable
 from pathlib import Path
 from types import TracebackType
 from typing import Any
@@ -22,6 +23,7 @@ import numpy as np
 
 from control.controllers import UnknownController, controller_class
 from control.kinematics import forward, yaw_of
+from hil.emulated.exported import export_device
 from hil.emulated.serve import until_signal
 from hil.run.cameras import gripper_mount, pinhole_model
 from hil.run.config import BenchConfig, ScenarioConfig
@@ -68,12 +70,14 @@ class BenchTwin:
         self._stop = threading.Event()
         self._world_thread = threading.Thread(target=self._world_loop, name="twin world", daemon=True)
         self.world_steps = 0
+        self._device = ""
+        self._unexport: Callable[[], None] = lambda: None
 
     # --- what the outside sees -----------------------------------------------------------------
     @property
     def device_path(self) -> str:
-        """The emulated arm's device string (a pty)."""
-        return self.emulator.device
+        """The emulated arm's device string as another process opens it (a pty; socketcand for a CAN bus)."""
+        return self._device or self.emulator.device
 
     def camera_url(self, name: str) -> str:
         """A camera's MJPEG stream URL."""
@@ -95,6 +99,7 @@ class BenchTwin:
     def start(self) -> BenchTwin:
         """Start the card, the world and the camera streams."""
         self.emulator.start()
+        self._device, self._unexport = export_device(self.emulator)
         self._step_world()
         self._world_thread.start()
         self.cameras.start()
@@ -106,6 +111,7 @@ class BenchTwin:
         self.cameras.stop()
         if self._world_thread.is_alive():
             self._world_thread.join(timeout=2.0)
+        self._unexport()
         self.emulator.stop()
 
     def __enter__(self) -> BenchTwin:
