@@ -27,6 +27,7 @@ from drivers import (
     DeviceTimeout,
     DriverError,
     Lifecycle,
+    ProtocolError,
     TargetOutOfLimits,
     available_drivers,
     make_driver,
@@ -590,3 +591,39 @@ def test_stop_ramps_a_moving_arm_to_rest(bench: tuple[Any, CanArmDriver]) -> Non
     # it ramped (at 0x6085 = max acceleration) rather than stopping dead: it went on past the last reading
     assert np.all(state.positions - moving.positions > 0.5 * moving.velocities ** 2 / (
         2 * np.array([j.max_acceleration for j in driver.config.joints])))
+
+
+def test_a_node_that_is_not_a_402_drive_is_refused_at_open(monkeypatch: pytest.MonkeyPatch) -> None:
+    with emulated_arm(can_entry(), mode="lockstep", period_s=TS, enable=False) as (arm, _):
+        driver = make_driver(can_entry(), arm.device)
+        assert isinstance(driver, CanArmDriver)
+        real = driver._sdo_read
+
+        def device_type(drive: Any, index: int, sub: int | None = None) -> int:
+            value = real(drive, index, sub)
+            return 0x00020191 if (index, drive.id) == (0x1000, 3) else value
+
+        monkeypatch.setattr(driver, "_sdo_read", device_type)
+        with pytest.raises(ProtocolError, match=r"node 3 \(elbow\) is not a CiA 402 drive: device type \(0x1000\) "
+                                                r"is 0x00020191, its low 16 bits should be 0x0192"):
+            driver.open()
+        driver.close()
+
+
+def test_an_sdo_the_drive_refuses_is_a_protocol_error_naming_node_and_object(
+        bench: tuple[Any, CanArmDriver]) -> None:
+    _arm, driver = bench
+    drive = driver._drives[2]
+    with pytest.raises(ProtocolError, match=r"node 3 \(elbow\) refused the write of 0x6041 = 1: Code 0x06010002"):
+        driver._sdo_write(drive, 0x6041, None, 1)
+    assert driver._sdo_read(drive, 0x1000) & 0xFFFF == 0x0192
+
+
+def test_a_new_period_is_written_to_every_drive(bench: tuple[Any, CanArmDriver]) -> None:
+    arm, driver = bench
+    q = driver.read().positions
+    stamp = driver.read().stamp
+    driver.write(q, 0.01)
+    state = driver.read()
+    assert all(arm.drive(n).ti_ns() == 10_000_000 for n in (*driver.joint_names, "gripper"))
+    assert state.stamp == pytest.approx(stamp + 0.01)
