@@ -627,3 +627,15 @@ def test_a_new_period_is_written_to_every_drive(bench: tuple[Any, CanArmDriver])
     state = driver.read()
     assert all(arm.drive(n).ti_ns() == 10_000_000 for n in (*driver.joint_names, "gripper"))
     assert state.stamp == pytest.approx(stamp + 0.01)
+
+
+def test_a_fault_without_its_emcy_is_named_from_0x603f(bench: tuple[Any, CanArmDriver],
+                                                      monkeypatch: pytest.MonkeyPatch) -> None:
+    """An EMCY lost on the bus: the statusword in Fault still makes a DeviceFault, named from the drive's 0x603F."""
+    arm, driver = bench
+    q = driver.read().positions
+    monkeypatch.setattr(driver, "_on_emcy", lambda drive, entry: None)
+    arm.inject("over_current", "elbow")
+    k, error, faults = _move_until_error(driver, q, 2, 5)
+    assert error is None and k == 0 and faults == ("over-current on elbow (node 3)",)
+    assert isinstance(driver.last_error, DeviceFault) and driver.state is Lifecycle.ERROR

@@ -72,8 +72,10 @@ from drivers.can_arm.profile import (
     CAN_ERR_BUSOFF,
     COB_EMCY,
     COB_HEARTBEAT,
+    COB_NMT,
     COB_RPDO1,
     COB_SDO_TX,
+    COB_SYNC,
     COB_TPDO1,
     COB_TPDO2,
     CONSUMER_HEARTBEAT,
@@ -103,6 +105,7 @@ from drivers.can_arm.profile import (
     MAX_PROFILE_VELOCITY,
     MODES_OF_OPERATION,
     NMT_OPERATIONAL_STATE,
+    NMT_PRE_OPERATIONAL,
     NMT_RESET_COMMUNICATION,
     NMT_START,
     NMT_STOP,
@@ -414,7 +417,7 @@ class CanArmDriver(ArmDriver):
         """Section 3's SDOs to every drive in pre-operational, disabled; then the PDO maps."""
         network = self._network
         assert network is not None
-        self._send(lambda: network.nmt.send_command(0x80), "NMT enter pre-operational")
+        self._send(lambda: network.nmt.send_command(NMT_PRE_OPERATIONAL), "NMT enter pre-operational")
         self._start_host_heartbeat()  # before 0x1016: a drive may start watching at once
         cfg = self.config
         value, index = interpolation_period(self._period)
@@ -548,7 +551,7 @@ class CanArmDriver(ArmDriver):
         if network is None:
             return
         if not self._configured:  # no PDOs yet: NMT stop is all there is
-            self._send_quiet(0x000, bytes([NMT_STOP, 0]))
+            self._send_quiet(COB_NMT, bytes([NMT_STOP, 0]))
             self._estopped = True
             return
         for drive in self._drives:
@@ -558,10 +561,10 @@ class CanArmDriver(ArmDriver):
             self._encode_rpdo(drive)
             self._send_quiet(drive.rpdo.cob_id, bytes(drive.rpdo.data))
         k = self._begin_sync()
-        self._send_quiet(0x080, b"")
+        self._send_quiet(COB_SYNC, b"")
         if not (self._bus_off or self._lost):
             self._collect(k, strict=False)
-        self._send_quiet(0x000, bytes([NMT_STOP, 0]))
+        self._send_quiet(COB_NMT, bytes([NMT_STOP, 0]))
         self._estopped = True
 
     def _on_recover(self) -> None:
@@ -612,10 +615,10 @@ class CanArmDriver(ArmDriver):
                         self._encode_rpdo(drive)
                         self._send_quiet(drive.rpdo.cob_id, bytes(drive.rpdo.data))
                     k = self._begin_sync()
-                    self._send_quiet(0x080, b"")
+                    self._send_quiet(COB_SYNC, b"")
                     self._collect(k, strict=False)
                 for drive in self._drives:
-                    self._send_quiet(0x000, bytes([NMT_RESET_COMMUNICATION, drive.id]))
+                    self._send_quiet(COB_NMT, bytes([NMT_RESET_COMMUNICATION, drive.id]))
         finally:
             self._disconnect()
 

@@ -18,6 +18,7 @@ HOST_NODE_ID = 127
 """The host's own node ID: it produces its heartbeat as this node (COB 0x77F); no drive may take it."""
 NMT_OPERATIONAL_STATE = 0x05
 """The state byte of the host's heartbeat."""
+COB_NMT = 0x000
 COB_SYNC = 0x080
 COB_EMCY = 0x080
 COB_TPDO1 = 0x180
