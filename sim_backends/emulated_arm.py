@@ -81,6 +81,9 @@ class EmulatedArm(ABC):
     #: those of FAULTS that belong to the whole device, so its report can name no joint (a card-wide
     #: motor-driver fault, a device that falls silent); every other fault is reported on its joint
     DEVICE_WIDE_FAULTS: ClassVar[frozenset[str]] = frozenset()
+    #: those of `stats()` that change while the driver is asked for nothing: frames a driver produces
+    #: on its own clock (a CANopen master's heartbeat), not in answer to an operation
+    BACKGROUND_STATS: ClassVar[frozenset[str]] = frozenset()
 
     def __init__(self, options: EmulatorOptions) -> None:
         self.options = options

@@ -38,7 +38,7 @@ from sim_backends.emulated_arm import EmulatedArm, EmulatorOptions, make_emulate
 
 #: The bench files whose driver and emulated arm the contract is run against (the only place
 #: that knows which arms exist).
-BENCH_FILES = ["pulse_card_5dof.toml", "dynamixel_5dof.toml"]
+BENCH_FILES = ["pulse_card_5dof.toml", "dynamixel_5dof.toml", "can_5dof.toml"]
 
 TS = 0.02  # control period [s]
 LOST_DEVICE_BOUND_S = 2.0  # a lost device is a named error within this [s]
@@ -194,12 +194,17 @@ def _assert_still(arm: EmulatedArm, driver: ArmDriver, reads: int = 3) -> None:
 
 def _sent(arm: EmulatedArm) -> dict[str, float]:
     """The arm's counters once they stop changing: a packet that gets no reply (a broadcast, a sync
-    write) may still be on its way into the emulator when the driver's call returns."""
+    write) may still be on its way into the emulator when the driver's call returns. Counters the arm
+    declares background (`BACKGROUND_STATS`: a master's own heartbeat) are left out."""
+
+    def stats() -> dict[str, float]:
+        return {k: v for k, v in arm.stats().items() if k not in arm.BACKGROUND_STATS}
+
     deadline = time.monotonic() + 0.5
-    last = arm.stats()
+    last = stats()
     while time.monotonic() < deadline:
         time.sleep(0.01)
-        now = arm.stats()
+        now = stats()
         if now == last:
             return now
         last = now

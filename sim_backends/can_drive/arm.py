@@ -136,6 +136,7 @@ class EmulatedCanArm(EmulatedArm):
     driver_name = "can_arm"
     FAULTS = ("following_error", "over_current", "heartbeat_lost", "tpdo_drop", "bus_off", "silent")
     DEVICE_WIDE_FAULTS = frozenset({"bus_off", "silent"})
+    BACKGROUND_STATS = frozenset({"frames_received"})  # the master's heartbeat (COB 0x77F) on the wall clock
 
     def __init__(self, joints: list[DriveMechanics], gripper: GripperDrive | DigitalOutputGripper | None,
                  options: EmulatorOptions) -> None:
