@@ -89,7 +89,7 @@ def test_a_bench_file_made_physical_keeps_its_comments_and_loads(tmp_path: Path)
 
 
 @pytest.mark.timeout(150)
-@pytest.mark.parametrize("arm", ["pulse_card_5dof.toml", "dynamixel_5dof.toml"])
+@pytest.mark.parametrize("arm", ["pulse_card_5dof.toml", "dynamixel_5dof.toml", "can_5dof.toml"])
 def test_hil_run_on_the_twin_takes_the_physical_path_and_the_world_agrees(tmp_path: Path, arm: str) -> None:
     bench_file, judged = tmp_path / "physical.toml", tmp_path / "placements.json"
     twin = subprocess.Popen([sys.executable, "-m", "hil", "emulate", "bench", "--bench", str(builtin_config(arm)),
@@ -98,7 +98,8 @@ def test_hil_run_on_the_twin_takes_the_physical_path_and_the_world_agrees(tmp_pa
     try:
         assert twin.stdout is not None
         lines = [twin.stdout.readline() for _ in range(4)]
-        assert re.fullmatch(r"device: /dev/pts/\d+\n", lines[0]), lines
+        # a pty, or the CAN bus served over socketcand (python-can's client opens it from this process)
+        assert re.fullmatch(r"device: (/dev/pts/\d+|socketcand:127\.0\.0\.1:\d+/can0)\n", lines[0]), lines
         assert re.fullmatch(r"camera overhead: http://127\.0\.0\.1:\d+/overhead\.mjpg\n", lines[1]), lines
         assert lines[3] == f"bench file: {bench_file}\n"
         scenario = tmp_path / "one.toml"

@@ -193,10 +193,11 @@ GOOD_DEVICES = [
     ("slcan:/dev/ttyUSB0@115200", {"interface": "slcan", "channel": "/dev/ttyUSB0@115200", "bitrate": 500000}),
     ("kvaser:0", {"interface": "kvaser", "channel": 0, "bitrate": 500000}),
     ("socketcand:127.0.0.1:29536/can0",
-     {"interface": "socketcand", "channel": "can0", "host": "127.0.0.1", "port": 29536}),
-    ("socketcand:[::1]:29536/vcan1", {"interface": "socketcand", "channel": "vcan1", "host": "::1", "port": 29536}),
+     {"interface": "socketcand", "channel": "can0", "host": "127.0.0.1", "port": 29536, "tcp_tune": True}),
+    ("socketcand:[::1]:29536/vcan1",
+     {"interface": "socketcand", "channel": "vcan1", "host": "::1", "port": 29536, "tcp_tune": True}),
     ("socketcand:bench-pi.local:29536/can1",
-     {"interface": "socketcand", "channel": "can1", "host": "bench-pi.local", "port": 29536}),
+     {"interface": "socketcand", "channel": "can1", "host": "bench-pi.local", "port": 29536, "tcp_tune": True}),
 ]
 
 

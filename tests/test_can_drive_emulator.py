@@ -702,13 +702,14 @@ def test_lockstep_runs_are_deterministic() -> None:
     assert len(set(first)) > 100  # it really moved
 
 
-def test_wire_faults_are_seeded_and_lose_whole_frames() -> None:
+def test_wire_faults_are_seeded_drops_lose_frames_and_corrupted_ones_are_retransmitted() -> None:
     _, truth1, stats1 = _scripted_run(drop=0.02, corrupt=0.02)
     _, truth2, stats2 = _scripted_run(drop=0.02, corrupt=0.02)
     keys = ("dropped_tx", "corrupted_tx", "pdos_sent", "frames_sent")
     assert stats1["dropped_tx"] > 0 and stats1["corrupted_tx"] > 0
     assert {k: stats1[k] for k in keys} == {k: stats2[k] for k in keys} and np.array_equal(truth1, truth2)
-    assert stats1["pdos_sent"] == 2 * 3 * 150 - stats1["dropped_tx"] - stats1["corrupted_tx"]
+    # a dropped frame is lost; a corrupted one fails the CRC and the controller sends it again (ISO 11898-1)
+    assert stats1["pdos_sent"] == 2 * 3 * 150 - stats1["dropped_tx"]
     arm = EmulatedCanArm.from_entry(driver_entry(1), EmulatorOptions(faults=WireFaults(corrupt=0.5, seed=1)))
     assert arm.bus.faults.corrupt_rx == 0.5 and arm.bus.faults.corrupt_tx == 0.5
 

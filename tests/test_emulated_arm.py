@@ -20,7 +20,7 @@ from sim_backends.emulated_arm import (
 )
 
 TS = 0.02
-BENCH_FILES = ["pulse_card_5dof.toml", "dynamixel_5dof.toml"]
+BENCH_FILES = ["pulse_card_5dof.toml", "dynamixel_5dof.toml", "can_5dof.toml"]
 
 
 def test_every_builtin_driver_has_an_emulated_arm() -> None:
@@ -57,7 +57,7 @@ def test_true_angles_follow_the_commands_through_the_real_transport(bench_file: 
     """The world's truth and the driver's measurement agree to one device resolution after a move."""
     entry = default_driver_entry(bench_file)
     with emulated_arm(entry, period_s=TS) as (arm, driver):
-        assert arm.device.startswith("/dev/pts/") and arm.joint_names == driver.joint_names
+        assert driver.device == arm.device and arm.joint_names == driver.joint_names  # a pty, a CAN channel
         q0 = arm.true_joint_angles()
         assert np.allclose(q0, 0.0, atol=1e-9)  # the arm starts in its home pose
         assert arm.true_gripper_closure() == pytest.approx(0.0, abs=1e-9)  # jaws open

@@ -49,7 +49,9 @@ class CanDevice:
         """The keyword arguments of `can.Bus` for this device at `bitrate` [bit/s]."""
         kwargs: dict[str, Any] = {"interface": self.interface, "channel": self.channel}
         if self.interface == "socketcand":
-            kwargs.update(host=self.host, port=self.port)
+            # tcp_tune: TCP_NODELAY and TCP_QUICKACK; without them Nagle's algorithm and delayed ACKs hold
+            # each period's small frames for tens of ms (22 periods/s instead of hundreds)
+            kwargs.update(host=self.host, port=self.port, tcp_tune=True)
         if self.interface in TAKES_BITRATE:
             kwargs["bitrate"] = bitrate
         if self.interface in ("virtual", "socketcan"):

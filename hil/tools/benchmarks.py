@@ -9,6 +9,7 @@ from typing import TextIO
 
 from benchmarks import (
     bench_run,
+    can_bus,
     controller_step,
     cube_angle,
     dynamixel_bus,
@@ -32,6 +33,11 @@ BENCHMARKS: dict[str, tuple[Callable[[bool], dict[str, float]], str]] = {
     "dynamixel_bus": (
         lambda quick: dynamixel_bus.run(count=200 if quick else 1000, repeats=3 if quick else 5),
         "Dynamixel Sync Write + (Fast) Sync Read of 6 servos through the pty: cycles/s, host CPU vs wire time",
+    ),
+    "can_bus": (
+        lambda quick: can_bus.run(count=200 if quick else 1000, repeats=3 if quick else 5),
+        "CAN arm SYNC cycle, 6 CiA 402 drives: periods/s and CPU on the virtual bus and over socketcand, "
+        "bus load at 1 Mbit/s",
     ),
     "kinematics": (
         lambda quick: kinematics.run(repeats=3 if quick else 5, count=300 if quick else 2000),
@@ -76,6 +82,12 @@ BENCHMARKS: dict[str, tuple[Callable[[bool], dict[str, float]], str]] = {
                                     bench=builtin_config("dynamixel_5dof.toml")),
         "`hil run --bench hil/configs/dynamixel_5dof.toml`: the default scenario over seeds on the emulated "
         "Dynamixel bus (all 8 placed, speed vs real time, lockstep, recording on)",
+    ),
+    "bench_run_can": (
+        lambda quick: bench_run.run(seeds=3 if quick else 10, realtime_seconds=0.0,
+                                    bench=builtin_config("can_5dof.toml")),
+        "`hil run --bench hil/configs/can_5dof.toml`: the default scenario over seeds on the emulated CiA 402 "
+        "drives (all 8 placed, speed vs real time, lockstep, recording on)",
     ),
     "twin_run": (
         lambda quick: twin_run.run(("red_sphere",) if quick else ("red_sphere", "green_cube")),

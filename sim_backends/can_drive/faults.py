@@ -1,10 +1,12 @@
 """Faults of the emulated CAN drives: the EMCY codes of profile section 6, and the link's fault plan.
 
 The link. CAN frames carry a CRC checked by every controller: a frame with a flipped bit is never
-delivered to any application, it is an error frame and (once the controller gives up retrying) a
-lost frame. So a corrupted frame is modelled as a dropped one, counted apart (`corrupted_*`): the
-master sees a missing frame either way, never a wrong value. `*_rx` acts on frames the drives
-receive (the drives never see them), `*_tx` on frames the drives send. Probabilities draw from one
+delivered to any application; the receivers signal an error frame and the transmitter's controller
+sends the frame again by itself (ISO 11898-1 automatic retransmission). So a corrupted frame
+arrives intact, one frame time late, and is counted (`corrupted_*`, `retransmitted`): the master
+never sees a wrong value and, at the rates a working bus has, no loss. A dropped frame (`drop`: a
+receiver overrun, a frame the controller gave up on) is lost. `*_rx` acts on frames the drives
+receive, `*_tx` on frames the drives send. Probabilities draw from one
 seeded `random.Random` only when non-zero, so a seed gives the same losses on every run.
 """
 
@@ -44,21 +46,20 @@ def emcy_payload(fault: DriveFault) -> bytes:
 
 @dataclass
 class CanFaultPlan(LinkFaults):
-    """The CAN link's faults (`LinkFaults`: drop and corrupt, either way, seeded) plus counters of the
-    frames the corrupted ones became: every corrupted frame is lost (see the module docstring)."""
+    """The CAN link's faults (`LinkFaults`: drop and corrupt, either way, seeded): a dropped frame is
+    lost, a corrupted one is retransmitted by the controller and gets through (`retransmitted`)."""
 
-    lost_to_crc: int = field(default=0, init=False)
+    retransmitted: int = field(default=0, init=False)
 
     def receive(self, frame: bytes) -> bool:
-        """Whether a frame the drives receive gets through (False: dropped or corrupted)."""
-        wire = self.on_rx(frame)
-        if wire is not None and wire != frame:
-            self.lost_to_crc += 1
-        return wire == frame
+        """Whether a frame the drives receive gets through (False: dropped)."""
+        return self._through(self.on_rx(frame), frame)
 
     def transmit(self, frame: bytes) -> bool:
-        """Whether a frame a drive sends gets through (False: dropped or corrupted)."""
-        wire = self.on_tx(frame)
+        """Whether a frame a drive sends gets through (False: dropped)."""
+        return self._through(self.on_tx(frame), frame)
+
+    def _through(self, wire: bytes | None, frame: bytes) -> bool:
         if wire is not None and wire != frame:
-            self.lost_to_crc += 1
-        return wire == frame
+            self.retransmitted += 1  # the CRC failed everywhere; the sender's controller sent it again
+        return wire is not None
