@@ -640,3 +640,46 @@ def test_a_fault_without_its_emcy_is_named_from_0x603f(bench: tuple[Any, CanArmD
     k, error, faults = _move_until_error(driver, q, 2, 5)
     assert error is None and k == 0 and faults == ("over-current on elbow (node 3)",)
     assert isinstance(driver.last_error, DeviceFault) and driver.state is Lifecycle.ERROR
+
+
+def test_100000_random_frames_crash_neither_the_driver_nor_the_drives(bench: tuple[Any, CanArmDriver]) -> None:
+    """Random COB-IDs, DLCs and payloads (seeded), 100,000 of them between periods. Frames on IDs the
+    arm does not use are counted and ignored and the arm keeps running; random payloads on its own
+    IDs end, at worst, in a named DriverError, never in another exception or a hang."""
+    arm, driver = bench
+    rng = np.random.default_rng(7)
+    q = driver.read().positions
+    ours = {base + n for n in range(1, 8) for base in (0x80, 0x180, 0x280, 0x580, 0x700)} | {0x000, 0x080}
+    channel = arm.device.partition(":")[2]
+    before = driver.counters.ignored_frames
+    with can.Bus(interface="virtual", channel=channel, receive_own_messages=False) as other:
+        foreign = [i for i in range(0x800) if i not in ours and not 0x600 <= i < 0x680 and not 0x200 <= i < 0x280]
+        for k in range(100_000):
+            cob = int(rng.choice(foreign))
+            dlc = int(rng.integers(0, 9))
+            other.send(can.Message(arbitration_id=cob, data=rng.integers(0, 256, dlc, dtype=np.uint8).tobytes(),
+                                   is_extended_id=False))
+            if k % 20_000 == 19_999:  # the arm runs on in between
+                driver.write(q, TS)
+                assert driver.read().faults == ()
+        for _ in range(3):
+            driver.write(q, TS)
+            state = driver.read()
+        assert driver.state is Lifecycle.ACTIVE and state.faults == ()
+        assert driver.counters.ignored_frames - before >= 50_000  # those the driver heard (the rest: the drives)
+        np.testing.assert_array_less(np.abs(state.positions - q), _resolution(driver) + 1e-12)
+        # random payloads on the arm's own TPDO, EMCY and heartbeat IDs: a named error at worst
+        try:
+            for _ in range(2_000):
+                cob = int(rng.choice([0x181, 0x281, 0x81, 0x701, 0x582]))
+                other.send(can.Message(arbitration_id=cob, data=rng.integers(0, 256, int(rng.integers(0, 9)),
+                                                                             dtype=np.uint8).tobytes(),
+                                       is_extended_id=False))
+            for _ in range(3):
+                driver.write(q, TS)
+                driver.read()
+        except DriverError as exc:
+            assert arm.device in str(exc)
+    driver.emergency_stop()
+    stats = arm.stats()
+    assert stats["bad_frames_ignored"] > 0 and stats.get("internal_errors", 0) == 0
