@@ -20,7 +20,7 @@ def _bench_with_arm(tmp_path: Path, arm: str, base: str = "pulse_card_5dof.toml"
     return path
 
 
-@pytest.mark.parametrize("base", ["pulse_card_5dof.toml", "dynamixel_5dof.toml"])
+@pytest.mark.parametrize("base", ["pulse_card_5dof.toml", "dynamixel_5dof.toml", "can_5dof.toml"])
 def test_builtin_benches_name_tsai_arm_on_their_drivers_joints(base: str) -> None:
     bench = load_bench(builtin_config(base))
     assert bench.arm.name == "tsai_5dof"
@@ -137,3 +137,11 @@ def test_the_ready_pose_comes_from_the_arm_table(tmp_path: Path) -> None:
     bench = load_bench(_bench_with_arm(tmp_path, '[arm]\nmodel = "tsai_5dof"\nready = [0.28, 0.05, 0.25, 0.1]\n'))
     assert bench.arm.ready == ToolPose(0.28, 0.05, 0.25, 0.1)
     assert load_bench().arm.ready == ToolPose(0.30, 0.0, 0.30, 0.0)
+
+
+def test_the_ra605_bench_file_names_pans_arm_on_six_can_drives() -> None:
+    bench = load_bench(builtin_config("can_ra605.toml"))
+    assert bench.arm.name == "hiwin_ra605" and bench.arm.joint_names == ("j1", "j2", "j3", "j4", "j5", "j6")
+    assert [link.upper for link in bench.arm.dh.links] == [j["upper"] for j in bench.driver["joints"]]
+    ik = bench.arm.solve(bench.arm.ready, np.zeros(6))
+    assert ik.ok and bench.driver["gripper"]["kind"] == "digital_output"

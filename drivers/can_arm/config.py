@@ -27,6 +27,7 @@ from drivers.can_arm.profile import CAN_BITRATES, HOST_NODE_ID
 from drivers.can_arm.units import Scale
 from drivers.config_schema import GearRatio, Schema, bad_value, error_line
 from drivers.errors import ConfigError
+from drivers.jaw import jaw_closure, jaw_position
 
 GRIPPER_NAME = "gripper"
 """The gripper drive's name in fault messages (no joint may take it when there is a gripper)."""
@@ -116,12 +117,11 @@ class DriveGripper:
 
     def target_increments(self, closure: float) -> int:
         """The target position of a closure in [0, 1] (round half to even)."""
-        return round(self.open_increments + closure * (self.closed_increments - self.open_increments))
+        return jaw_position(self.open_increments, self.closed_increments, closure)
 
     def closure(self, increments: int) -> float:
         """The closure of a position: 0.0 at the open end, 1.0 at the closed end (clipped to [0, 1])."""
-        value = (increments - self.open_increments) / (self.closed_increments - self.open_increments)
-        return min(max(value, 0.0), 1.0)
+        return jaw_closure(self.open_increments, self.closed_increments, increments)
 
 
 @dataclass(frozen=True)

@@ -45,6 +45,7 @@ from drivers.dynamixel.control_table import (
     watchdog_counts,
 )
 from drivers.errors import ConfigError
+from drivers.jaw import jaw_closure, jaw_position
 
 GRIPPER_NAME = "gripper"
 """The gripper's name in fault messages (no joint may take it when there is a gripper)."""
@@ -144,12 +145,11 @@ class ServoGripper:
 
     def target_counts(self, closure: float) -> int:
         """Goal Position of a closure in [0, 1] (round half to even)."""
-        return round(self.open_counts + closure * (self.closed_counts - self.open_counts))
+        return jaw_position(self.open_counts, self.closed_counts, closure)
 
     def closure(self, counts: int) -> float:
         """Closure of a Present Position: 0.0 at the open end, 1.0 at the closed end (clipped to [0, 1])."""
-        value = (counts - self.open_counts) / (self.closed_counts - self.open_counts)
-        return min(max(value, 0.0), 1.0)
+        return jaw_closure(self.open_counts, self.closed_counts, counts)
 
 
 @dataclass(frozen=True)

@@ -19,6 +19,7 @@ from pydantic import Field, ValidationError, field_validator, model_validator
 
 from drivers.config_schema import GearRatio, Schema, bad_value, error_line
 from drivers.errors import ConfigError
+from drivers.jaw import jaw_closure, jaw_position
 from drivers.pulse_card.wire import AxisConfig
 
 
@@ -118,11 +119,11 @@ class StepperGripper:
 
     def target_steps(self, closure: float) -> int:
         """Absolute step target of a closure in [0, 1] (round half to even)."""
-        return round(self.open_steps + closure * (self.closed_steps - self.open_steps))
+        return jaw_position(self.open_steps, self.closed_steps, closure)
 
     def closure(self, steps: int) -> float:
         """Closure of a step counter: 0.0 at the open end, 1.0 at the closed end."""
-        return (steps - self.open_steps) / (self.closed_steps - self.open_steps)
+        return jaw_closure(self.open_steps, self.closed_steps, steps, clip=False)
 
 
 @dataclass(frozen=True)
