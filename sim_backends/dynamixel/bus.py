@@ -33,7 +33,6 @@ from __future__ import annotations
 
 import contextlib
 import fcntl
-import logging
 import os
 import struct
 import termios
@@ -41,18 +40,13 @@ import threading
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Self
 
 from sim_backends.dynamixel.dispatch import Dispatcher, Reply
 from sim_backends.dynamixel.faults import HARDWARE_ERROR_BITS, DynamixelFaultPlan
 from sim_backends.dynamixel.packet import BROADCAST_ID, CrcFailure, Packet, PacketParser
 from sim_backends.dynamixel.servo import BAUD_RATES, DEFAULT_FIRMWARE, Servo
-from sim_backends.pty_port import PtyPort
+from sim_backends.pty_server import PtyServer
 
-_log = logging.getLogger(__name__)
-
-_READ_TIMEOUT_S = 0.001
-_READ_CHUNK = 4096
 _MODES = ("lockstep", "realtime")
 _SPEEDS = {getattr(termios, f"B{n}"): n for n in BAUD_RATES.values() if hasattr(termios, f"B{n}")}
 _BOTHER = 0o010000
@@ -125,7 +119,7 @@ def _host_speed(fd: int) -> int | None:
     return _SPEEDS.get(speed)
 
 
-class DynamixelBusEmulator:
+class DynamixelBusEmulator(PtyServer[DynamixelFaultPlan]):
     """Servos on a pty; ``with DynamixelBusEmulator([ServoSpec(1), ServoSpec(2)]) as bus:``."""
 
     def __init__(self, servos: Sequence[ServoSpec | int], *, mode: str = "lockstep", period_s: float = 0.02,
@@ -146,6 +140,7 @@ class DynamixelBusEmulator:
         ids = [s.id for s in specs]
         if len(set(ids)) != len(ids):
             raise ValueError(f"servo IDs must be unique, got {ids}")
+        super().__init__(faults if faults is not None else DynamixelFaultPlan(seed=seed))
         self.mode = mode
         self.period_s = float(period_s)
         self.baudrate = baudrate
@@ -153,55 +148,20 @@ class DynamixelBusEmulator:
         self._sim_time = 0.0
         self._servos = [Servo(s.id, model=s.model, shaft=s.shaft, firmware=s.firmware, settings=s.settings,
                               baud_index=index if s.baudrate is None else s.baudrate) for s in specs]
-        self._faults = faults if faults is not None else DynamixelFaultPlan(seed=seed)
-        self._lock = threading.RLock()
         self._parser = PacketParser()
         self._dispatch = Dispatcher()
-        self._port = PtyPort()
-        self._device_path = self._port.device_path
         self._speed_fd: int | None = os.open(self._device_path, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)
         self._rx_speed: int | None = None
-        self._thread: threading.Thread | None = None
         self._idle = threading.Condition()
         self._idle_reads = 0
-        self._stop = threading.Event()
-        self._unplug = threading.Event()
-        self._done = threading.Event()
         self._rx_packets = 0
         self._replies_sent = 0
         self._baud_mismatch = 0
         self._ignored_silent = 0
         self._periods = 0
         self._extra = {"crc_errors": 0, "bad_length": 0, "bad_header": 0, "timeouts": 0, "garbage_bytes": 0}
-        self.error: BaseException | None = None
-        """The exception that ended the server thread, if one did (it is also logged)."""
 
     # ----------------------------------------------------------------- lifecycle
-
-    @property
-    def device_path(self) -> str:
-        """The pty slave path a host opens (dynamixel-sdk ``PortHandler``, pyserial)."""
-        return self._device_path
-
-    @property
-    def lock(self) -> threading.RLock:
-        """The lock around servos and fault plan, for multi-step inspection."""
-        return self._lock
-
-    @property
-    def faults(self) -> DynamixelFaultPlan:
-        """The live fault plan; change its fields while holding :attr:`lock`."""
-        return self._faults
-
-    @faults.setter
-    def faults(self, plan: DynamixelFaultPlan) -> None:
-        with self._lock:
-            self._faults = plan
-
-    @property
-    def running(self) -> bool:
-        """True while the server thread is serving."""
-        return self._thread is not None and self._thread.is_alive()
 
     @property
     def time(self) -> float:
@@ -213,33 +173,6 @@ class DynamixelBusEmulator:
         """The servos' present IDs, in power-on order."""
         with self._lock:
             return tuple(s.id for s in self._servos)
-
-    def start(self) -> Self:
-        """Start serving in a daemon thread; returns self. A second call is a no-op."""
-        if self._thread is None and not self._done.is_set():
-            self._thread = threading.Thread(target=self._serve, name=f"dynamixel-bus {self._device_path}",
-                                            daemon=True)
-            self._thread.start()
-        return self
-
-    def stop(self) -> None:
-        """Stop serving, join the thread and close the pty. Idempotent."""
-        self._stop.set()
-        if self._thread is not None and self._thread is not threading.current_thread():
-            self._thread.join()
-        self._close()
-
-    def unplug(self) -> None:
-        """Hang up the pty, as if the USB cable were pulled; the host's I/O then fails."""
-        self._unplug.set()
-        if self.running and self._thread is not threading.current_thread():
-            self._done.wait()
-        else:
-            self._close()
-
-    def wait(self, timeout: float | None = None) -> bool:
-        """Block until the emulator is stopped or unplugged; False on timeout."""
-        return self._done.wait(timeout)
 
     def wait_idle(self, timeout: float = 1.0) -> bool:
         """Block until every byte the host wrote before this call has been read and executed.
@@ -259,19 +192,13 @@ class DynamixelBusEmulator:
         return True
 
     def _close(self) -> None:
-        self._port.close()
+        """The pty and the descriptor the line speed is read through."""
         with self._lock:
             if self._speed_fd is not None:
                 with contextlib.suppress(OSError):
                     os.close(self._speed_fd)
                 self._speed_fd = None
-        self._done.set()
-
-    def __enter__(self) -> Self:
-        return self.start()
-
-    def __exit__(self, *exc_info: object) -> None:
-        self.stop()
+        super()._close()
 
     # ----------------------------------------------------------------- test hooks
 
@@ -347,25 +274,17 @@ class DynamixelBusEmulator:
 
     # ----------------------------------------------------------------- server thread
 
-    def _serve(self) -> None:
-        try:
-            while not self._stop.is_set() and not self._unplug.is_set():
-                data = self._port.read(_READ_CHUNK, _READ_TIMEOUT_S)
-                for reply in self._process(data):
-                    if reply.delay_s > 0 and self.mode == "realtime":
-                        time.sleep(reply.delay_s)
-                    self._port.write(reply.data)
-                if not data:
-                    with self._idle:
-                        self._idle_reads += 1
-                        self._idle.notify_all()
-        except Exception as exc:  # a bug in a servo must not vanish with its thread
-            self.error = exc
-            _log.exception("dynamixel bus emulator on %s stopped", self._device_path)
-        finally:
-            if self._unplug.is_set():
-                self._close()
-            self._done.set()
+    thread_name = "dynamixel bus"
+
+    def _serve_bytes(self, data: bytes) -> None:
+        for reply in self._process(data):
+            if reply.delay_s > 0 and self.mode == "realtime":
+                time.sleep(reply.delay_s)
+            self._port.write(reply.data)
+        if not data:
+            with self._idle:
+                self._idle_reads += 1
+                self._idle.notify_all()
 
     def _process(self, data: bytes) -> list[Reply]:
         """Feed received bytes (or the idle line) to the parser; return the replies to send."""

@@ -10,21 +10,13 @@ while the host talks to it.
 
 from __future__ import annotations
 
-import logging
-import threading
 import time
 from dataclasses import dataclass
-from typing import Self
 
-from sim_backends.pty_port import PtyPort
+from sim_backends.pty_server import PtyServer
 from sim_backends.pulse_card.card import DEFAULT_MODEL, DEFAULT_SERIAL, PulseCard, parse_mode
 from sim_backends.pulse_card.faults import FaultPlan
 from sim_backends.pulse_card.receiver import Frame, Receiver, encode_frame
-
-_log = logging.getLogger(__name__)
-
-_READ_TIMEOUT_S = 0.001
-_READ_CHUNK = 4096
 
 
 @dataclass(frozen=True, slots=True)
@@ -49,7 +41,7 @@ class EmulatorStats:
     """Good frames ignored because the card was silent."""
 
 
-class PulseCardEmulator:
+class PulseCardEmulator(PtyServer[FaultPlan]):
     """A :class:`PulseCard` behind a :class:`PtyPort`; ``with PulseCardEmulator() as emu:``."""
 
     def __init__(
@@ -68,89 +60,17 @@ class PulseCardEmulator:
         a given plan keeps its own seed. ValueError on a bad ``mode`` or card argument.
         """
         parse_mode(mode)
+        super().__init__(faults if faults is not None else FaultPlan(seed=seed))
         self.mode = mode
         self.card = PulseCard(
             n_axes, mode=mode, serial_number=serial_number, model=model, epoch=time.monotonic()
         )
-        self._faults = faults if faults is not None else FaultPlan(seed=seed)
-        self._lock = threading.RLock()
         self._receiver = Receiver()
-        self._port = PtyPort()
-        self._device_path = self._port.device_path
-        self._thread: threading.Thread | None = None
-        self._stop = threading.Event()
-        self._unplug = threading.Event()
-        self._done = threading.Event()
         self._rx_frames = 0
         self._replies_sent = 0
         self._extra_crc = 0
         self._extra_framing = 0
         self._ignored_silent = 0
-        self.error: BaseException | None = None
-        """The exception that ended the server thread, if one did (it is also logged)."""
-
-    # ----------------------------------------------------------------- lifecycle
-
-    @property
-    def device_path(self) -> str:
-        """The pty slave path a host opens with pyserial."""
-        return self._device_path
-
-    @property
-    def faults(self) -> FaultPlan:
-        """The live :class:`FaultPlan`; change its fields while holding :attr:`lock`."""
-        return self._faults
-
-    @faults.setter
-    def faults(self, plan: FaultPlan) -> None:
-        with self._lock:
-            self._faults = plan
-
-    @property
-    def lock(self) -> threading.RLock:
-        """The lock around card and fault state, for multi-step inspection."""
-        return self._lock
-
-    @property
-    def running(self) -> bool:
-        """True while the server thread is serving."""
-        return self._thread is not None and self._thread.is_alive()
-
-    def start(self) -> Self:
-        """Start serving in a daemon thread; returns self. A second call is a no-op."""
-        if self._thread is None and not self._done.is_set():
-            self._thread = threading.Thread(
-                target=self._serve, name=f"pulse-card-emulator {self._device_path}", daemon=True
-            )
-            self._thread.start()
-        return self
-
-    def stop(self) -> None:
-        """Stop serving, join the thread and close the pty. Idempotent."""
-        self._stop.set()
-        if self._thread is not None and self._thread is not threading.current_thread():
-            self._thread.join()
-        self._port.close()
-        self._done.set()
-
-    def unplug(self) -> None:
-        """Hang up the pty, as if the USB cable were pulled; the host's I/O then fails."""
-        self._unplug.set()
-        if self.running and self._thread is not threading.current_thread():
-            self._done.wait()
-        else:
-            self._port.close()
-            self._done.set()
-
-    def wait(self, timeout: float | None = None) -> bool:
-        """Block until the emulator is stopped or unplugged; False on timeout."""
-        return self._done.wait(timeout)
-
-    def __enter__(self) -> Self:
-        return self.start()
-
-    def __exit__(self, *exc_info: object) -> None:
-        self.stop()
 
     # ----------------------------------------------------------------- fault injection
 
@@ -202,20 +122,11 @@ class PulseCardEmulator:
 
     # ----------------------------------------------------------------- server thread
 
-    def _serve(self) -> None:
-        try:
-            while not self._stop.is_set() and not self._unplug.is_set():
-                data = self._port.read(_READ_CHUNK, _READ_TIMEOUT_S)
-                replies = self._process(data, time.monotonic())
-                for frame in replies:
-                    self._port.write(frame)
-        except Exception as exc:  # a bug in the card must not vanish with its thread
-            self.error = exc
-            _log.exception("pulse card emulator on %s stopped", self._device_path)
-        finally:
-            if self._unplug.is_set():
-                self._port.close()
-            self._done.set()
+    thread_name = "pulse-card emulator"
+
+    def _serve_bytes(self, data: bytes) -> None:
+        for frame in self._process(data, time.monotonic()):
+            self._port.write(frame)
 
     def _process(self, data: bytes, now: float) -> list[bytes]:
         """Feed received bytes to the card; return the reply frames to send."""
