@@ -3,14 +3,17 @@
 from __future__ import annotations
 
 import os
-import sys
-import threading
+import time
 from collections.abc import Iterator
 
 import pytest
 import serial
+import serial.serialutil
 
 from drivers.serial_port import MIN_WRITE_TIMEOUT_S, open_serial
+
+#: one scheduling or GIL pause [s], as long as a garbage collection or a compressed chunk
+PAUSE_S = 0.15
 
 
 @pytest.fixture
@@ -24,41 +27,35 @@ def pty() -> Iterator[tuple[int, str]]:
         os.close(master)
 
 
-def _write_while_the_gil_is_hogged(port: serial.SerialBase, master: int) -> None:
-    """Short writes while another thread holds the GIL for 150 ms at a time (one in a few
-    writes at least hands the GIL over; 20 writes make a pause all but certain).
+@pytest.fixture
+def paused_clock(monkeypatch: pytest.MonkeyPatch) -> None:
+    """pyserial's timeout clock sees a PAUSE_S pause between any two of its readings.
 
-    pyserial releases the GIL in os.write and checks its write timeout after getting it back; a
-    50 ms timeout has then expired although the bytes went out.
+    A real pause (another thread holding the GIL) happens only when the scheduler says so, which
+    made the test depend on the machine's load; this one happens every time. The port, the pty
+    and pyserial's write are real.
     """
-    previous = sys.getswitchinterval()
-    sys.setswitchinterval(0.15)
-    stop = threading.Event()
-
-    def hog() -> None:
-        while not stop.is_set():
-            pass
-
-    thread = threading.Thread(target=hog)
-    thread.start()
-    try:
-        for _ in range(20):
-            port.write(b"\x7e" * 16)
-            assert os.read(master, 64) == b"\x7e" * 16  # every byte arrived
-    finally:
-        stop.set()
-        thread.join()
-        sys.setswitchinterval(previous)
+    pauses = iter(range(1_000_000))
+    start = time.monotonic()
+    monkeypatch.setattr(serial.serialutil.Timeout, "TIME",
+                        staticmethod(lambda: start + PAUSE_S * next(pauses)))
 
 
-def test_a_gil_pause_during_a_write_is_not_a_write_timeout(pty: tuple[int, str]) -> None:
+def _write_sixteen_bytes(port: serial.SerialBase, master: int) -> None:
+    port.write(b"\x7e" * 16)
+    assert os.read(master, 64) == b"\x7e" * 16  # every byte arrived
+
+
+def test_a_pause_during_a_write_is_not_a_write_timeout(pty: tuple[int, str],
+                                                        paused_clock: None) -> None:
     master, path = pty
     raw = serial.serial_for_url(path, baudrate=1_000_000, timeout=0.05, write_timeout=0.05)
     with pytest.raises(serial.SerialTimeoutException, match="Write timeout"):  # the pitfall itself
-        _write_while_the_gil_is_hogged(raw, master)
+        raw.write(b"\x7e" * 16)
     raw.close()
     assert os.read(master, 64) == b"\x7e" * 16  # the "timed out" write had gone out all the same
     port = open_serial(path, 1_000_000, 0.05)
     assert port.timeout == 0.05 and port.write_timeout == MIN_WRITE_TIMEOUT_S
-    _write_while_the_gil_is_hogged(port, master)  # the same pauses: no error
+    for _ in range(3):
+        _write_sixteen_bytes(port, master)  # the same pauses: no error
     port.close()
