@@ -12,17 +12,26 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, ClassVar, Literal
 
 import numpy as np
 
 from control.kinematics import DHArm, ToolPose
+from control.servo_task import ServoTask
 from control.task import GripperCommand, PickPlaceTask
 from control.vision.pipeline import Detection
 
 Status = Literal["running", "done", "failed"]
 OrientationEstimator = Callable[..., Any]
+#: what a controller is given to do: one pick-and-place, or one visual servo to a desired image
+Task = PickPlaceTask | ServoTask
+#: the task kinds a scenario's job hands out (`Controller.task_kind`)
+TASK_KINDS: tuple[str, ...] = ("pick_place", "servo")
+
+
+class ControllerOptionError(ValueError):
+    """A scenario's [controller] option is unknown, mistyped or out of range (one line)."""
 
 
 @dataclass(frozen=True)
@@ -35,7 +44,8 @@ class ControllerSetup:
     `lever_arm` [m per rad] how far the tool moves per radian of any one joint, at most;
     `reference_pixel` [px] where an object right under the jaws appears in the gripper camera at the
     travel height; `state_timeout_periods` how long one step of the task may last; `options` the
-    scenario's free-form settings for this controller.
+    scenario's [controller] settings, as `Controller.parse_options` returned them; `camera_matrix`
+    (3x3 K [px]) and `tool_from_camera` (4x4, the hand-eye transform) describe the gripper camera.
     """
 
     arm: DHArm
@@ -45,7 +55,9 @@ class ControllerSetup:
     lever_arm: float
     reference_pixel: tuple[float, float]
     state_timeout_periods: int = 1500
-    options: Mapping[str, Any] = field(default_factory=dict)
+    options: Any = None
+    camera_matrix: np.ndarray | None = None
+    tool_from_camera: np.ndarray | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -53,7 +65,9 @@ class ControllerInput:
     """One period's measurements: joint state [rad, rad/s] and jaw closure (0 open .. 1 closed, None
     without a gripper); `planned` is where the motion the device accepted ends (a queueing device
     runs ahead of `positions`); `detections` are the gripper camera's detections of the task's
-    object, re-expressed at the pose the next command starts from (None when not asked for)."""
+    object, re-expressed at the pose the next command starts from (None when not asked for).
+    A servo task's input has `features` instead: (N, 2) [px] in the task's label order, and on an
+    emulated bench `feature_depths` (N,) [m], the true depths (None where the bench cannot know)."""
 
     period: int
     time: float
@@ -63,6 +77,8 @@ class ControllerInput:
     planned: np.ndarray
     gripper: float | None
     detections: tuple[Detection, ...] | None = None
+    features: np.ndarray | None = None
+    feature_depths: np.ndarray | None = None
 
     @property
     def stationary(self) -> bool:
@@ -108,15 +124,18 @@ class ControllerOutput:
 
 
 class Controller(ABC):
-    """A pick-and-place controller: one task (object) at a time, one `step` per control period.
+    """A controller: one task at a time (an object to pick and place, a start to servo from), one
+    `step` per control period.
 
-    Class attributes say what it needs from the bench: `vision_labels`, the shape model's label set
-    its detections use; `orientation`, the estimator of an object's angle in the image (None: no
+    Class attributes say what it needs from the bench: `task_kind`, the kind of task it does
+    ("pick_place" or "servo", `TASK_KINDS`); `vision_labels`, the shape model's label set its
+    detections use; `orientation`, the estimator of an object's angle in the image (None: no
     angle); `travel_height` [m], the tool height it looks down from with the gripper camera (the
     emulated camera mount is placed for it).
     """
 
     name: ClassVar[str]
+    task_kind: ClassVar[str] = "pick_place"
     vision_labels: ClassVar[str]
     orientation: ClassVar[OrientationEstimator | None] = None
     travel_height: ClassVar[float]
@@ -124,9 +143,17 @@ class Controller(ABC):
     def __init__(self, setup: ControllerSetup) -> None:
         self.setup = setup
 
+    @classmethod
+    def parse_options(cls, options: Mapping[str, Any]) -> Any:
+        """The scenario's [controller] table, checked (`ControllerOptionError`, one line) and in the
+        form the controller keeps in `setup.options`; by default a controller takes none."""
+        if options:
+            raise ControllerOptionError(f"controller {cls.name!r} takes no options (got {', '.join(options)})")
+        return None
+
     @abstractmethod
-    def begin(self, task: PickPlaceTask) -> None:
-        """Start the pick-and-place of one object."""
+    def begin(self, task: Task) -> None:
+        """Start one task (a `PickPlaceTask` or a `ServoTask`, as `task_kind` says)."""
 
     @abstractmethod
     def wants_view(self) -> bool:

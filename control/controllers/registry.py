@@ -18,6 +18,9 @@ ENTRY_POINT_GROUP = "hil.controllers"
 BUILTIN_CONTROLLERS: dict[str, str] = {
     "hardware_aware": "control.controllers.tsai:TsaiHardwareAware",
     "ideal": "control.controllers.tsai:TsaiIdeal",
+    "ibvs": "control.controllers.pan:IbvsController",
+    "fcmac_ts": "control.controllers.pan:FcmacTsController",
+    "cmac": "control.controllers.pan:CmacController",
 }
 
 

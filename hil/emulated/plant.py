@@ -31,6 +31,7 @@ class EmulatedPlant(Plant):
     """The emulated arm, the point world and two synthetic cameras (seeded: `seed`, `seed + 1`)."""
 
     trains_missing_model = True
+    ground_truth = True
 
     def __init__(self, bench: BenchConfig, cell: WorkCell, stack: contextlib.ExitStack, *, seed: int = 0,
                  now: Callable[[], float] = time.monotonic) -> None:
@@ -84,8 +85,7 @@ class EmulatedPlant(Plant):
         """Step the world with the tool where the true joints put it and the jaws as closed as they are."""
         assert self.arm is not None, "connect() first"
         closure = self.arm.true_gripper_closure()
-        assert closure is not None  # run_bench refuses a bench without a gripper
-        self.world.step(tool[:3, 3], yaw_of(tool), closure)
+        self.world.step(tool[:3, 3], yaw_of(tool), 0.0 if closure is None else closure)
 
     def judge(self, name: str, done: bool) -> list[Judgement]:
         """Every release since the last call, as the world saw it (the ground truth)."""

@@ -1,4 +1,4 @@
-"""`run_bench`: assemble a bench from its files, run the scenario's tasks, tear it all down.
+"""`run_bench`: assemble a bench from its files, run the scenario's job, tear it all down.
 
 The one place that wires plant (arm and cameras), driver, detector, controller, supervisor,
 recorder and clock together, by the names the bench and scenario files give; every exit path
@@ -11,7 +11,6 @@ recording; the fault is in `RunResult.faults`.
 from __future__ import annotations
 
 import contextlib
-import sys
 import time
 from pathlib import Path
 from typing import Any, TextIO
@@ -19,18 +18,16 @@ from typing import Any, TextIO
 import numpy as np
 
 from control.controllers import ControllerSetup, UnknownController, controller_class
-from control.vision.calibration import CalibrationError, calibrate_table
 from drivers import ArmDriver
 from drivers.errors import BenchFault
-from hil.run.cameras import gripper_mount
 from hil.run.clocks import LockstepClock, RealtimeClock
 from hil.run.config import BenchConfig, ScenarioConfig
-from hil.run.detector import load_detector
+from hil.run.jobs import job_class
 from hil.run.loop import BenchLoop, BenchParts, Injector
 from hil.run.plant import plant_class
 from hil.run.result import Fault, RunResult
 from hil.run.supervisor import Supervisor
-from hil.run.tasks import RunError, make_workcell, plan_tasks
+from hil.run.tasks import RunError, make_workcell
 from hil.run.telemetry import Telemetry
 from recordings import Recorder
 
@@ -46,9 +43,6 @@ def run_bench(bench: BenchConfig, scenario: ScenarioConfig, out: Path, *, seed: 
     that cannot be opened, an unknown controller or a scene the overhead camera cannot calibrate
     on is bad input (`BenchConfigError`), raised before the arm moves.
     """
-    if "gripper" not in bench.driver:
-        raise RunError(f"{bench.path}: [driver.gripper]: pick-and-place needs a gripper; add the table "
-                       "(see the built-in bench files in hil/configs/)")
     try:
         controller_cls = controller_class(scenario.controller)
     except UnknownController as exc:
@@ -56,18 +50,18 @@ def run_bench(bench: BenchConfig, scenario: ScenarioConfig, out: Path, *, seed: 
     seed = scenario.seed if seed is None else seed
     plant_cls = plant_class(bench.kind)
     use_realtime = (bench.clock == "realtime" if realtime is None else realtime) or plant_cls.wall_clock_only
-    detector = load_detector(bench, controller_cls, progress or sys.stderr, plant_cls.trains_missing_model)
     cell = make_workcell(scenario, seed)
-    names = scenario.tasks or tuple(o.name for o in cell.objects)
+    job = job_class(scenario.job)(bench, scenario, cell, controller_cls, plant_cls.trains_missing_model, progress)
     clock: LockstepClock = RealtimeClock(bench.period_s) if use_realtime else LockstepClock(bench.period_s)
-    result = RunResult(objects_total=len(names), recording=str(out), controller=scenario.controller, seed=seed,
-                       clock=clock.name, min_placed=scenario.min_placed)
+    result = RunResult(objects_total=job.total if scenario.job == "pick_place" else 0, recording=str(out),
+                       controller=scenario.controller, seed=seed, clock=clock.name, min_placed=scenario.min_placed,
+                       job=scenario.job, starts_total=job.total if scenario.job == "servo" else 0)
     attachments = {"bench.toml": bench.path.read_text(), "scenario.toml": scenario.path.read_text()}
     with contextlib.ExitStack() as stack:
         plant = plant_cls(bench, cell, stack, seed=seed, now=clock.now)  # opens the cameras, not the arm
         run_info = {"clock": clock.name, "seed": seed, "driver": bench.driver.get("driver", ""),
                     "device": plant.device, "bench_kind": bench.kind, "scenario": str(scenario.path),
-                    "bench": str(bench.path), "controller": scenario.controller}
+                    "bench": str(bench.path), "controller": scenario.controller, "job": scenario.job}
         wall0 = time.perf_counter()
         recorder = Recorder(out, run_info=run_info, attachments=attachments)
         stack.callback(lambda: recorder.close(result.summary()))
@@ -83,42 +77,28 @@ def run_bench(bench: BenchConfig, scenario: ScenarioConfig, out: Path, *, seed: 
             if progress is not None:
                 wall = time.perf_counter() - wall0
                 speed = clock.now() / wall if wall > 0 else 0.0
-                print(f"\rhil run: {result.objects_placed}/{result.objects_total} placed, "
+                print(f"\rhil run: {job.progress_line(result)}, "
                       f"sim {clock.now():7.1f} s, {speed:5.1f}x real time", end="", file=progress, flush=True)
 
-        top = max((o.visible_height for o in cell.objects), default=0.035)
+        hand_eye = job.mount.camera_pose(np.eye(4))
+        try:
+            controller = controller_cls(_controller_setup(bench, scenario, driver, hand_eye))
+        except ValueError as exc:  # e.g. a model file that does not fit this arm: before the arm moves
+            raise RunError(f"{scenario.path}: [controller]: {exc}") from None
         parts = BenchParts(
-            plant=plant, driver=driver, controller=controller_cls(_controller_setup(bench, scenario, driver)),
-            arm=bench.arm, supervisor=_supervisor(bench, driver),
+            plant=plant, driver=driver, controller=controller, arm=bench.arm, supervisor=_supervisor(bench, driver),
             telemetry=Telemetry(recorder, clock, driver.joint_names, bench.record_every), clock=clock,
-            detector=detector, mount=gripper_mount(bench, controller_cls.travel_height, top),
-            gripper_matrix=bench.gripper.matrix, gripper_dist=bench.gripper.dist_coeffs)
+            detector=getattr(job, "detector", None), mount=job.mount, gripper_matrix=bench.gripper.matrix,
+            gripper_dist=bench.gripper.dist_coeffs, tool_from_camera=hand_eye)
         loop = BenchLoop(parts, period_s=bench.period_s, max_periods=scenario.max_periods, inject=inject,
                          progress=show)
         try:
-            loop.log("INFO", "bench", f"run start: {len(names)} objects, controller {scenario.controller}, "
+            loop.log("INFO", "bench", f"run start: {job.start_line()}, controller {scenario.controller}, "
                      f"clock {clock.name}, seed {seed}, {bench.kind} bench on {plant.device}")
             clock.start()
-            loop.move_to(bench.arm.ready)
-            image = plant.overhead.read().image
-            parts.telemetry.image("overhead", image)
-            try:
-                calib = calibrate_table(image, cell.marker_corners(), bench.overhead.matrix,
-                                        bench.overhead.dist_coeffs)
-            except CalibrationError as exc:
-                raise RunError(f"overhead camera: table calibration failed: {exc}") from None
-            if loop.overhead_pose is None:
-                loop.overhead_pose = calib.world_from_camera
-            loop.log("INFO", "calibration", f"overhead camera: {len(calib.marker_ids)} markers, "
-                     f"rms {calib.rms_px:.2f} px")
-            objects = {o.name: o for o in cell.objects}
-            for name, task in plan_tasks(cell, names, detector(image), calib):
-                end = loop.pick_and_place(objects[name], task)
-                result.object_states[name] = end.state
-                result.placements += [j.summary() for j in loop.judge(name, end)]
-                show()
+            job.run(loop, result, show)
             driver.stop()
-            loop.log("INFO", "bench", f"run end: {result.objects_placed}/{result.objects_total} placed")
+            loop.log("INFO", "bench", f"run end: {job.end_line(result)}")
         except BenchFault as exc:
             result.faults.append(Fault(exc.device, exc.cause, clock.periods))
             action = _stop(driver)
@@ -138,12 +118,15 @@ def run_bench(bench: BenchConfig, scenario: ScenarioConfig, out: Path, *, seed: 
     return result
 
 
-def _controller_setup(bench: BenchConfig, scenario: ScenarioConfig, driver: ArmDriver) -> ControllerSetup:
-    """What the controller learns of this bench: the arm model, Ts, and how slow its coarsest joint goes."""
+def _controller_setup(bench: BenchConfig, scenario: ScenarioConfig, driver: ArmDriver,
+                      tool_from_camera: np.ndarray) -> ControllerSetup:
+    """What the controller learns of this bench: the arm model, Ts, how slow its coarsest joint goes,
+    the gripper camera (intrinsics and hand-eye transform) and the scenario's [controller] options."""
     return ControllerSetup(arm=bench.arm.dh, period_s=bench.period_s, joint_names=driver.joint_names,
                            slowest_joint_speed=max(j.slowest_speed(bench.period_s) for j in driver.joints),
                            lever_arm=bench.arm.lever_arm, reference_pixel=bench.reference_pixel,
-                           state_timeout_periods=scenario.state_timeout_periods)
+                           state_timeout_periods=scenario.state_timeout_periods, options=scenario.controller_options,
+                           camera_matrix=bench.gripper.matrix, tool_from_camera=tool_from_camera)
 
 
 def _supervisor(bench: BenchConfig, driver: ArmDriver) -> Supervisor:

@@ -8,20 +8,20 @@ problem is one line naming the file, the key and what was expected (`ConfigFileE
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from pydantic import ValidationError
 
-from control.controllers import available_controllers
+from control.controllers import ControllerOptionError, UnknownController, available_controllers, controller_class
 from drivers import ConfigError, make_driver
 from drivers.config_schema import error_line
 from hil.run.arm_model import ArmModel, ArmModelError, arm_model
 from hil.run.builtin_files import DEFAULT_BENCH_FILE, DEFAULT_SCENARIO_FILE
 from hil.run.config_files import BenchConfigError, builtin_config, load_toml
-from hil.run.file_schemas import BenchFile, Camera, ScenarioFile
+from hil.run.file_schemas import BUILTIN_WORKCELLS, BenchFile, Camera, ScenarioFile, Servo
 from sim_backends.workcell import WorkCellError, load_workcell
 
 
@@ -105,7 +105,8 @@ class BenchConfig:
 
 @dataclass(frozen=True)
 class ScenarioConfig:
-    """The scenario file: work cell, seed, task list, controller, success criteria."""
+    """The scenario file: job, work cell, seed, task list, controller and its options, success criteria,
+    and a servo job's [servo] table."""
 
     path: Path
     workcell: str
@@ -115,6 +116,9 @@ class ScenarioConfig:
     state_timeout_periods: int
     max_periods: int
     min_placed: int
+    job: str = "pick_place"
+    servo: Servo = field(default_factory=Servo)
+    controller_options: Any = None
 
 
 def load_bench(path: str | Path | None = None) -> BenchConfig:
@@ -154,11 +158,20 @@ def load_scenario(path: str | Path | None = None) -> ScenarioConfig:
     except ValidationError as exc:
         raise ConfigFileError(error_line(exc, str(p), model=ScenarioFile)) from None
     sc = file.scenario
-    if sc.workcell not in ("default", "random"):
+    try:
+        cls = controller_class(sc.controller)
+        options = cls.parse_options(file.controller)
+    except (UnknownController, ControllerOptionError) as exc:
+        raise ConfigFileError(f"{p}: {exc}") from None
+    if cls.task_kind != sc.job:
+        raise ConfigFileError(f"{p}: scenario.controller: {sc.controller!r} does {cls.task_kind} tasks, but "
+                              f"scenario.job is {sc.job!r}")
+    if sc.workcell not in BUILTIN_WORKCELLS:
         try:  # a bad work-cell file is refused now, before anything starts
             load_workcell(sc.workcell)
         except WorkCellError as exc:
             raise ConfigFileError(str(exc)) from None
     return ScenarioConfig(path=p, workcell=sc.workcell, seed=sc.seed, tasks=tuple(sc.tasks), controller=sc.controller,
                           state_timeout_periods=sc.state_timeout_periods, max_periods=sc.max_periods,
-                          min_placed=file.success.min_placed)
+                          min_placed=file.success.min_placed, job=sc.job, servo=file.servo,
+                          controller_options=options)

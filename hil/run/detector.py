@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+from pathlib import Path
 from typing import TextIO
 
 from control.controllers import Controller
@@ -12,12 +13,19 @@ from hil.run.config import BenchConfig
 
 
 def load_detector(bench: BenchConfig, controller: type[Controller], err: TextIO, may_train: bool) -> ShapeDetector:
-    """The controller's shape model (`vision_labels`); with `may_train` (an emulated bench) a missing
-    one is trained once on rendered work cells, otherwise the bench refuses (`ModelError`)."""
+    """The controller's shape detector: its label set's model (`load_shape_model`) and orientation estimator."""
+    model = load_shape_model(bench, controller.vision_labels, err, may_train)
+    return ShapeDetector(model, orientation=controller.orientation)
+
+
+def load_shape_model(bench: BenchConfig, labels: str, err: TextIO, may_train: bool,
+                     path: Path | None = None) -> ShapeClassifier:
+    """The SVM shape model of label set `labels` at `path` (None: the bench file's [bench.vision] model,
+    else the label set's default path); with `may_train` (an emulated bench) a missing one is
+    trained once on rendered work cells, otherwise the bench refuses (`ModelError`)."""
     from hil.tools.train_shapes import default_model_path, train_shapes
 
-    labels = controller.vision_labels
-    path = bench.model or default_model_path(labels)
+    path = path or bench.model or default_model_path(labels)
     try:
         model = ShapeClassifier.load(path, labels)
     except ModelError:
@@ -29,4 +37,4 @@ def load_detector(bench: BenchConfig, controller: type[Controller], err: TextIO,
             if train_shapes(path, 0, 60, labels) != 0:
                 raise
         model = ShapeClassifier.load(path, labels)
-    return ShapeDetector(model, orientation=controller.orientation)
+    return model

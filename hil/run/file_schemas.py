@@ -9,9 +9,9 @@ file's directory} (see hil/run/config.py).
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
-from pydantic import Field, ValidationInfo, field_validator
+from pydantic import Field, Strict, ValidationInfo, field_validator
 
 from control.reactive_laws import TABLE_V_X_REF
 from drivers.config_schema import Pair, Schema, bad_value
@@ -161,11 +161,22 @@ class BenchFile(Schema):
     bench: Bench = Field(default_factory=Bench)
 
 
-class Scenario(Schema):
-    """[scenario]: the work cell, the seed, the task list, the controller, the time limits [periods]."""
+#: the built-in work cells a scenario may name (any other name is a work-cell file)
+BUILTIN_WORKCELLS: tuple[str, ...] = ("default", "random", "pan", "pan_interference")
 
+Pose = Annotated[tuple[float, float, float, float], Strict(False)]
+"""A tool pose [x, y, z] m and yaw rad, tool pointing down."""
+
+
+class Scenario(Schema):
+    """[scenario]: the job, the work cell, the seed, the task list, the controller, the time limits [periods]."""
+
+    job: Literal["pick_place", "servo"] = "pick_place"
+    """"pick_place": objects into their holes (Sec. IV of the first seed paper); "servo": a visual servo to
+    a desired image (the second paper's Sec. V)."""
     workcell: str = "default"
-    """"default", "random" or a work-cell file (relative to the scenario file), which becomes its path."""
+    """"default", "random", "pan", "pan_interference" or a work-cell file (relative to the scenario file),
+    which becomes its path."""
     seed: int = 0
     tasks: list[str] = Field(default_factory=list)
     """Object names in pick order; empty: every object of the cell."""
@@ -176,11 +187,12 @@ class Scenario(Schema):
     @field_validator("workcell")
     @classmethod
     def _cell_file(cls, workcell: str, info: ValidationInfo) -> str:
-        if workcell in ("default", "random"):
+        if workcell in BUILTIN_WORKCELLS:
             return workcell
         path = Path(workcell) if Path(workcell).is_absolute() else info.context["directory"] / workcell
         if not path.is_file():
-            raise ValueError(f'"default", "random" or a work-cell file (there is no {path})')
+            raise ValueError(f'{", ".join(f"{chr(34)}{w}{chr(34)}" for w in BUILTIN_WORKCELLS)} or a work-cell file '
+                             f'(there is no {path})')
         return str(path)
 
     @field_validator("controller")
@@ -198,8 +210,31 @@ class Success(Schema):
     min_placed: int = -1
 
 
+class Servo(Schema):
+    """[servo] of a servo job (Pan Sec. V): the goal pose, the start poses, when a start has converged.
+
+    `starts`: "training" (Sec. V.E: `count` points, 8 by default, on a circle of `radius` [m] around
+    the goal in its plane, one training line each), "near_training" (`count` seeded points near
+    those lines, as Fig. 17's new starts) or a list of poses.
+    """
+
+    goal: Pose = (0.30, 0.0, 0.30, 0.0)
+    starts: Literal["training", "near_training"] | list[Pose] = "training"
+    radius: float = Field(0.04, gt=0.0, le=0.5)
+    count: int = Field(8, ge=1, le=64)
+    tolerance_px: float = Field(1.0, gt=0.0)
+    """Converged when the mean feature error is under this [px]."""
+    max_steps: int = Field(600, ge=1)
+    """Servo steps (periods) a start may take before it is given up as not converged."""
+    plane_z: float = 0.0
+    """The world height of the targets' plane [m] (the table)."""
+
+
 class ScenarioFile(Schema):
-    """A scenario file: [scenario] and [success]."""
+    """A scenario file: [scenario], [success], [servo] (a servo job) and [controller] (its options)."""
 
     scenario: Scenario = Field(default_factory=Scenario)
     success: Success = Field(default_factory=Success)
+    servo: Servo = Field(default_factory=Servo)
+    controller: dict[str, Any] = Field(default_factory=dict)
+    """The controller's own options, checked by its `parse_options`."""

@@ -47,10 +47,11 @@ class BenchParts:
     supervisor: Supervisor
     telemetry: Telemetry
     clock: LockstepClock
-    detector: ShapeDetector
+    detector: ShapeDetector | None
     mount: GripperCameraMount
     gripper_matrix: np.ndarray
     gripper_dist: np.ndarray
+    tool_from_camera: np.ndarray
 
 
 class BenchLoop:
@@ -127,6 +128,7 @@ class BenchLoop:
         frame = self.plant.gripper.read()
         now = self.plant.camera_now()
         self.supervisor.camera("gripper", frame.stamp, now)
+        assert self.parts.detector is not None, "a pick-and-place bench has a shape detector"
         dets = [d for d in self.parts.detector(frame.image) if d.colour == obj.colour and d.label == obj.kind]
         if not dets:
             return ()

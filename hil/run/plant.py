@@ -58,11 +58,13 @@ class Plant(ABC):
     the constructor opens the cameras, `connect` the arm (closed by the same exit stack).
     `overhead_pose` is the overhead camera's pose when the plant knows it (None: the table
     calibration solves it). Class attributes: `wall_clock_only` (the plant runs in real time, never
-    lockstep) and `trains_missing_model` (a missing shape model may be trained on the spot).
+    lockstep), `trains_missing_model` (a missing shape model may be trained on the spot) and
+    `ground_truth` (`true_joints` and the world are the truth, not a measurement).
     """
 
     wall_clock_only: ClassVar[bool] = False
     trains_missing_model: ClassVar[bool] = False
+    ground_truth: ClassVar[bool] = False
     overhead: Camera
     gripper: Camera
     overhead_pose: np.ndarray | None = None

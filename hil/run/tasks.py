@@ -13,7 +13,7 @@ from control.vision.pipeline import Detection
 from hil.run.config import ScenarioConfig
 from hil.run.config_files import BenchConfigError
 from sim_backends.workcell import WorkCell, default_workcell, random_workcell
-from sim_backends.workcell.layout import load_workcell
+from sim_backends.workcell.layout import load_workcell, pan_workcell
 
 #: an object's kind -> the shape of its hole
 HOLE_KIND = {"sphere": "round", "cube": "square"}
@@ -29,6 +29,8 @@ def make_workcell(scenario: ScenarioConfig, seed: int) -> WorkCell:
         return default_workcell()
     if scenario.workcell == "random":
         return random_workcell(seed)
+    if scenario.workcell in ("pan", "pan_interference"):
+        return pan_workcell(interference=scenario.workcell == "pan_interference")
     return load_workcell(scenario.workcell)
 
 
