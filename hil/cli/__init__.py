@@ -12,7 +12,7 @@ from drivers.errors import ConfigError, DriverError
 from hil.run.config_files import BenchConfigError
 
 #: sub-command modules, in the order `hil --help` lists them
-COMMANDS = ("demo", "run", "devices", "emulate", "benchmarks", "conformance", "shapes", "recordings")
+COMMANDS = ("demo", "run", "devices", "emulate", "benchmarks", "conformance", "shapes", "recordings", "experiment")
 
 
 def _version() -> str:
