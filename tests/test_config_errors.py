@@ -210,7 +210,8 @@ def test_dynamixel_driver_table_errors(tmp_path: Path, edits: dict[str, Any], ke
     ({"extra": {"a": 1}}, "extra", "one of controller, scenario, servo, success", "unknown key 'extra'"),
     ({"success.min_placed": True}, "success.min_placed", "an integer", "True"),
     ({"scenario.state_timeout_periods": 1.5}, "scenario.state_timeout_periods", "an integer", r"1\.5"),
-    ({"scenario.controller": "fast"}, "scenario.controller", "one of cmac, fcmac_ts, hardware_aware, ibvs, ideal", "'fast'"),
+    ({"scenario.controller": "fast"}, "scenario.controller", "one of cmac, fcmac_ts, hardware_aware, ibvs, ideal",
+     "'fast'"),
     ({"scenario.workcell": "nope.toml"}, "scenario.workcell",
      r'"default", "random", "pan", "pan_interference" or a work-cell file \(there is no .*nope\.toml\)', "'nope.toml'"),
 ])
@@ -273,8 +274,8 @@ def test_hil_run_with_a_bad_scenario_exits_2_with_one_line(tmp_path: Path,
     out = tmp_path / "run.mcap"
     bad = _write(tmp_path, "bad_scenario.toml", '[scenario]\ncontroller = "fast"\n')
     code, err = _run(["run", str(bad), "--out", str(out)], capsys)
-    assert code == 2 and err == [f"hil run: {bad}: scenario.controller: expected one of cmac, fcmac_ts, hardware_aware, "
-                                 "ibvs, ideal, got 'fast'"], err
+    assert code == 2 and err == [f"hil run: {bad}: scenario.controller: expected one of cmac, fcmac_ts, "
+                                 "hardware_aware, ibvs, ideal, got 'fast'"], err
     cell = _write(tmp_path, "cell.toml", _edit(dump_workcell(default_workcell()), {"boxes.0.incline": "steep"}))
     with_cell = _write(tmp_path, "with_cell.toml", f'[scenario]\nworkcell = "{cell.name}"\n')
     code, err = _run(["run", str(with_cell), "--out", str(out)], capsys)  # its work cell is checked up front

@@ -18,8 +18,8 @@ from pathlib import Path
 from typing import TextIO
 
 import numpy as np
-
 from control.learning import Cmac, FcmacTs, InputLayout, save_model
+
 from recordings import RecordingError, read_recording
 
 FEATURE_TOPIC = "/controller/feature_error"
@@ -99,8 +99,9 @@ def _bar(epoch: int, epochs: int, rms: float, out: TextIO) -> None:
 
 
 def train_servo_model(kind: str, recordings: Sequence[Path], out: Path, *, epochs: int = 40, layers: int = 8,
-                      block_elements: int = 8, elements: int = 64, memory: int = 4096, learning_rate: float | None = None,
-                      seed: int = 0, progress: TextIO | None = None) -> tuple[FcmacTs | Cmac, list[float]]:
+                      block_elements: int = 8, elements: int = 64, memory: int = 4096,
+                      learning_rate: float | None = None, seed: int = 0,
+                      progress: TextIO | None = None) -> tuple[FcmacTs | Cmac, list[float]]:
     """Train a `kind` ("fcmac" or "cmac") model on the recordings' pairs, save it to `out`; the model
     and the training RMS per epoch."""
     pairs = servo_pairs(recordings)
