@@ -20,6 +20,9 @@ from hil.experiments.plotting import PlotUnavailable
 #: name -> "module:function" of every experiment, in the order `hil experiment --list` shows them
 EXPERIMENTS: dict[str, str] = {
     "fig11": "hil.experiments.fig11:run",
+    "fig14": "hil.experiments.fig14:run",
+    "fig16": "hil.experiments.fig16:run",
+    "fig17": "hil.experiments.fig17:run",
 }
 
 

@@ -47,6 +47,9 @@ VIEW_MARGIN_PX = 25.0
 #: the spread of Fig. 17's new starts around the training lines: radius fraction and angle [rad]
 NEAR_RADIUS = (0.55, 0.95)
 NEAR_ANGLE = 0.25
+#: the joint speed [rad/s] a move to a pose is timed for (the fastest joint's share), and its bounds [s]
+MOVE_SPEED = 0.3
+MOVE_TIME = (0.4, 3.0)
 
 
 def servo_starts(servo: Servo, seed: int) -> list[tuple[str, ToolPose]]:
@@ -191,7 +194,7 @@ class ServoJob:
     def run(self, loop: BenchLoop, result: RunResult, show: Callable[[], None]) -> None:
         """The goal's image as s*, then one servo per start."""
         result.starts_total = len(self.starts)
-        loop.move_to(self.goal)
+        self._move(loop, self.goal)
         desired, missing = self._look(loop)
         if missing:
             raise SafetyStop("vision", f"goal pose: S-FRA does not recognise {', '.join(missing)}; no desired image")
@@ -200,7 +203,7 @@ class ServoJob:
         loop.log("INFO", "servo", "desired image: " + ", ".join(
             f"{n} ({u:.1f}, {v:.1f}) px at {z:.3f} m" for n, (u, v), z in zip(self.names, desired, depth, strict=True)))
         for name, pose in self.starts:
-            loop.move_to(pose)
+            self._move(loop, pose)
             task = ServoTask(name, self.names, desired, depth, self.servo.plane_z, self.servo.tolerance_px)
             outcome = self._servo(loop, task, result.step_times_s)
             result.servos.append(outcome)
@@ -208,6 +211,13 @@ class ServoJob:
                      f"{name}: {outcome.reason} ({outcome.initial_error_px:.2f} -> {outcome.final_error_px:.3f} px "
                      f"in {outcome.steps} steps)")
             show()
+
+    def _move(self, loop: BenchLoop, pose: ToolPose) -> None:
+        """A minimum-jerk joint move to `pose`, timed by its largest joint change (a short hop between
+        neighbouring starts does not take the 2 s of a move across the workspace)."""
+        ik = loop.arm.solve(pose, loop.state.positions)
+        span = float(np.max(np.abs(ik.q - loop.state.positions))) if ik.ok and ik.q is not None else 0.0
+        loop.move_to(pose, float(np.clip(span / MOVE_SPEED, *MOVE_TIME)))
 
     def _look(self, loop: BenchLoop) -> tuple[np.ndarray, list[str]]:
         frame = loop.plant.gripper.read()
