@@ -33,10 +33,8 @@ from control.controllers.interface import (
     Internal,
     Task,
 )
-from control.kinematics import forward
 from control.learning import ModelFileError, load_model
-from control.servo import AdaptiveGain, IbvsLaw, IbvsOptions, JointVelocity, SingularInteraction
-from control.servo.interaction import normalised
+from control.servo import AdaptiveGain, FastJacobian, IbvsLaw, IbvsOptions, JointVelocity, SingularInteraction
 from control.servo_task import ServoTask
 
 #: where a camera with no better knowledge believes the features are: see `IbvsSettings.depth`
@@ -110,9 +108,11 @@ class _ServoController(Controller):
         return ControllerOutput("hold", "failed", "servo", events=(Event("ERROR", message),))
 
     def _running(self, inp: ControllerInput, dq: np.ndarray, internals: tuple[Internal, ...]) -> ControllerOutput:
-        if not np.all(np.isfinite(dq)):
+        """The joint target planned + dq (a new array: `dq` may be a buffer the next step overwrites)."""
+        target = inp.planned + dq
+        if not math.isfinite(sum(target.tolist())):
             return self._failed(f"{self.name}: a non-finite joint command ({dq.tolist()}); stopped")
-        return ControllerOutput("hold", "running", "servo", joints=inp.planned + dq, internals=internals)
+        return ControllerOutput("hold", "running", "servo", joints=target, internals=internals)
 
 
 class IbvsController(_ServoController):
@@ -153,6 +153,13 @@ class IbvsController(_ServoController):
         self.camera_matrix, self.tool_from_camera = setup.camera_matrix, setup.tool_from_camera
         self.joints = JointVelocity(setup.arm, setup.tool_from_camera, damping=self.settings.damping)
         self.law: IbvsLaw | None = None
+        # the estimated depth: the camera's pose from the arm's forward kinematics, in buffers
+        self._pose = FastJacobian(setup.arm)
+        self._camera_rotation = np.asarray(setup.tool_from_camera[:3, :3], dtype=float)
+        self._camera_offset = np.asarray(setup.tool_from_camera[:3, 3], dtype=float)
+        self._inverse_focal = 1.0 / np.diag(self.camera_matrix)[:2]
+        self._principal = np.asarray(self.camera_matrix[:2, 2], dtype=float)
+        self._depth_buffer = np.empty(0)
 
     def begin(self, task: Task) -> None:
         """A fresh law on this task's desired image and depths."""
@@ -171,10 +178,18 @@ class IbvsController(_ServoController):
             if inp.feature_depths is None:
                 return "depth = \"true\" needs the emulated bench's ground truth (this bench has none)"
             return inp.feature_depths
-        camera = forward(self.setup.arm, inp.positions) @ self.tool_from_camera
-        rays = np.c_[normalised(features, self.camera_matrix), np.ones(len(features))] @ camera[:3, :3].T
-        with np.errstate(divide="ignore", invalid="ignore"):
-            depth = (task.plane_z - camera[2, 3]) / rays[:, 2]
+        # the ray of pixel (u, v) is R_wc (x, y, 1); it meets z = plane_z at the depth
+        # Z = (plane_z - o_z) / (r3 . (x, y, 1)), r3 the world z row of R_wc = R_wt R_tc
+        # (plain floats: for 4 points this is a few microseconds, numpy's call overhead is not)
+        self._pose.update(inp.positions)
+        up = self._pose.tool_rotation[2]
+        r1, r2, r3 = (up @ self._camera_rotation).tolist()
+        height = task.plane_z - float(up @ self._camera_offset) - float(self._pose.tool_position[2])
+        (fx_inv, fy_inv), (cx, cy) = self._inverse_focal.tolist(), self._principal.tolist()
+        rays = [r1 * (u - cx) * fx_inv + r2 * (v - cy) * fy_inv + r3 for u, v in features.tolist()]
+        if not all(ray < 0.0 if height < 0.0 else ray > 0.0 for ray in rays):
+            return "the estimated depth is not positive: the camera does not look at the targets' plane"
+        depth = np.array([height / ray for ray in rays])
         if not np.all(np.isfinite(depth) & (depth > 0)):
             return "the estimated depth is not positive: the camera does not look at the targets' plane"
         return depth
@@ -190,10 +205,8 @@ class IbvsController(_ServoController):
         except SingularInteraction as exc:
             return self._failed(f"ibvs: {exc}")
         qdot = self.joints.solve(inp.positions, law.twist)
-        names = self.setup.joint_names
         internals = (
             Internal("camera_twist", ("vx", "vy", "vz", "wx", "wy", "wz"), tuple(law.twist.tolist())),
-            Internal("joint_velocity", names, tuple(qdot.tolist())),
             Internal("ibvs_singular_values", tuple(f"s{i + 1}" for i in range(len(law.singular_values))),
                      tuple(law.singular_values.tolist())),
             Internal("ibvs", ("rank", "gain", "saturated"), (float(law.rank), law.gain, float(law.saturated))),
@@ -240,9 +253,7 @@ class _LearnedController(_ServoController):
         """Theta = model(s - s*) (eq. 20): the joint variation of this period, no matrix inverted."""
         assert self.task is not None and inp.features is not None, "begin(task) and features first"
         np.subtract(inp.features, self.task.desired, out=self._error.reshape(-1, 2))
-        dq = self.model.predict(self._error)
-        return self._running(inp, np.array(dq), (Internal("joint_velocity", self.setup.joint_names,
-                                                          tuple((dq / inp.period_s).tolist())),))
+        return self._running(inp, self.model.predict(self._error), ())
 
 
 class FcmacTsController(_LearnedController):

@@ -41,8 +41,9 @@ class FastJacobian:
     """Geometric Jacobian (6, n) in the base frame at the tool point, rows [v; w], for one arm.
 
     `update(q)` recomputes the frames and the Jacobian into buffers that the next call
-    overwrites: copy what you keep. `tool_rotation` is the base-from-tool rotation (3x3) of the
-    last update, a view of the same buffers. q [rad] is not checked here (the caller validates).
+    overwrites: copy what you keep. `tool_rotation` is the base-from-tool rotation (3x3) and
+    `tool_position` the tool point (3,) [m] of the last update, views of the same buffers. q [rad]
+    is not checked here (the caller validates).
     """
 
     def __init__(self, arm: DHArm) -> None:
@@ -72,6 +73,7 @@ class FastJacobian:
         self._z_rot = work[2:4]
         self.jacobian: np.ndarray = work[:2].reshape(6, n)
         self.tool_rotation: np.ndarray = self._frames[n, :3, :3]
+        self.tool_position: np.ndarray = self._frames[n, :3, 3]
 
     def update(self, q: np.ndarray) -> np.ndarray:
         """The Jacobian (6, n) at joint angles q [rad] (a view of this object's buffer)."""

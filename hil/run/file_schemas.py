@@ -213,7 +213,7 @@ class Success(Schema):
 class Servo(Schema):
     """[servo] of a servo job (Pan Sec. V): the goal pose, the start poses, when a start has converged.
 
-    `starts`: "training" (Sec. V.E: `count` points, 8 by default, on a circle of `radius` [m] around
+    `starts`: "training" (Sec. V.E: `lines` points, 8 by default, on a circle of `radius` [m] around
     the goal in its plane, one training line each), "near_training" (`count` seeded points near
     those lines, as Fig. 17's new starts) or a list of poses.
     """
@@ -221,7 +221,8 @@ class Servo(Schema):
     goal: Pose = (0.30, 0.0, 0.30, 0.0)
     starts: Literal["training", "near_training"] | list[Pose] = "training"
     radius: float = Field(0.04, gt=0.0, le=0.5)
-    count: int = Field(8, ge=1, le=64)
+    lines: int = Field(8, ge=1, le=64)
+    count: int = Field(3, ge=1, le=64)
     tolerance_px: float = Field(1.0, gt=0.0)
     """Converged when the mean feature error is under this [px]."""
     max_steps: int = Field(600, ge=1)

@@ -107,7 +107,7 @@ class RunResult:
     def _servo_summary(self) -> dict[str, Any]:
         final = max((s.final_error_px for s in self.servos), default=float("nan"))
         return {**self._common(), "job": "servo",
-                "final_error_px": round(final, 4) if final == final else None,
+                "final_error_px": round(final, 6) if final == final else None,
                 "converged": self.converged, "steps": sum(s.steps for s in self.servos),
                 "step_time_ms": {"median": _percentile_ms(self.step_times_s, 50),
                                  "p99": _percentile_ms(self.step_times_s, 99)},

@@ -5,9 +5,10 @@ centroids of eq. 11) become the desired image s* ("teach by showing": the same c
 recogniser, so their biases cancel), with each point's depth from the arm's forward kinematics.
 Then, for each start pose, the arm goes there and the controller servos, one step per control
 period, until the mean feature error is under the tolerance (converged), the step budget is spent,
-a feature is lost or the controller gives up. Every servo period records the feature error
-(`/controller/feature_error`) and the joint step commanded (`/controller/joint_step`): the
-(feature error -> joint variation) pairs `hil train` learns from.
+a feature is lost or the controller gives up. Each start records its desired image and depths
+(`/controller/servo_goal`); every servo period the feature error (`/controller/feature_error`)
+and the joint step commanded (`/controller/joint_step`, and as a velocity `/controller/joint_velocity`):
+the (feature error -> joint variation) pairs `hil train` learns from.
 
 Before the arm moves, every pose is checked: reachable by the arm model, and all targets inside
 the camera image from it (a scenario with targets out of view is one line, not a run).
@@ -42,6 +43,8 @@ from sim_backends.workcell import WorkCell
 
 #: a target's shape -> the S-FRA label its contour is classified as (Pan's four classes)
 SFRA_LABEL = {"triangle": "triangle", "circle": "circle", "cross": "cross", "rectangle": "square"}
+#: the tracking window's margin around the targets' last outlines [px] (far more than a period's motion)
+WINDOW_MARGIN_PX = 40
 #: how far inside the image every target's centre must be from each pose, checked before the run [px]
 VIEW_MARGIN_PX = 25.0
 #: the spread of Fig. 17's new starts around the training lines: radius fraction and angle [rad]
@@ -53,12 +56,12 @@ MOVE_TIME = (0.4, 3.0)
 
 
 def servo_starts(servo: Servo, seed: int) -> list[tuple[str, ToolPose]]:
-    """The start poses: Sec. V.E's training points (`count` on a circle of `radius` around the goal in
-    its plane), Fig. 17's seeded new starts near those lines, or the scenario's own list."""
+    """The start poses: Sec. V.E's training points (`lines` on a circle of `radius` around the goal in
+    its plane), Fig. 17's `count` seeded new starts near those lines, or the scenario's own list."""
     gx, gy, gz, gyaw = servo.goal
     if isinstance(servo.starts, list):
         return [(f"start {i + 1}", ToolPose(*p)) for i, p in enumerate(servo.starts)]
-    lines = 8 if servo.starts == "near_training" else servo.count
+    lines = servo.lines
     angles = [2 * math.pi * k / lines for k in range(lines)]
     if servo.starts == "training":
         return [(f"line {k + 1}", ToolPose(gx + servo.radius * math.cos(a), gy + servo.radius * math.sin(a), gz, gyaw))
@@ -89,8 +92,11 @@ def _expected_colours(cell: WorkCell) -> dict[str, ColourClass]:
 class FeaturePoints:
     """The task's feature points in a frame: S-FRA's detections of each target, in the targets' order.
 
-    With several detections of one label, the one nearest where that point was last is kept (the
-    largest at first).
+    Once every target has been found, the next frame is searched only in a window around where
+    they were (their contours' bounding box grown by WINDOW_MARGIN_PX), as a tracking window: S-FRA
+    on a quarter of the frame costs a quarter. A target cut by the window's edge is dropped by
+    S-FRA's border rule, so any miss falls back to the whole frame at once. With several
+    detections of one label, the one nearest where that point was last is kept (the largest at first).
     """
 
     def __init__(self, cell: WorkCell, classifier: ShapeClassifier) -> None:
@@ -99,13 +105,25 @@ class FeaturePoints:
         self.expected = _expected_colours(cell)
         self.classifier = classifier
         self.last: np.ndarray | None = None
+        self.window: tuple[int, int, int, int] | None = None  # x0, y0, x1, y1 [px]
 
     def __call__(self, image: np.ndarray) -> tuple[np.ndarray, list[str]]:
         """(N, 2) [px] (NaN rows for the points not found) and the names of the missing targets."""
-        found: dict[str, list[tuple[float, np.ndarray]]] = {}
-        for d in sfra(image, self.classifier, self.expected):
-            found.setdefault(d.label, []).append((d.area, np.array(d.centroid)))
+        if self.window is not None:
+            points, missing = self._search(image, self.window)
+            if not missing:
+                return points, missing
+        return self._search(image, None)
+
+    def _search(self, image: np.ndarray, window: tuple[int, int, int, int] | None) -> tuple[np.ndarray, list[str]]:
+        x0, y0, x1, y1 = window or (0, 0, image.shape[1], image.shape[0])
+        offset = np.array([x0, y0], dtype=float)
+        found: dict[str, list[tuple[float, np.ndarray, np.ndarray]]] = {}
+        for d in sfra(image[y0:y1, x0:x1], self.classifier, self.expected):
+            found.setdefault(d.label, []).append((d.area, np.array(d.centroid) + offset,
+                                                  d.contour.reshape(-1, 2) + offset))
         points = np.full((len(self.targets), 2), np.nan)
+        outlines = []
         missing = []
         for i, (target, label) in enumerate(zip(self.targets, self.labels, strict=True)):
             candidates = found.get(label, [])
@@ -113,11 +131,19 @@ class FeaturePoints:
                 missing.append(target.name)
                 continue
             if self.last is not None and np.all(np.isfinite(self.last[i])):
-                points[i] = min(candidates, key=lambda c: float(np.hypot(*(c[1] - self.last[i]))))[1]
+                best = min(candidates, key=lambda c: float(np.hypot(*(c[1] - self.last[i]))))
             else:
-                points[i] = max(candidates, key=lambda c: c[0])[1]
-        if not missing:
-            self.last = points.copy()
+                best = max(candidates, key=lambda c: c[0])
+            points[i] = best[1]
+            outlines.append(best[2])
+        if missing:
+            self.window = None
+            return points, missing
+        self.last = points.copy()
+        lo, hi = np.min(np.vstack(outlines), axis=0), np.max(np.vstack(outlines), axis=0)
+        height, width = image.shape[:2]
+        self.window = (max(0, int(lo[0] - WINDOW_MARGIN_PX)), max(0, int(lo[1] - WINDOW_MARGIN_PX)),
+                       min(width, int(hi[0] + WINDOW_MARGIN_PX) + 1), min(height, int(hi[1] + WINDOW_MARGIN_PX) + 1))
         return points, missing
 
 
@@ -195,7 +221,8 @@ class ServoJob:
         """The goal's image as s*, then one servo per start."""
         result.starts_total = len(self.starts)
         self._move(loop, self.goal)
-        desired, missing = self._look(loop)
+        self._look(loop)  # the whole frame: finds the targets and sets the tracking window
+        desired, missing = self._look(loop)  # s* as the servo will measure it: in the window
         if missing:
             raise SafetyStop("vision", f"goal pose: S-FRA does not recognise {', '.join(missing)}; no desired image")
         camera = forward(loop.arm.dh, loop.state.positions) @ loop.parts.tool_from_camera
@@ -238,6 +265,9 @@ class ServoJob:
             controller.begin(task)
         except ValueError as exc:
             raise SafetyStop("controller", f"{task.name}: {exc}") from None
+        loop.telemetry.internals([Internal("servo_goal", (*(f"{a}_{n}" for n in task.labels for a in ("u", "v")),
+                                                           *(f"z_{n}" for n in task.labels)),
+                                           (*task.desired.ravel().tolist(), *task.desired_depth.tolist()))])
         errors: list[float] = []
         steps, reason = 0, ""
         while True:
@@ -267,8 +297,10 @@ class ServoJob:
             if out.status != "running" or out.joints is None:
                 reason = f"controller stopped: {out.events[0].message if out.events else out.state}"
                 break
-            loop.telemetry.internals([Internal("joint_step", loop.driver.joint_names,
-                                               tuple((out.joints - st.planned).tolist()))])
+            step = (out.joints - st.planned).tolist()
+            loop.telemetry.internals([Internal("joint_step", loop.driver.joint_names, tuple(step)),
+                                      Internal("joint_velocity", loop.driver.joint_names,
+                                               tuple(v / loop.period_s for v in step))])
             loop.act(out.joints)
             steps += 1
         converged = reason.startswith("converged")

@@ -19,6 +19,8 @@ from benchmarks import (
     recording,
     render,
     replay,
+    servo_law,
+    servo_step,
     twin_run,
     vision_pipeline,
 )
@@ -33,6 +35,14 @@ BENCHMARKS: dict[str, tuple[Callable[[bool], dict[str, float]], str]] = {
     "dynamixel_bus": (
         lambda quick: dynamixel_bus.run(count=200 if quick else 1000, repeats=3 if quick else 5),
         "Dynamixel Sync Write + (Fast) Sync Read of 6 servos through the pty: cycles/s, host CPU vs wire time",
+    ),
+    "servo_law": (
+        lambda quick: servo_law.run(count=2000 if quick else 20000, repeats=3 if quick else 5),
+        "IBVS period on the RA605: IbvsLaw.step + JointVelocity.solve, 4 points (median and p99 us)",
+    ),
+    "servo_step": (
+        lambda quick: servo_step.run(lines=1 if quick else 2, repeats=3 if quick else 5),
+        "time per servo step of IBVS, FCMAC-T-S and CMAC replaying one recorded run (us), vs Pan's 65/16 ms",
     ),
     "can_bus": (
         lambda quick: can_bus.run(count=200 if quick else 1000, repeats=3 if quick else 5),

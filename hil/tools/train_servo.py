@@ -82,11 +82,11 @@ def servo_pairs(paths: Sequence[Path]) -> ServoPairs:
     return ServoPairs(names_in, names_out, x, y, len(paths))
 
 
-def input_layout(pairs: ServoPairs, layers: int, block_elements: int, elements: int) -> InputLayout:
+def input_layout(pairs: ServoPairs, layers: int, block_elements: int, element_width: float) -> InputLayout:
     """One symmetric pixel range for every input (the recorded largest error, widened by RANGE_MARGIN),
-    cut into `elements` elements."""
+    cut into elements `element_width` [px] wide."""
     bound = float(np.max(np.abs(pairs.inputs))) * RANGE_MARGIN
-    width = 2 * bound / elements
+    width = element_width
     n = len(pairs.input_names)
     return InputLayout(names=pairs.input_names, lower=(-bound,) * n, upper=(bound,) * n, element_width=width,
                        layers=layers, block_elements=block_elements)
@@ -99,13 +99,13 @@ def _bar(epoch: int, epochs: int, rms: float, out: TextIO) -> None:
 
 
 def train_servo_model(kind: str, recordings: Sequence[Path], out: Path, *, epochs: int = 40, layers: int = 8,
-                      block_elements: int = 8, elements: int = 64, memory: int = 4096,
+                      block_elements: int = 40, element_width: float = 2.0, memory: int = 4096,
                       learning_rate: float | None = None, seed: int = 0,
                       progress: TextIO | None = None) -> tuple[FcmacTs | Cmac, list[float]]:
     """Train a `kind` ("fcmac" or "cmac") model on the recordings' pairs, save it to `out`; the model
     and the training RMS per epoch."""
     pairs = servo_pairs(recordings)
-    layout = input_layout(pairs, layers, block_elements, elements)
+    layout = input_layout(pairs, layers, block_elements, element_width)
     cls = FcmacTs if kind == "fcmac" else Cmac
     options = {} if learning_rate is None else {"learning_rate": learning_rate}
     model = cls(layout, pairs.output_names, memory=memory, seed=seed, **options)
@@ -114,7 +114,7 @@ def train_servo_model(kind: str, recordings: Sequence[Path], out: Path, *, epoch
                         progress=None if progress is None else (lambda e, rms: _bar(e, epochs, rms, progress)))
     if progress is not None:
         print(file=progress)
-    model.info.update({"samples": len(pairs.inputs), "recordings": [str(p) for p in recordings], "epochs": epochs,
+    model.training.update({"samples": len(pairs.inputs), "recordings": [str(p) for p in recordings], "epochs": epochs,
                        "final_rms": history[-1] if history else None,
                        "train_time_s": round(time.perf_counter() - start, 3)})
     save_model(out, model)
@@ -133,5 +133,5 @@ def run_train(kind: str, recordings: Sequence[Path], out: Path, epochs: int, see
         return 2
     for i, rms in enumerate(history, 1):
         print(f"epoch {i:3d}  training rms {rms:.4e} rad")
-    print(f"hil train {kind}: {model.info['samples']} pairs from {len(recordings)} recordings -> {out}")
+    print(f"hil train {kind}: {model.training['samples']} pairs from {len(recordings)} recordings -> {out}")
     return 0
