@@ -39,8 +39,8 @@ def test_list_names_the_experiments_and_their_titles(capsys: pytest.CaptureFixtu
 
 
 @pytest.mark.parametrize(("args", "message"), [
-    (["experiment", "fig99"], "hil experiment: unknown experiment 'fig99'; known: fig11"),
-    (["experiment"], "hil experiment: name an experiment (fig11) or use --list"),
+    (["experiment", "fig99"], "hil experiment: unknown experiment 'fig99'; known: fig11, fig14, fig16, fig17"),
+    (["experiment"], "hil experiment: name an experiment (fig11, fig14, fig16, fig17) or use --list"),
     (["experiment", "fig11", "--seed", "-1"], "hil experiment: --seed -1 is not a seed (an integer >= 0)"),
 ])
 def test_bad_input_is_one_line_and_exit_2(args: list[str], message: str, capsys: pytest.CaptureFixture[str]) -> None:

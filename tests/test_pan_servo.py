@@ -5,6 +5,7 @@ from new starts (Fig. 17's ordering), the gains of Fig. 16, and bad input (one l
 from __future__ import annotations
 
 import dataclasses
+import itertools
 from pathlib import Path
 
 import numpy as np
@@ -52,7 +53,7 @@ def _scenario(tmp_path: Path, text: str) -> Path:
 def test_ibvs_converges_from_the_8_training_starts_through_the_can_driver(ibvs_lines: tuple[RunResult, Path]) -> None:
     result, path = ibvs_lines
     summary = result.summary()
-    assert SERVO_KEYS <= set(summary) and "objects_placed" not in summary
+    assert set(summary) >= SERVO_KEYS and "objects_placed" not in summary
     assert summary["success"] and summary["converged"] and not summary["faults"], summary
     assert [s["start"] for s in summary["starts"]] == [f"line {k}" for k in range(1, 9)]
     for start in result.servos:
@@ -65,7 +66,7 @@ def test_ibvs_converges_from_the_8_training_starts_through_the_can_driver(ibvs_l
     errors = rec.messages["/controller/feature_error"]
     assert len(errors) == summary["steps"] + 8  # every step's error, and each start's final one
     starts = [g.sequence for g in rec.messages["/controller/servo_goal"]] + [errors[-1].sequence + 1]
-    finals = [[m for m in errors if a <= m.sequence < b][-1].message.data[-1] for a, b in zip(starts, starts[1:])]
+    finals = [[m for m in errors if a <= m.sequence < b][-1].message.data[-1] for a, b in itertools.pairwise(starts)]
     assert len(finals) == 8 and max(finals) < 1.0, finals  # each start's last recorded mean error
     assert len(rec.messages["/controller/joint_step"]) == summary["steps"]
     for topic, width in (("camera_twist", 6), ("joint_velocity", 6), ("ibvs_singular_values", 6)):

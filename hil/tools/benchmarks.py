@@ -20,6 +20,7 @@ from benchmarks import (
     render,
     replay,
     servo_law,
+    servo_models,
     servo_step,
     twin_run,
     vision_pipeline,
@@ -39,6 +40,10 @@ BENCHMARKS: dict[str, tuple[Callable[[bool], dict[str, float]], str]] = {
     "servo_law": (
         lambda quick: servo_law.run(count=2000 if quick else 20000, repeats=3 if quick else 5),
         "IBVS period on the RA605: IbvsLaw.step + JointVelocity.solve, 4 points (median and p99 us)",
+    ),
+    "servo_models": (
+        lambda quick: servo_models.run(count=2000 if quick else 20000, repeats=3 if quick else 5),
+        "FCMAC-T-S and CMAC predict, N = 8 features, M = 6 joints, K = 8 layers (median, p99 us)",
     ),
     "servo_step": (
         lambda quick: servo_step.run(lines=1 if quick else 2, repeats=3 if quick else 5),

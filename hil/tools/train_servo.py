@@ -18,8 +18,8 @@ from pathlib import Path
 from typing import TextIO
 
 import numpy as np
-from control.learning import Cmac, FcmacTs, InputLayout, save_model
 
+from control.learning import Cmac, FcmacTs, InputLayout, save_model
 from recordings import RecordingError, read_recording
 
 FEATURE_TOPIC = "/controller/feature_error"
