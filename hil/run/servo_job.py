@@ -6,7 +6,9 @@ recogniser, so their biases cancel), with each point's depth from the arm's forw
 Then, for each start pose, the arm goes there and the controller servos, one step per control
 period, until the mean feature error is under the tolerance (converged), the step budget is spent,
 a feature is lost or the controller gives up. Each start records its desired image and depths
-(`/controller/servo_goal`); every servo period the feature error (`/controller/feature_error`)
+(`/controller/servo_goal`, and as points over the gripper camera in replay:
+`/controller/detections_gripper_desired`); every servo period the feature points
+(`/controller/detections_gripper_features`), the feature error (`/controller/feature_error`)
 and the joint step commanded (`/controller/joint_step`, and as a velocity `/controller/joint_velocity`):
 the (feature error -> joint variation) pairs `hil train` learns from.
 
@@ -268,6 +270,8 @@ class ServoJob:
         loop.telemetry.internals([Internal("servo_goal", (*(f"{a}_{n}" for n in task.labels for a in ("u", "v")),
                                                            *(f"z_{n}" for n in task.labels)),
                                            (*task.desired.ravel().tolist(), *task.desired_depth.tolist()))])
+        points = tuple(f"{a}{i}" for i in range(len(task.labels)) for a in "uv")
+        loop.telemetry.internals([Internal("detections_gripper_desired", points, tuple(task.desired.ravel().tolist()))])
         errors: list[float] = []
         steps, reason = 0, ""
         while True:
@@ -278,7 +282,9 @@ class ServoJob:
             error = mean_feature_error(features, task.desired)
             errors.append(error)
             e = (features - task.desired).ravel()
-            loop.telemetry.internals([Internal("feature_error", (*names, "mean_px"), (*e.tolist(), error))])
+            loop.telemetry.internals([Internal("feature_error", (*names, "mean_px"), (*e.tolist(), error)),
+                                      Internal("detections_gripper_features", points,
+                                               tuple(features.ravel().tolist()))])
             if error < task.tolerance_px:
                 reason = f"converged under {task.tolerance_px:g} px"
                 break
