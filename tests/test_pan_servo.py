@@ -223,7 +223,7 @@ def test_true_depth_needs_ground_truth_and_estimated_depth_matches_it(bench) -> 
 
     q = bench.arm.solve(bench.arm.ready, np.zeros(6)).q
     cls = controller_class("ibvs")
-    camera = gripper_mount(bench, cls.travel_height, 0.0).camera_pose(
+    camera = gripper_mount(bench, cls.travel_height).camera_pose(
         __import__("control.kinematics", fromlist=["forward"]).forward(bench.arm.dh, q))
     points = np.array([[0.40, 0.03, 0.0], [0.44, -0.03, 0.0], [0.37, -0.02, 0.0], [0.42, 0.04, 0.0]])
     from hil.run.cameras import pinhole_model
@@ -253,3 +253,13 @@ def test_hil_train_refuses_unusable_recordings(tmp_path: Path, capsys: pytest.Ca
     code, err = _run_cli(["train", "cmac", str(bad), "--out", str(tmp_path / "m")], capsys)
     assert code == 2 and len(err) == 1 and err[0].startswith(f"hil train cmac: {bad}"), err
     assert not (tmp_path / "m").exists()
+
+
+def test_true_depth_on_a_physical_bench_is_refused_before_anything_opens(tmp_path: Path, bench) -> None:
+    base = load_scenario(builtin_config("pan_servo.toml"))
+    cls = controller_class("ibvs")
+    scenario = dataclasses.replace(base, controller_options=cls.parse_options({"depth": "true"}))
+    physical = dataclasses.replace(bench, kind="physical", device="socketcand:127.0.0.1:1/can0", clock="realtime")
+    with pytest.raises(RunError, match="needs the emulated bench's ground truth; a physical bench has none"):
+        run_bench(physical, scenario, tmp_path / "r.mcap")
+    assert not (tmp_path / "r.mcap").exists()

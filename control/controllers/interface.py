@@ -151,6 +151,12 @@ class Controller(ABC):
             raise ControllerOptionError(f"controller {cls.name!r} takes no options (got {', '.join(options)})")
         return None
 
+    @classmethod
+    def needs_ground_truth(cls, options: Any) -> bool:
+        """Whether, with these parsed options, the controller needs the emulated bench's ground truth
+        (the bench then refuses a physical one before the arm moves)."""
+        return False
+
     @abstractmethod
     def begin(self, task: Task) -> None:
         """Start one task (a `PickPlaceTask` or a `ServoTask`, as `task_kind` says)."""

@@ -145,6 +145,11 @@ class IbvsController(_ServoController):
             raise ControllerOptionError(f"[controller] {exc}") from None
         return IbvsSettings(law, depth, damping)
 
+    @classmethod
+    def needs_ground_truth(cls, options: Any) -> bool:
+        """depth = "true" reads the emulated bench's true depths."""
+        return isinstance(options, IbvsSettings) and options.depth == "true"
+
     def __init__(self, setup: ControllerSetup) -> None:
         super().__init__(setup)
         self.settings: IbvsSettings = setup.options if setup.options is not None else self.parse_options({})

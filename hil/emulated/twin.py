@@ -25,7 +25,7 @@ from control.controllers import UnknownController, controller_class
 from control.kinematics import forward, yaw_of
 from hil.emulated.exported import export_device
 from hil.emulated.serve import until_signal
-from hil.run.cameras import gripper_mount, pinhole_model
+from hil.run.cameras import DEFAULT_OBJECT_TOP, gripper_mount, pinhole_model
 from hil.run.config import BenchConfig, ScenarioConfig
 from hil.run.config_files import BenchConfigError, set_toml_values
 from hil.run.tasks import make_workcell
@@ -51,7 +51,7 @@ class BenchTwin:
         self.world = self.cell.to_point_world()
         self.lock = threading.Lock()
         self.arm = bench.arm.dh
-        top = max((o.visible_height for o in self.cell.objects), default=0.035)
+        top = max((o.visible_height for o in self.cell.objects), default=DEFAULT_OBJECT_TOP)
         try:  # the gripper camera is mounted for the scenario's controller's travel height, as in `hil run`
             travel = controller_class(scenario.controller).travel_height
         except UnknownController as exc:

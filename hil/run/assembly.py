@@ -51,7 +51,7 @@ def run_bench(bench: BenchConfig, scenario: ScenarioConfig, out: Path, *, seed: 
     plant_cls = plant_class(bench.kind)
     use_realtime = (bench.clock == "realtime" if realtime is None else realtime) or plant_cls.wall_clock_only
     cell = make_workcell(scenario, seed)
-    job = job_class(scenario.job)(bench, scenario, cell, controller_cls, plant_cls.trains_missing_model, progress)
+    job = job_class(scenario.job)(bench, scenario, cell, controller_cls, plant_cls, progress)
     clock: LockstepClock = RealtimeClock(bench.period_s) if use_realtime else LockstepClock(bench.period_s)
     result = RunResult(objects_total=job.total if scenario.job == "pick_place" else 0, recording=str(out),
                        controller=scenario.controller, seed=seed, clock=clock.name, min_placed=scenario.min_placed,

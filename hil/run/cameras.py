@@ -28,9 +28,14 @@ def pinhole_model(camera: CameraConfig) -> PinholeCamera:
                          height=camera.height, k1=k1, k2=k2)
 
 
-def gripper_mount(bench: BenchConfig, z_move: float, object_top: float) -> GripperCameraMount:
+#: the top of an object under the jaws [m] when the scenario has none (Tsai's 35 mm objects)
+DEFAULT_OBJECT_TOP = 0.035
+
+
+def gripper_mount(bench: BenchConfig, z_move: float, object_top: float = DEFAULT_OBJECT_TOP) -> GripperCameraMount:
     """The gripper camera's place on the tool: `mount_behind` if given, else the offset that puts a
-    point under the jaws at the travel height on the reference pixel's image row."""
+    point under the jaws (its top at `object_top`) at the travel height on the reference pixel's
+    image row. A scenario without objects (a servo job) uses the default top, as its twin does."""
     if bench.gripper_behind is not None:
         return GripperCameraMount(behind=bench.gripper_behind, above=bench.gripper_above)
     return GripperCameraMount.for_reference_pixel(pinhole_model(bench.gripper), bench.reference_pixel[1],

@@ -111,9 +111,10 @@ class BenchLoop:
         if self.clock.periods >= self.max_periods:
             raise SafetyStop("bench/clock", f"scenario.max_periods {self.max_periods} reached")
 
-    def move_to(self, pose: ToolPose, duration: float = 2.0) -> None:
-        """Joint-space minimum-jerk move (the approach to the ready pose)."""
-        ik = self.arm.solve(pose, self.state.positions)
+    def move_to(self, pose: ToolPose, duration: float = 2.0, near: np.ndarray | None = None) -> None:
+        """Joint-space minimum-jerk move (the approach to the ready pose); the IK solution nearest
+        `near` (default: where the arm is)."""
+        ik = self.arm.solve(pose, self.state.positions if near is None else near)
         if not ik.ok or ik.q is None:
             raise SafetyStop("controller", f"ready pose unreachable: {ik.reason}")
         for q in min_jerk(self.state.positions, ik.q, duration, self.period_s):

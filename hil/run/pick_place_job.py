@@ -14,10 +14,11 @@ from typing import TextIO
 from control.controllers import Controller
 from control.vision.calibration import CalibrationError, calibrate_table
 from control.vision.pipeline import ShapeDetector
-from hil.run.cameras import gripper_mount
+from hil.run.cameras import DEFAULT_OBJECT_TOP, gripper_mount
 from hil.run.config import BenchConfig, ScenarioConfig
 from hil.run.detector import load_detector
 from hil.run.loop import BenchLoop
+from hil.run.plant import Plant
 from hil.run.result import RunResult
 from hil.run.tasks import RunError, plan_tasks
 from sim_backends.workcell import WorkCell
@@ -29,16 +30,17 @@ class PickPlaceJob:
     needs_gripper = True
 
     def __init__(self, bench: BenchConfig, scenario: ScenarioConfig, cell: WorkCell, controller: type[Controller],
-                 may_train: bool, progress: TextIO | None) -> None:
+                 plant: type[Plant], progress: TextIO | None) -> None:
         """Checks that need no arm: a gripper, the shape model (trained on an emulated bench if missing)."""
         if "gripper" not in bench.driver:
             raise RunError(f"{bench.path}: [driver.gripper]: pick-and-place needs a gripper; add the table "
                            "(see the built-in bench files in hil/configs/)")
         self.bench, self.cell = bench, cell
-        top = max((o.visible_height for o in cell.objects), default=0.035)
+        top = max((o.visible_height for o in cell.objects), default=DEFAULT_OBJECT_TOP)
         self.mount = gripper_mount(bench, controller.travel_height, top)
         self.names = scenario.tasks or tuple(o.name for o in cell.objects)
-        self.detector: ShapeDetector = load_detector(bench, controller, progress or sys.stderr, may_train)
+        self.detector: ShapeDetector = load_detector(bench, controller, progress or sys.stderr,
+                                                     plant.trains_missing_model)
 
     @property
     def total(self) -> int:

@@ -37,6 +37,7 @@ from hil.run.config import BenchConfig, ScenarioConfig
 from hil.run.detector import load_shape_model
 from hil.run.file_schemas import Servo
 from hil.run.loop import BenchLoop
+from hil.run.plant import Plant
 from hil.run.result import RunResult, ServoOutcome
 from hil.run.supervisor import SafetyStop
 from hil.run.tasks import RunError
@@ -162,7 +163,7 @@ class ServoJob:
     needs_gripper = False
 
     def __init__(self, bench: BenchConfig, scenario: ScenarioConfig, cell: WorkCell, controller: type[Controller],
-                 may_train: bool, progress: TextIO | None) -> None:
+                 plant: type[Plant], progress: TextIO | None) -> None:
         """Checks that need no arm: targets in the cell, every pose reachable with all targets in view,
         then the S-FRA shape model (trained on an emulated bench if missing)."""
         from hil.tools.train_shapes import default_model_path
@@ -170,16 +171,20 @@ class ServoJob:
         if not cell.targets:
             raise RunError(f"{scenario.path}: scenario.workcell: a servo job needs targets on the table "
                            '(workcell = "pan", or a work-cell file with [[targets]])')
+        if controller.needs_ground_truth(scenario.controller_options) and not plant.ground_truth:
+            raise RunError(f"{scenario.path}: [controller]: {controller.name!r} with these options needs the "
+                           f"emulated bench's ground truth; a {bench.kind} bench has none")
         self.bench, self.scenario, self.cell, self.servo = bench, scenario, cell, scenario.servo
         self.goal = ToolPose(*self.servo.goal)
         self.starts = servo_starts(self.servo, scenario.seed)
-        self.mount = gripper_mount(bench, controller.travel_height, 0.0)
+        self.mount = gripper_mount(bench, controller.travel_height)
         _expected_colours(cell)
         self._check_views()
-        model = load_shape_model(bench, controller.vision_labels, progress or sys.stderr, may_train,
+        model = load_shape_model(bench, controller.vision_labels, progress or sys.stderr, plant.trains_missing_model,
                                  path=default_model_path(controller.vision_labels))
         self.features = FeaturePoints(cell, model)
         self.names = tuple(t.name for t in cell.targets)
+        self.goal_joints: np.ndarray | None = None  # where the goal's image was taught [rad]
 
     def _check_views(self) -> None:
         """Each pose reachable, and every target's centre inside the image (with a margin) from it."""
@@ -223,6 +228,7 @@ class ServoJob:
         """The goal's image as s*, then one servo per start."""
         result.starts_total = len(self.starts)
         self._move(loop, self.goal)
+        self.goal_joints = loop.state.positions.copy()
         self._look(loop)  # the whole frame: finds the targets and sets the tracking window
         desired, missing = self._look(loop)  # s* as the servo will measure it: in the window
         if missing:
@@ -243,10 +249,13 @@ class ServoJob:
 
     def _move(self, loop: BenchLoop, pose: ToolPose) -> None:
         """A minimum-jerk joint move to `pose`, timed by its largest joint change (a short hop between
-        neighbouring starts does not take the 2 s of a move across the workspace)."""
-        ik = loop.arm.solve(pose, loop.state.positions)
+        neighbouring starts does not take the 2 s of a move across the workspace). Once the goal is
+        reached, each start's IK is solved near the goal's joints, not near wherever the last servo
+        left the arm (a controller that wandered off must not pick the next start's elbow)."""
+        near = self.goal_joints
+        ik = loop.arm.solve(pose, loop.state.positions if near is None else near)
         span = float(np.max(np.abs(ik.q - loop.state.positions))) if ik.ok and ik.q is not None else 0.0
-        loop.move_to(pose, float(np.clip(span / MOVE_SPEED, *MOVE_TIME)))
+        loop.move_to(pose, float(np.clip(span / MOVE_SPEED, *MOVE_TIME)), near=near)
 
     def _look(self, loop: BenchLoop) -> tuple[np.ndarray, list[str]]:
         frame = loop.plant.gripper.read()
