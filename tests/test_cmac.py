@@ -2,13 +2,11 @@
 
 from __future__ import annotations
 
-import tracemalloc
-
 import numpy as np
 import pytest
 
 from control.learning import Cmac, FcmacTs, HypercubeHash, InputLayout, active_blocks
-from tests.test_fcmac_ts import FEATURES, FIG6, JOINTS, feature_errors, joint_steps, servo_lines
+from tests.test_fcmac_ts import FEATURES, FIG6, JOINTS, feature_errors, joint_steps, predict_memory, servo_lines
 
 
 def test_output_is_the_sum_of_the_active_weights() -> None:
@@ -102,18 +100,9 @@ def test_predict_reuses_its_buffer_and_allocates_nothing(trained: Cmac) -> None:
     assert trained.predict(e + 1.0) is first
     mine = np.empty(6)
     assert trained.predict(e, out=mine) is mine
-    tracemalloc.start()
-    try:
-        trained.predict(e)
-        tracemalloc.reset_peak()
-        start = tracemalloc.get_traced_memory()[0]
-        for _ in range(1000):
-            trained.predict(e)
-        current, peak = tracemalloc.get_traced_memory()
-    finally:
-        tracemalloc.stop()
-    assert current - start < 256  # no growth over 1000 calls
-    assert peak - start < 2000  # numpy's iterator scratch in the reductions only (~0.9 KB), no array
+    current, peak = predict_memory(trained, e)
+    assert current < 256  # no growth over 1000 calls
+    assert peak < 2000  # numpy's iterator scratch in the reductions only (~0.9 KB), no array
 
 
 def test_predict_nan_gives_nan(trained: Cmac) -> None:

@@ -290,20 +290,11 @@ def test_predict_reuses_its_buffer_and_allocates_nothing(trained: FcmacTs) -> No
     assert trained.predict(e, out=mine) is mine
     np.testing.assert_allclose(mine, trained.predict_batch(e[None])[0], rtol=1e-12, atol=1e-15)
     trained.predict(e)
-    tracemalloc.start()
-    try:
-        trained.predict(e)
-        tracemalloc.reset_peak()
-        start = tracemalloc.get_traced_memory()[0]
-        for _ in range(1000):
-            trained.predict(e)
-        current, peak = tracemalloc.get_traced_memory()
-    finally:
-        tracemalloc.stop()
-    assert current - start < 256  # no growth over 1000 calls
+    current, peak = predict_memory(trained, e)
+    assert current < 256  # no growth over 1000 calls
     # no array is made: the only transient memory is numpy's iterator scratch in the broadcast and
     # reduction calls (~2.3 KB); one gather of the K rules' p_l alone would be K (N + 1) (M + 1) 8 = 4 KB
-    assert peak - start < 4000
+    assert peak < 4000
 
 
 def test_predict_nan_gives_nan(trained: FcmacTs) -> None:
@@ -352,3 +343,19 @@ def test_model_argument_errors() -> None:
         model.fit([[0.0, 1.0]], [[0.0, 1.0]])
     with pytest.raises(ValueError, match="inputs: expected one vector"):
         model.update([[0.0, 1.0]], [0.0])
+
+
+def predict_memory(model: object, e: np.ndarray, calls: int = 1000) -> tuple[int, int]:
+    """Bytes traced after `calls` predictions of `e`, and the peak during them, above the start."""
+    model.predict(e)  # type: ignore[attr-defined]
+    tracemalloc.start()
+    try:
+        model.predict(e)  # type: ignore[attr-defined]
+        tracemalloc.reset_peak()
+        start = tracemalloc.get_traced_memory()[0]
+        for _ in range(calls):
+            model.predict(e)  # type: ignore[attr-defined]
+        current, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    return current - start, peak - start

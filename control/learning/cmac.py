@@ -9,23 +9,23 @@ row's weight vector (M outputs) unweighted.
 * learning (Albus's LMS rule), w_l += (eta / K) (Theta_d - Theta) for each active row, so one step
   moves the output by eta times its error (eta in (0, 2) is stable).
 
-It trains with FCMAC-T-S's argument checks and epoch loop (`control.learning.fcmac_ts`), so the
+It trains with FCMAC-T-S's argument checks and epoch loop (`control.learning.table_model`), so the
 comparison between the two differs only in the receptive fields and the consequents.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any, ClassVar
+from typing import ClassVar
 
 import numpy as np
 from numpy.typing import ArrayLike
 
-from control.learning.fcmac_ts import check_learning_rate, check_outputs, check_targets, train_epochs, training_record
-from control.learning.quantisation import InputLayout, InputTables
+from control.learning.quantisation import InputLayout
+from control.learning.table_model import HashedTableModel, check_targets, train_epochs, training_record
 
 
-class Cmac:
+class Cmac(HashedTableModel):
     """CMAC model: `layout` inputs -> `outputs`, K tables of `memory` rows (a power of two) of M weights.
 
     `learning_rate` is eta of the rule above; 0.5 halves the error of a sample per visit, a
@@ -37,27 +37,14 @@ class Cmac:
 
     def __init__(self, layout: InputLayout, outputs: tuple[str, ...], memory: int = 4096,
                  learning_rate: float = 0.5, seed: int = 0) -> None:
-        self.layout = layout
-        self.outputs = check_outputs(outputs)
-        self.learning_rate = check_learning_rate(learning_rate)
-        self._tables = InputTables(layout, memory, seed)
-        self.memory, self.seed = self._tables.hash.memory, self._tables.hash.seed
+        super().__init__(layout, outputs, memory, learning_rate, seed)
         self._w = np.zeros((layout.layers * self.memory, len(self.outputs)))
-        #: free training record written by `fit` and kept by the model file (samples, epochs, final_rms, ...)
-        self.training: dict[str, Any] = {}
         self._predict = self._compile_predict()
 
     @property
     def parameters(self) -> np.ndarray:
         """The weights as a writable view (K, memory, M): w[l, row] is layer l's weight vector for that hypercube."""
         return self._w.reshape(self.layout.layers, self.memory, len(self.outputs))
-
-    def set_parameters(self, values: ArrayLike) -> None:
-        """Copy `values` (K, memory, M) into the model (in place: the compiled hot path keeps its arrays)."""
-        values = np.asarray(values, dtype=float)
-        if values.shape != self.parameters.shape:
-            raise ValueError(f"parameters: expected shape {self.parameters.shape}, got {values.shape}")
-        self.parameters[...] = values
 
     def predict(self, e: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         """Theta (M,), the sum of the K active weight vectors, for one feature error e (N,) float64.

@@ -20,15 +20,15 @@ its active hypercube, with a row p_l of shape (N + 1, M) in that layer's hashed 
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import ClassVar
 
 import numpy as np
 from numpy.typing import ArrayLike
 
-from control.learning.quantisation import MEMBERSHIP_FLOOR, InputLayout, InputTables
+from control.learning.quantisation import MEMBERSHIP_FLOOR, InputLayout
+from control.learning.table_model import HashedTableModel, check_targets, train_epochs, training_record
 
 _BATCH = 1024  # rows per chunk in the batch paths (bounds the (n, K, N + 1, M + 1) gather)
 
@@ -43,44 +43,7 @@ class ActiveRules:
     s: np.ndarray  # (N + 1,) [1, s_1 .. s_N]
 
 
-def check_outputs(outputs: tuple[str, ...]) -> tuple[str, ...]:
-    """The output names as a tuple of unique non-empty strings, else a one-line ValueError."""
-    names = tuple(outputs)
-    if not names or not all(isinstance(n, str) and n for n in names) or len(set(names)) != len(names):
-        raise ValueError(f"outputs: expected a non-empty tuple of unique non-empty names, got {outputs!r}")
-    return names
-
-
-def check_learning_rate(learning_rate: float) -> float:
-    """eta as a float > 0, else a one-line ValueError."""
-    if not (isinstance(learning_rate, int | float) and math.isfinite(learning_rate) and learning_rate > 0):
-        raise ValueError(f"learning_rate: expected a finite number > 0, got {learning_rate!r}")
-    return float(learning_rate)
-
-
-def check_targets(outputs: tuple[str, ...], targets: ArrayLike, samples: int) -> np.ndarray:
-    """Targets as a finite float (samples, M) array, else a one-line ValueError."""
-    array = np.asarray(targets, dtype=float)
-    if array.ndim == 1:
-        array = array[None, :]
-    if samples == 0:
-        raise ValueError("targets: no training pairs")
-    if array.shape != (samples, len(outputs)):
-        raise ValueError(f"targets: expected shape ({samples}, {len(outputs)}) for outputs {', '.join(outputs)}, "
-                         f"got {np.shape(targets)}")
-    if not np.all(np.isfinite(array)):
-        raise ValueError(f"targets: {int(np.sum(~np.isfinite(array)))} values are NaN or inf")
-    return array
-
-
-def check_epochs(epochs: int) -> int:
-    """The epoch count as an int >= 0, else a one-line ValueError."""
-    if isinstance(epochs, bool) or not isinstance(epochs, int | np.integer) or epochs < 0:
-        raise ValueError(f"epochs: expected an integer >= 0, got {epochs!r}")
-    return int(epochs)
-
-
-class FcmacTs:
+class FcmacTs(HashedTableModel):
     """FCMAC-T-S model: `layout` inputs -> `outputs`, K tables of `memory` rows (a power of two).
 
     `learning_rate` is eta of eq. 24. One step moves the output by eta * sum_l Phi_l^2 |s|^2 * gamma,
@@ -93,18 +56,12 @@ class FcmacTs:
 
     def __init__(self, layout: InputLayout, outputs: tuple[str, ...], memory: int = 4096,
                  learning_rate: float = 0.2, seed: int = 0) -> None:
-        self.layout = layout
-        self.outputs = check_outputs(outputs)
-        self.learning_rate = check_learning_rate(learning_rate)
-        self._tables = InputTables(layout, memory, seed)
-        self.memory, self.seed = self._tables.hash.memory, self._tables.hash.seed
+        super().__init__(layout, outputs, memory, learning_rate, seed)
         n_inputs, n_outputs = layout.n_inputs, len(self.outputs)
         #: p_l per flat row l * memory + row, with a column M that is 1 on the s_0 row: the matmul of
         #: eq. 20 then also yields sum_l A_l (the denominator) and the hot path saves one reduction
         self._p = np.zeros((layout.layers * self.memory, n_inputs + 1, n_outputs + 1))
         self._p[:, 0, n_outputs] = 1.0
-        #: free training record written by `fit` and kept by the model file (samples, epochs, final_rms, ...)
-        self.training: dict[str, Any] = {}
         self._head = self._tables.half_block * (1.0 + MEMBERSHIP_FLOOR)
         self._predict = self._compile_predict()
 
@@ -115,13 +72,6 @@ class FcmacTs:
         """p as a writable view (K, memory, N + 1, M): p[l, row] is rule p_l of eq. 18 for that hypercube."""
         k, n, m = self.layout.layers, self.layout.n_inputs, len(self.outputs)
         return self._p.reshape(k, self.memory, n + 1, m + 1)[..., :m]
-
-    def set_parameters(self, values: ArrayLike) -> None:
-        """Copy `values` (K, memory, N + 1, M) into the model (in place: the compiled hot path keeps its arrays)."""
-        values = np.asarray(values, dtype=float)
-        if values.shape != self.parameters.shape:
-            raise ValueError(f"parameters: expected shape {self.parameters.shape}, got {values.shape}")
-        self.parameters[...] = values
 
     # --- the servo hot path -------------------------------------------------------------------------
 
@@ -268,31 +218,3 @@ class FcmacTs:
                                len(features), epochs, shuffle_seed, progress)
         self.training = training_record(len(features), history)
         return history
-
-
-def training_record(samples: int, history: list[float]) -> dict[str, Any]:
-    """The `training` dict a fit leaves on a model (and the model file keeps): samples, epochs, final_rms."""
-    return {"samples": samples, "epochs": len(history), "final_rms": history[-1] if history else None}
-
-
-def train_epochs(step: Callable[[int], object], training_rms: Callable[[], float], samples: int, epochs: int,
-                 shuffle_seed: int | None, progress: Callable[[int, float], None] | None) -> list[float]:
-    """The epoch loop both models train with: `step(i)` per sample, `training_rms()` after each epoch.
-
-    The order is a fresh permutation each epoch from np.random.default_rng(shuffle_seed) (None keeps
-    the data order); `progress(epoch, rms)` is called after each epoch. Returns the RMS per epoch.
-    """
-    epochs = check_epochs(epochs)
-    order = np.arange(samples)
-    rng = None if shuffle_seed is None else np.random.default_rng(shuffle_seed)
-    history: list[float] = []
-    for epoch in range(1, epochs + 1):
-        if rng is not None:
-            rng.shuffle(order)
-        for i in order:
-            step(i)
-        rms = training_rms()
-        history.append(rms)
-        if progress is not None:
-            progress(epoch, rms)
-    return history
