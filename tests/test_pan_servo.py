@@ -6,6 +6,10 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
+import json
+import signal
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -156,7 +160,8 @@ def test_targets_out_of_view_are_refused_before_the_arm_moves(tmp_path: Path,
     ("ibvs", "interaction = \"sideways\"", 'interaction: expected "current", "desired" or "mean"'),
     ("ibvs", "gain = -1.0", "gain: expected a gain > 0"),
     ("ibvs", "speed = 2", "speed: not an option of controller 'ibvs'"),
-    ("ibvs", "adaptive = { l0 = 1.0 }", "[controller] "),
+    ("ibvs", "adaptive = { l0 = 1.0 }", "[controller] adaptive: expected a table with l0, linf and slope0"),
+    ("ibvs", "adaptive = { l0 = 0.1, linf = 0.4, slope0 = 30 }", "[controller] AdaptiveGain.gain_at_zero: expected"),
     ("fcmac_ts", "", "model: controller 'fcmac_ts' needs a model file"),
     ("cmac", "model = \"/nonexistent/cmac.model\"", "[controller] model: "),
 ])
@@ -166,6 +171,14 @@ def test_controller_options_are_one_line(tmp_path: Path, controller: str, option
     with pytest.raises(ConfigFileError) as err:
         load_scenario(path)
     assert "\n" not in str(err.value) and message in str(err.value), str(err.value)
+
+
+def test_ibvs_options_reach_the_law() -> None:
+    settings = controller_class("ibvs").parse_options({"gain": 1.5, "interaction": "mean", "max_linear": 0.05,
+                                                      "adaptive": {"l0": 4.0, "linf": 0.4, "slope0": 30.0}})
+    law = settings.law
+    assert (law.gain, law.interaction, law.max_linear, law.max_angular) == (1.5, "mean", 0.05, 1.0)
+    assert law.adaptive is not None and law.adaptive(0.0) == 4.0 and abs(law.adaptive(1e3) - 0.4) < 1e-9
 
 
 def test_a_corrupted_model_file_is_one_line(tmp_path: Path) -> None:
@@ -263,3 +276,32 @@ def test_true_depth_on_a_physical_bench_is_refused_before_anything_opens(tmp_pat
     with pytest.raises(RunError, match="needs the emulated bench's ground truth; a physical bench has none"):
         run_bench(physical, scenario, tmp_path / "r.mcap")
     assert not (tmp_path / "r.mcap").exists()
+
+
+@pytest.mark.timeout(120)
+def test_ibvs_servos_the_twin_of_a_physical_ra605_on_the_physical_path(tmp_path: Path) -> None:
+    """`hil run` on a physical bench file: socketcand to the twin's CiA 402 drives, the MJPEG eye-in-hand
+    camera through cv2.VideoCapture, the wall clock. One training line, to under 1 px."""
+    scenario = tmp_path / "one_line.toml"
+    scenario.write_text(builtin_config("pan_servo.toml").read_text().replace("lines = 8 ", "lines = 1 "))
+    bench_file = tmp_path / "physical.toml"
+    twin = subprocess.Popen([sys.executable, "-m", "hil", "emulate", "bench", "--bench",
+                             str(builtin_config("can_ra605.toml")), "--scenario", str(scenario),
+                             "--write-bench", str(bench_file)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert twin.stdout is not None
+        lines = [twin.stdout.readline() for _ in range(4)]
+        assert lines[0].startswith("device: socketcand:127.0.0.1:") and lines[3] == f"bench file: {bench_file}\n"
+        out, summary = tmp_path / "twin.mcap", tmp_path / "twin.json"
+        code = main(["run", str(scenario), "--bench", str(bench_file), "--out", str(out), "--summary", str(summary)])
+        result = json.loads(summary.read_text())
+        assert code == 0 and result["success"] and result["clock"] == "realtime", result
+        assert result["final_error_px"] < 1.0 and result["starts"][0]["steps"] < 400, result
+        assert read_recording(out).run["bench_kind"] == "physical"
+        twin.send_signal(signal.SIGINT)
+        _stdout, stderr = twin.communicate(timeout=20)
+        assert twin.returncode == 0, stderr
+    finally:
+        if twin.poll() is None:
+            twin.kill()

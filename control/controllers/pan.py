@@ -136,8 +136,12 @@ class IbvsController(_ServoController):
         max_linear = _option(options, "max_linear", (int, float), 0.15, _positive, "a speed > 0 [m/s]")
         max_angular = _option(options, "max_angular", (int, float), 1.0, _positive, "a speed > 0 [rad/s]")
         damping = float(_option(options, "damping", (int, float), 0.0, lambda v: v >= 0, "a damping >= 0"))
+        keys = {"l0": "gain_at_zero", "linf": "gain_at_infinity", "slope0": "slope_at_zero"}
+        if adaptive is not None and set(adaptive) != set(keys):
+            raise ControllerOptionError(f"[controller] adaptive: expected a table with l0, linf and slope0, "
+                                        f"got {sorted(adaptive)}")
         try:
-            adaptive_gain = None if adaptive is None else AdaptiveGain(**adaptive)
+            adaptive_gain = None if adaptive is None else AdaptiveGain(**{keys[k]: v for k, v in adaptive.items()})
             law = IbvsOptions(gain=gain, interaction=interaction, adaptive=adaptive_gain,
                               max_linear=None if max_linear is None else float(max_linear),
                               max_angular=None if max_angular is None else float(max_angular))
