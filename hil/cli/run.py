@@ -12,7 +12,7 @@ from hil.run.config_files import BenchConfigError
 
 def add_parser(sub: Any) -> None:
     """Register `hil run`."""
-    run = sub.add_parser("run", help="the pick-and-place run (default: the 8 objects on the emulated bench)")
+    run = sub.add_parser("run", help="a scenario's run (default: the 8-object pick-and-place on the emulated bench)")
     run.add_argument("scenario", nargs="?", type=Path, metavar="SCENARIO",
                      help="scenario TOML (default: built-in pick-and-place of the 8 objects)")
     run.add_argument("--bench", type=Path, help="bench TOML (default: built-in emulated 5-DOF pulse-card bench)")
