@@ -28,7 +28,7 @@ def pinhole_model(camera: CameraConfig) -> PinholeCamera:
                          height=camera.height, k1=k1, k2=k2)
 
 
-#: the top of an object under the jaws [m] when the scenario has none (Tsai's 35 mm objects)
+#: the top of an object under the jaws [m] when the scenario has none (the default work cell's 35 mm objects)
 DEFAULT_OBJECT_TOP = 0.035
 
 
