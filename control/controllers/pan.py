@@ -168,7 +168,6 @@ class IbvsController(_ServoController):
         self._camera_offset = np.asarray(setup.tool_from_camera[:3, 3], dtype=float)
         self._inverse_focal = 1.0 / np.diag(self.camera_matrix)[:2]
         self._principal = np.asarray(self.camera_matrix[:2, 2], dtype=float)
-        self._depth_buffer = np.empty(0)
 
     def begin(self, task: Task) -> None:
         """A fresh law on this task's desired image and depths."""

@@ -7,9 +7,7 @@ kept in the experiment's folder so a figure can be checked against its data (`hi
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
-import io
 import math
 from collections.abc import Sequence
 from pathlib import Path
@@ -41,8 +39,7 @@ def servo_run(out: Path, controller: str, options: dict[str, Any], *, starts: An
         what = {"training": f"{lines} training lines", "near_training": f"{count} new starts near {lines} lines"}
         origin = what.get(starts, "") if isinstance(starts, str) else "the given starts"
         print(f"  {out.stem}: {controller} from {origin}", file=progress, flush=True)
-    with contextlib.redirect_stderr(io.StringIO()):
-        return run_bench(load_bench(builtin_config(BENCH)), scenario, out, realtime=False)
+    return run_bench(load_bench(builtin_config(BENCH)), scenario, out, realtime=False)
 
 
 def train(kind: str, recordings: Sequence[Path], out: Path, *, epochs: int = 40, seed: int = 0) -> Path:

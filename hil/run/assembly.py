@@ -53,9 +53,9 @@ def run_bench(bench: BenchConfig, scenario: ScenarioConfig, out: Path, *, seed: 
     cell = make_workcell(scenario, seed)
     job = job_class(scenario.job)(bench, scenario, cell, controller_cls, plant_cls, progress)
     clock: LockstepClock = RealtimeClock(bench.period_s) if use_realtime else LockstepClock(bench.period_s)
-    result = RunResult(objects_total=job.total if scenario.job == "pick_place" else 0, recording=str(out),
-                       controller=scenario.controller, seed=seed, clock=clock.name, min_placed=scenario.min_placed,
-                       job=scenario.job, starts_total=job.total if scenario.job == "servo" else 0)
+    result = RunResult(objects_total=0, recording=str(out), controller=scenario.controller, seed=seed,
+                       clock=clock.name, min_placed=scenario.min_placed, job=scenario.job)
+    job.count_into(result)
     attachments = {"bench.toml": bench.path.read_text(), "scenario.toml": scenario.path.read_text()}
     with contextlib.ExitStack() as stack:
         plant = plant_cls(bench, cell, stack, seed=seed, now=clock.now)  # opens the cameras, not the arm

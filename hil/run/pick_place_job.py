@@ -42,10 +42,9 @@ class PickPlaceJob:
         self.detector: ShapeDetector = load_detector(bench, controller, progress or sys.stderr,
                                                      plant.trains_missing_model)
 
-    @property
-    def total(self) -> int:
-        """Objects to place."""
-        return len(self.names)
+    def count_into(self, result: RunResult) -> None:
+        """The run's total before it starts: the objects to place."""
+        result.objects_total = len(self.names)
 
     def start_line(self) -> str:
         """The run-start log's count."""
@@ -54,7 +53,6 @@ class PickPlaceJob:
     def run(self, loop: BenchLoop, result: RunResult, show: Callable[[], None]) -> None:
         """Ready pose, table calibration, then each object's task to its end, judged by the plant."""
         bench, plant = self.bench, loop.plant
-        result.objects_total = len(self.names)
         loop.move_to(bench.arm.ready)
         image = plant.overhead.read().image
         loop.telemetry.image("overhead", image)

@@ -206,10 +206,9 @@ class ServoJob:
                 raise RunError(f"{self.scenario.path}: {name}: targets out of view from this pose: {out} "
                                f"(the image is {camera.width}x{camera.height} px)")
 
-    @property
-    def total(self) -> int:
-        """Starts to servo from."""
-        return len(self.starts)
+    def count_into(self, result: RunResult) -> None:
+        """The run's total before it starts: the starts to servo from."""
+        result.starts_total = len(self.starts)
 
     def start_line(self) -> str:
         """The run-start log's count."""
@@ -226,7 +225,6 @@ class ServoJob:
 
     def run(self, loop: BenchLoop, result: RunResult, show: Callable[[], None]) -> None:
         """The goal's image as s*, then one servo per start."""
-        result.starts_total = len(self.starts)
         self._move(loop, self.goal)
         self.goal_joints = loop.state.positions.copy()
         self._look(loop)  # the whole frame: finds the targets and sets the tracking window
