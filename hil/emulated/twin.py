@@ -157,7 +157,8 @@ def serve_bench(bench: BenchConfig, scenario: ScenarioConfig, *, seed: int | Non
         if write_bench is not None:
             write_bench.write_text(twin.physical_bench_text())
             print(f"bench file: {write_bench}")
-        print(f"emulated bench: {len(twin.cell.objects)} objects, seed {twin.seed}, cameras at {fps:g} fps; "
+        targets = f", {len(twin.cell.targets)} targets" if twin.cell.targets else ""
+        print(f"emulated bench: {len(twin.cell.objects)} objects{targets}, seed {twin.seed}, cameras at {fps:g} fps; "
               "Ctrl-C stops it", flush=True)
         stopped.wait()
     done = twin.placements()
