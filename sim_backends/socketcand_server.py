@@ -721,7 +721,9 @@ class SocketcandServer:
             for job in client.tx_jobs.values():
                 if job.interval > 0 and now >= job.due:
                     sends.append(job.frame)
-                    job.due = max(job.due + job.interval, now)
+                    # on time: the next tick one interval on; late by a whole interval or more (a busy
+                    # machine): resynchronise to now instead of sending the missed ticks in a burst
+                    job.due = job.due + job.interval if now < job.due + job.interval else now + job.interval
             for op in client.rx_ops.values():
                 if op.pending is not None and now - op.last_sent >= op.interval:
                     out.append(format_bcm(op.pending))
