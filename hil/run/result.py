@@ -85,31 +85,23 @@ class RunResult:
         """The summary JSON (keys objects_total ... recording are a contract; a servo job's keys are
         sim_time_s, wall_time_s, periods, faults, recording, success, final_error_px, converged, steps
         and step_time_ms {median, p99})."""
-        if self.job == "servo":
-            return self._servo_summary()
-        return {"objects_total": self.objects_total, "objects_placed": self.objects_placed,
-                "placements": self.placements, "sim_time_s": round(self.sim_time_s, 6),
-                "wall_time_s": round(self.wall_time_s, 3), "periods": self.periods,
-                "faults": [{"device": f.device, "cause": f.cause, "period": f.period} for f in self.faults],
-                "recording": self.recording, "success": self.success, "controller": self.controller,
-                "seed": self.seed, "clock": self.clock, "object_states": self.object_states,
-                "speed_vs_real_time": round(self.sim_time_s / self.wall_time_s, 2) if self.wall_time_s > 0 else 0.0,
-                **({"clock_stats": self.clock_stats} if self.clock_stats else {})}
-
-    def _common(self) -> dict[str, Any]:
-        return {"sim_time_s": round(self.sim_time_s, 6), "wall_time_s": round(self.wall_time_s, 3),
-                "periods": self.periods,
-                "faults": [{"device": f.device, "cause": f.cause, "period": f.period} for f in self.faults],
-                "recording": self.recording, "success": self.success, "controller": self.controller,
-                "seed": self.seed, "clock": self.clock,
-                "speed_vs_real_time": round(self.sim_time_s / self.wall_time_s, 2) if self.wall_time_s > 0 else 0.0}
+        common = {"sim_time_s": round(self.sim_time_s, 6), "wall_time_s": round(self.wall_time_s, 3),
+                  "periods": self.periods,
+                  "faults": [{"device": f.device, "cause": f.cause, "period": f.period} for f in self.faults],
+                  "recording": self.recording, "success": self.success, "controller": self.controller,
+                  "seed": self.seed, "clock": self.clock,
+                  "speed_vs_real_time": round(self.sim_time_s / self.wall_time_s, 2) if self.wall_time_s > 0 else 0.0}
+        job = self._servo_summary() if self.job == "servo" else {
+            "objects_total": self.objects_total, "objects_placed": self.objects_placed, "placements": self.placements,
+            "object_states": self.object_states}
+        return {**job, **common, **({"clock_stats": self.clock_stats} if self.clock_stats else {})}
 
     def _servo_summary(self) -> dict[str, Any]:
+        """A servo job's own keys."""
         final = max((s.final_error_px for s in self.servos), default=float("nan"))
-        return {**self._common(), "job": "servo",
+        return {"job": "servo",
                 "final_error_px": round(final, 6) if final == final else None,
                 "converged": self.converged, "steps": sum(s.steps for s in self.servos),
                 "step_time_ms": {"median": _percentile_ms(self.step_times_s, 50),
                                  "p99": _percentile_ms(self.step_times_s, 99)},
-                "starts_total": self.starts_total, "starts": [s.summary() for s in self.servos],
-                **({"clock_stats": self.clock_stats} if self.clock_stats else {})}
+                "starts_total": self.starts_total, "starts": [s.summary() for s in self.servos]}
