@@ -58,7 +58,8 @@ def test_ibvs_converges_from_the_8_training_starts_through_the_can_driver(ibvs_l
     result, path = ibvs_lines
     summary = result.summary()
     assert set(summary) >= SERVO_KEYS and "objects_placed" not in summary
-    assert summary["success"] and summary["converged"] and not summary["faults"], summary
+    why = (summary["faults"], [(s["start"], s["reason"]) for s in summary["starts"]])  # pytest truncates the dict
+    assert summary["success"] and summary["converged"] and not summary["faults"], why
     assert [s["start"] for s in summary["starts"]] == [f"line {k}" for k in range(1, 9)]
     for start in result.servos:
         assert start.initial_error_px > 60.0  # 4 cm from the goal: about 69 px
