@@ -54,7 +54,7 @@ def _client(server: SocketcandServer) -> can.BusABC:
 def _frames(i: int) -> can.Message:
     """Frame i of a test stream: standard and extended IDs, every DLC 0..8, the index in the data."""
     extended = i % 3 == 0
-    data = (i.to_bytes(2, "little") + bytes([i % 251, 0xFF, 0x00, 0x5A, 0xA5, i % 7]))[: i % 9]
+    data = ((i % 65536).to_bytes(2, "little") + bytes([i % 251, 0xFF, 0x00, 0x5A, 0xA5, i % 7]))[: i % 9]
     can_id = (0x1ABC0000 + i) if extended else (0x100 + i % 0x600)
     return can.Message(arbitration_id=can_id, is_extended_id=extended, data=data)
 
