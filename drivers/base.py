@@ -25,6 +25,7 @@ from typing import Any, TypeVar
 import numpy as np
 
 from drivers.errors import DeviceFault, DriverError, LifecycleError, NoGripper, TargetOutOfLimits
+from drivers.link_health import LinkHealth
 
 
 class Lifecycle(enum.Enum):
@@ -111,6 +112,8 @@ class ArmDriver(ABC):
         self._state = Lifecycle.UNCONFIGURED
         self._connected = False
         self.last_error: DriverError | None = None
+        #: the per-period exchange's retries and late periods (a driver sets `link.budget` from its config)
+        self.link = LinkHealth(device)
 
     # --- description -------------------------------------------------------------------
     @property
@@ -136,6 +139,14 @@ class ArmDriver(ABC):
     def describe(self) -> dict[str, Any]:
         """Identity of the driver and device, for logs and recordings."""
         return {"driver": type(self).__name__, "device": self.device}
+
+    def link_stats(self) -> dict[str, int]:
+        """The per-period exchange's retries, late periods and longest late streak (`drivers.link_health`)."""
+        return self.link.stats()
+
+    def take_link_events(self) -> list[str]:
+        """One line per late period since the last call, for the run's /events."""
+        return self.link.take_events()
 
     # --- lifecycle ---------------------------------------------------------------------
     def open(self) -> None:
@@ -185,6 +196,7 @@ class ArmDriver(ABC):
         """Clear a latched device fault after an error; returns to INACTIVE."""
         self._require({Lifecycle.ERROR}, "recover")
         self._guarded(self._on_recover)
+        self.link.on_time()
         self._state = Lifecycle.INACTIVE
 
     def close(self) -> None:

@@ -33,17 +33,27 @@ class EmulatedArmError(ValueError):
 @dataclass(frozen=True)
 class WireFaults:
     """Seeded faults on the link, the same for every arm: each frame or packet, either way, is
-    corrupted with probability `corrupt` and lost with probability `drop`."""
+    corrupted with probability `corrupt` and lost with probability `drop`; each reply is held back
+    `delay_s` with probability `delay`."""
 
     corrupt: float = 0.0
     drop: float = 0.0
     seed: int = 0
+    delay: float = 0.0
+    delay_s: float = 0.0
 
     def __post_init__(self) -> None:
-        for name in ("corrupt", "drop"):
+        for name in ("corrupt", "drop", "delay"):
             p = getattr(self, name)
             if not 0.0 <= p <= 1.0:
                 raise EmulatedArmError(f"wire faults: {name} must be a probability in [0, 1], got {p}")
+        if not 0.0 <= self.delay_s <= 10.0:
+            raise EmulatedArmError(f"wire faults: delay_s must be in [0, 10] s, got {self.delay_s}")
+
+    def link_fields(self) -> dict[str, Any]:
+        """The same faults as `sim_backends.link_faults.LinkFaults` fields (both ways), for an arm's own plan."""
+        return {"seed": self.seed, "corrupt_rx": self.corrupt, "corrupt_tx": self.corrupt, "drop_rx": self.drop,
+                "drop_tx": self.drop, "delay_tx": self.delay, "delay_s": self.delay_s}
 
 
 @dataclass(frozen=True)
@@ -81,6 +91,9 @@ class EmulatedArm(ABC):
     #: those of FAULTS that belong to the whole device, so its report can name no joint (a card-wide
     #: motor-driver fault, a device that falls silent); every other fault is reported on its joint
     DEVICE_WIDE_FAULTS: ClassVar[frozenset[str]] = frozenset()
+    #: those of FAULTS a driver rides out: a lost frame costs it a late period (drivers/link_health.py), not
+    #: the run; every other fault is reported (latched) or ends in a named DriverError
+    SURVIVABLE_FAULTS: ClassVar[frozenset[str]] = frozenset()
     #: those of `stats()` that change while the driver is asked for nothing: frames a driver produces
     #: on its own clock (a CANopen master's heartbeat), not in answer to an operation
     BACKGROUND_STATS: ClassVar[frozenset[str]] = frozenset()

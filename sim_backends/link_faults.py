@@ -2,10 +2,12 @@
 
 `*_rx` faults act on an intact frame or packet the device received (a dropped one is never seen;
 a corrupted one has one bit flipped and goes through the device's parser again, so it usually
-fails its CRC); `*_tx` faults on a reply the device sends. Random faults draw from one seeded
-:class:`random.Random`, and only when their probability is non-zero, so a seed gives the same
-fault sequence on every run; one-shot faults (``plan.drop_next_rx(2)`` ...) are applied before
-any draw and give exact faults for tests. Every injected fault is counted.
+fails its CRC); `*_tx` faults on a reply the device sends. `delay_tx` holds a reply back by
+`delay_s` (a device or adapter that answers late); the device sleeps `take_delay()` before sending.
+Random faults draw from one seeded :class:`random.Random`, and only when their probability is
+non-zero, so a seed gives the same fault sequence on every run; one-shot faults
+(``plan.drop_next_rx(2)`` ...) are applied before any draw and give exact faults for tests. Every
+injected fault is counted.
 """
 
 from __future__ import annotations
@@ -31,6 +33,8 @@ class LinkFaults:
     corrupt_tx: float = 0.0
     drop_rx: float = 0.0
     drop_tx: float = 0.0
+    delay_tx: float = 0.0
+    delay_s: float = 0.0
     pending_drop_rx: int = field(default=0, init=False)
     pending_drop_tx: int = field(default=0, init=False)
     pending_corrupt_rx: int = field(default=0, init=False)
@@ -39,16 +43,20 @@ class LinkFaults:
     dropped_tx: int = field(default=0, init=False)
     corrupted_rx: int = field(default=0, init=False)
     corrupted_tx: int = field(default=0, init=False)
+    delayed_tx: int = field(default=0, init=False)
+    delay_due_s: float = field(default=0.0, init=False)
     rng: random.Random = field(init=False, repr=False)
 
     #: the fields that are probabilities (a subclass adds its own)
-    PROBABILITIES: ClassVar[tuple[str, ...]] = ("corrupt_rx", "corrupt_tx", "drop_rx", "drop_tx")
+    PROBABILITIES: ClassVar[tuple[str, ...]] = ("corrupt_rx", "corrupt_tx", "drop_rx", "drop_tx", "delay_tx")
 
     def __post_init__(self) -> None:
         for name in self.PROBABILITIES:
             p = getattr(self, name)
             if not 0.0 <= p <= 1.0:
                 raise ValueError(f"{type(self).__name__}.{name} must be a probability in [0, 1], got {p}")
+        if not 0.0 <= self.delay_s <= 10.0:
+            raise ValueError(f"{type(self).__name__}.delay_s must be in [0, 10] s, got {self.delay_s}")
         self.rng = random.Random(self.seed)
 
     @staticmethod
@@ -94,6 +102,9 @@ class LinkFaults:
             self.pending_drop_tx = max(0, self.pending_drop_tx - 1)
             self.dropped_tx += 1
             return None
+        if self.delay_s > 0.0 and self._chance(self.delay_tx):
+            self.delayed_tx += 1
+            self.delay_due_s += self.delay_s
         damaged = self._damage_tx(frame)
         if damaged is not None:
             return damaged
@@ -102,6 +113,11 @@ class LinkFaults:
             self.corrupted_tx += 1
             return flip_one_bit(frame, self.rng)
         return frame
+
+    def take_delay(self) -> float:
+        """Seconds the device must wait before sending the replies drawn since the last call."""
+        due, self.delay_due_s = self.delay_due_s, 0.0
+        return due
 
     def _damage_tx(self, frame: bytes) -> bytes | None:
         """A device's own transmit fault, tried after drop and before corrupt (None: not this time)."""

@@ -23,7 +23,8 @@ BENCH_FILES = ("pulse_card_5dof.toml", "dynamixel_5dof.toml")
 SEEDS = (0, 1, 2)
 TASKS = ("red_sphere", "blue_cube")
 CHANNELS = ("/joints/measured", "/joints/commanded", "/joints/target")
-_WALL_CLOCK_KEYS = ("wall_time_s", "speed_vs_real_time", "recording", "clock_stats")
+#: figures that follow the host (its clock, its load: a retry), not the lockstep run
+_WALL_CLOCK_KEYS = ("wall_time_s", "speed_vs_real_time", "recording", "clock_stats", "link")
 
 
 def fingerprint(bench_file: str, seed: int, workdir: Path) -> dict[str, Any]:

@@ -496,9 +496,8 @@ def test_the_host_heartbeat_really_lost_faults_every_drive(bench: tuple[Any, Can
 
 NOT_LATCHED = [  # (fault, error type, message, bound in periods)
     ("heartbeat_lost", DeviceTimeout, r"no heartbeat from node 3 \(elbow\) for \d+ ms", math.ceil(0.35 / TS) + 6),
-    ("tpdo_drop", DeviceTimeout, r"no TPDO1 from node 3 \(elbow\) within 50 ms of SYNC \d+", 1),
     ("bus_off", DeviceDisconnected, r"bus-off on virtual:", 1),
-    ("silent", DeviceTimeout, r"no TPDO1 and TPDO2 from node 3 \(elbow\) within 50 ms of SYNC \d+", 1),
+    ("silent", DeviceTimeout, r"no TPDO1 and TPDO2 from node 3 \(elbow\) within 10 ms of SYNC \d+; 6 periods", 6),
 ]
 
 
@@ -518,7 +517,7 @@ def test_a_lost_drive_or_bus_is_a_named_timeout_or_disconnect(bench: tuple[Any, 
     start = time.monotonic()
     driver.emergency_stop()  # never raises, never hangs
     assert time.monotonic() - start < 0.5 and driver.state is Lifecycle.ERROR
-    if fault in ("heartbeat_lost", "tpdo_drop"):  # the drive is there: recover and go on
+    if fault == "heartbeat_lost":  # the drive is there: recover and go on
         driver.recover()
         driver.enable()
         driver.write(driver.read().positions, TS)
@@ -529,11 +528,31 @@ def test_a_lost_drive_or_bus_is_a_named_timeout_or_disconnect(bench: tuple[Any, 
         assert driver.state is Lifecycle.ERROR
 
 
+def test_one_lost_tpdo_is_a_late_period_counted_and_the_arm_goes_on(bench: tuple[Any, CanArmDriver]) -> None:
+    """A TPDO1 lost on the wire costs one late period (the drive's last values stand, an event names it),
+    not the run; past the late budget in a row it would be a DeviceTimeout (the `silent` case above)."""
+    arm, driver = bench
+    q = driver.read().positions
+    driver.take_link_events()
+    arm.inject("tpdo_drop", "elbow")
+    k, error, faults = _move_until_error(driver, q, 2, 10)
+    assert (k, error, faults) == (10, None, ()) and driver.state is Lifecycle.ACTIVE
+    assert driver.link_stats() == {"retries": 0, "late_periods": 1, "longest_late_streak": 1}
+    assert driver.counters.missed_tpdos == 1
+    [event] = driver.take_link_events()
+    assert re.fullmatch(r"late period \(1 in a row, budget 5\): no TPDO1 from node 3 \(elbow\) within 10 ms of "
+                        r"SYNC \d+", event), event
+    assert driver.link.streak == 0  # the next SYNC's TPDOs came
+
+
 def test_an_unplugged_bus_is_named_and_the_emergency_stop_does_not_hang(bench: tuple[Any, CanArmDriver]) -> None:
     arm, driver = bench
     arm.unplug()
     start = time.monotonic()
-    with pytest.raises(DeviceTimeout, match=r"no TPDO from any drive \(nodes 1, 2, 3, 4, 5, 6\) within 50 ms"):
+    for _ in range(driver.link.budget):  # late periods: the last state stands
+        driver.read()
+    assert driver.link.late_periods == driver.link.budget
+    with pytest.raises(DeviceTimeout, match=r"no TPDO from any drive \(nodes 1, 2, 3, 4, 5, 6\) within 10 ms"):
         driver.read()
     for action in (driver.read, driver.recover):
         with pytest.raises(DriverError):

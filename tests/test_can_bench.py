@@ -42,7 +42,6 @@ def test_sphere_and_cube_are_placed_in_their_holes_on_the_can_arm(tmp_path: Path
 @pytest.mark.parametrize(("fault", "joint", "named"), [
     ("following_error", "elbow", "following error"),
     ("heartbeat_lost", "shoulder", "heartbeat"),
-    ("tpdo_drop", "wrist_pitch", "tpdo1"),
     ("bus_off", None, "bus-off"),
 ])
 def test_a_drive_fault_mid_run_is_named_and_stops_the_arm(tmp_path: Path, fault: str, joint: str | None,

@@ -41,7 +41,7 @@ from sim_backends.emulated_arm import EmulatedArm, EmulatorOptions, make_emulate
 BENCH_FILES = ["pulse_card_5dof.toml", "dynamixel_5dof.toml", "can_5dof.toml"]
 
 TS = 0.02  # control period [s]
-LOST_DEVICE_BOUND_S = 2.0  # a lost device is a named error within this [s]
+LOST_DEVICE_BOUND_S = 3.0  # a lost device is a named error within this [s] (its late budget spent first)
 SETTLE_S = 0.5  # the JointSpec has no acceleration: this much more than twice the full-speed time [s]
 GRIPPER_PERIODS = 50  # a full jaw stroke (the contract has no gripper speed) within this many periods
 GRIPPER_TOLERANCE = 0.01  # closure (dimensionless) of "open" and "closed", and of read() against the jaw
@@ -506,7 +506,9 @@ def test_emergency_stop_cuts_motion_on_the_wall_clock(entry: dict[str, Any]) -> 
 @pytest.mark.parametrize("operation", ["period", "read"])
 def test_a_lost_device_is_a_named_error_within_a_bounded_time(bench: tuple[EmulatedArm, ArmDriver],
                                                               operation: str) -> None:
-    """`period`: the unplug is noticed by write() or the read() after it; `read`: by a read() alone."""
+    """`period`: the unplug is noticed by write() or the read() after it; `read`: by a read() alone. A
+    driver may first ride it out as late periods (a lost frame, drivers/link_health.py), at most its late
+    budget of them: the named error comes within late_budget + 1 periods."""
     arm, driver = bench
     q = driver.read().positions
     driver.write(q, TS)
@@ -514,9 +516,10 @@ def test_a_lost_device_is_a_named_error_within_a_bounded_time(bench: tuple[Emula
     arm.unplug()
     start = time.monotonic()
     with pytest.raises(DriverError) as err:
-        if operation == "period":
-            driver.write(q, TS)
-        driver.read()
+        for _ in range(driver.link.budget + 1):
+            if operation == "period":
+                driver.write(q, TS)
+            driver.read()
     elapsed = time.monotonic() - start
     assert isinstance(err.value, DeviceDisconnected | DeviceTimeout), f"{type(err.value).__name__}: {err.value}"
     _assert_names_device(err.value, arm)
@@ -553,6 +556,15 @@ def test_an_injected_device_fault_is_reported_naming_the_joint(bench: tuple[Emul
         driver.read()
     direction = _directions(driver, q, np.full(len(q), joint.max_velocity * TS * FAULT_PERIODS))[index]
     arm.inject(fault, joint.name)
+    if fault in arm.SURVIVABLE_FAULTS:  # a lost frame: a late period, counted and named, and the arm goes on
+        driver.take_link_events()
+        for _ in range(FAULT_PERIODS):
+            q[index] += direction * 0.5 * joint.max_velocity * TS
+            driver.write(q, TS)
+            assert not driver.read().faults
+        assert driver.state is Lifecycle.ACTIVE and driver.link.late_periods >= 1
+        assert any(joint.name in line for line in driver.take_link_events())
+        return
     start = time.monotonic()
     reported: tuple[str, ...] = ()
     error: DriverError | None = None

@@ -343,13 +343,22 @@ def test_silent_servo_becomes_a_named_timeout_within_a_bounded_time(entry: dict[
     driver.enable()
     _run(driver, np.zeros(5), 2)
     emulator.set_silent(4)
+    driver.take_link_events()
     start = time.monotonic()
+    budget = driver.link.budget
+    for _ in range(budget):  # late periods: the last reading stands, each is an event
+        driver.write(np.zeros(5), TS)
+        driver.read()
+    events = driver.take_link_events()
+    assert len(events) == budget and all("servo id 4 (wrist_pitch) did not answer SYNC_READ" in e for e in events)
     driver.write(np.zeros(5), TS)
-    with pytest.raises(DeviceTimeout, match=r"servo id 4 \(wrist_pitch\) did not answer SYNC_READ after 3 tries"):
+    with pytest.raises(DeviceTimeout, match=r"servo id 4 \(wrist_pitch\) did not answer SYNC_READ after 3 tries; "
+                       rf"{budget + 1} periods in a row \(late budget {budget}\)"):
         driver.read()
     elapsed = time.monotonic() - start
-    assert elapsed < 2.0  # tries x (2 x 16 ms latency timer + 2 ms + tx time), twice for a fast read
-    assert driver.state is Lifecycle.ERROR and driver.counters.timeouts >= 3
+    # (budget + 1) x tries x (2 x 16 ms latency timer + 2 ms + tx time), twice for a fast read
+    assert elapsed < 4.0, elapsed
+    assert driver.state is Lifecycle.ERROR and driver.counters.timeouts >= 3 * (budget + 1)
     emulator.set_silent(4, False)
     driver.recover()
     assert driver.state is Lifecycle.INACTIVE

@@ -91,7 +91,7 @@ def test_a_silent_device_becomes_a_named_driver_error(bench_file: str) -> None:
         q = driver.read().positions
         arm.inject("silent")
         with pytest.raises(DriverError) as err:
-            for _ in range(3):
+            for _ in range(driver.link.budget + 1):  # late periods first, then the named error
                 driver.write(q, TS)
                 driver.read()
         assert arm.device in str(err.value) and driver.state is Lifecycle.ERROR

@@ -360,3 +360,23 @@ def test_dls_reports_unreachable_target_with_residual() -> None:
     assert result.residual > 1.0
     assert "residual" in result.reason and " m" in result.reason
     assert not math.isnan(result.residual)
+
+
+def test_tsai_a_pose_a_few_tenths_of_a_degree_past_a_joint_limit_is_solved_on_the_limit() -> None:
+    """A lift above an object close to the base can need the elbow just past its limit: within
+    LIMIT_TOLERANCE the solver puts the joint on the limit (the pose missed by millimetres), past it
+    the pose is refused naming the joint."""
+    from control.kinematics.tsai_ik import LIMIT_TOLERANCE
+
+    lower = G.lower[2]
+    for past, solved in ((math.radians(0.2), True), (LIMIT_TOLERANCE + math.radians(0.5), False)):
+        q = np.array([0.8, 1.2, lower - past, 0.0, 0.3])
+        q[3] = -math.pi / 2 - q[1] - q[2]  # tool down
+        result = solve_tsai(G, tool_pose(TSAI_5DOF, q), elbow=ELBOW_UP)
+        assert result.ok is solved, result.reason
+        if solved:
+            assert result.q[2] == lower
+            miss = np.linalg.norm(forward(TSAI_5DOF, result.q)[:3, 3] - forward(TSAI_5DOF, q)[:3, 3])
+            assert 0 < miss < 0.002, miss
+        else:
+            assert "joint 'elbow' would need" in result.reason

@@ -52,6 +52,10 @@ PITCH_DOWN = -0.5 * math.pi
 BASE_SINGULAR_RADIUS = 1e-9
 """m: a tool point closer than this to the base axis keeps the current base angle."""
 _PITCH_TOL = 1e-9
+LIMIT_TOLERANCE = math.radians(0.5)
+"""A joint angle this far [rad] past a limit is solved as the limit: a pose at the edge of the workspace
+(a lift above an object close to the base, a few tenths of a degree out) is reached as nearly as the
+joint allows instead of refused."""
 _REACH_TOL = 1e-12
 _DEG = 180.0 / math.pi
 
@@ -111,8 +115,13 @@ def tool_pose(arm_or_geometry: DHArm | TsaiGeometry, q: ArrayLike) -> ToolPose:
 
 
 def _fit_limits(value: float, lower: float, upper: float, near: float | None) -> float | None:
-    """value, value - 2pi or value + 2pi inside [lower, upper] (closest to near), else None."""
-    candidates = [v for v in (value, value - 2.0 * math.pi, value + 2.0 * math.pi) if lower <= v <= upper]
+    """value, value - 2pi or value + 2pi inside [lower, upper] (closest to near); one outside by at most
+    `LIMIT_TOLERANCE` is put on the limit (the pose then misses by as little); else None."""
+    turns = (value, value - 2.0 * math.pi, value + 2.0 * math.pi)
+    candidates = [v for v in turns if lower <= v <= upper]
+    if not candidates:
+        candidates = [min(max(v, lower), upper) for v in turns
+                      if lower - LIMIT_TOLERANCE <= v <= upper + LIMIT_TOLERANCE]
     if not candidates:
         return None
     if near is None:

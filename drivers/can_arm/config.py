@@ -28,6 +28,7 @@ from drivers.can_arm.units import Scale
 from drivers.config_schema import GearRatio, Schema, bad_value, error_line
 from drivers.errors import ConfigError
 from drivers.jaw import jaw_closure, jaw_position
+from drivers.link_health import DEFAULT_LATE_BUDGET
 
 GRIPPER_NAME = "gripper"
 """The gripper drive's name in fault messages (no joint may take it when there is a gripper)."""
@@ -146,6 +147,7 @@ class CanArmConfig:
     heartbeat_timeout_ms: int = 350
     host_timeout_ms: int = 500
     pdo_timeout: float = 0.05
+    late_budget: int = DEFAULT_LATE_BUDGET
     boot_timeout: float = 2.0
     state_timeout: float = 0.5
 
@@ -174,7 +176,7 @@ class CanArmConfig:
                    gripper=None if table.gripper is None else table.gripper.to_gripper(),
                    bitrate=table.bitrate, heartbeat_ms=table.heartbeat_ms,
                    heartbeat_timeout_ms=table.heartbeat_timeout_ms, host_timeout_ms=table.host_timeout_ms,
-                   pdo_timeout=table.pdo_timeout, boot_timeout=table.boot_timeout,
+                   pdo_timeout=table.pdo_timeout, late_budget=table.late_budget, boot_timeout=table.boot_timeout,
                    state_timeout=table.state_timeout)
 
 
@@ -293,6 +295,7 @@ class _Entry(Schema):
     heartbeat_timeout_ms: int = Field(350, ge=1, le=65535)
     host_timeout_ms: int = Field(500, ge=0, le=65535)
     pdo_timeout: float = Field(0.05, gt=0.0, le=1.0)
+    late_budget: int = Field(DEFAULT_LATE_BUDGET, ge=0, le=10_000)
     boot_timeout: float = Field(2.0, gt=0.0, le=60.0)
     state_timeout: float = Field(0.5, gt=0.0, le=10.0)
     joints: list[_Joint] = Field(min_length=1)

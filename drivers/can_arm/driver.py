@@ -34,9 +34,12 @@ What a reading means:
 Faults (section 6): an EMCY latches a named fault on its drive ("following error on elbow (node
 3)", "node 3 (elbow) lost the host's heartbeat"); a statusword in Fault without one is named from
 0x603F. A latched fault is reported in `read().faults` (the base class then moves to ERROR with a
-DeviceFault) until `recover()`. A missing TPDO or drive heartbeat is a DeviceTimeout naming the
-node and the joint; an error frame with the bus-off bit is DeviceDisconnected "bus-off on
-<device>". Frames that are not the profile's are counted (`counters.ignored_frames`), never raised.
+DeviceFault) until `recover()`. A per-period SYNC whose TPDOs do not all come within `pdo_wait()`
+(half the period, at most `pdo_timeout`) is a late period: the drive's last values stand, and only
+more than `late_budget` late periods in a row are a DeviceTimeout naming the node and the joint
+(`drivers.link_health`); a drive heartbeat missing is one at once. An error frame with the bus-off
+bit is DeviceDisconnected "bus-off on <device>". Frames that are not the profile's are counted
+(`counters.ignored_frames`), never raised.
 
 Heartbeats: the host produces its own (node 127, every `heartbeat_ms` of the wall clock, and once
 more whenever that much bus time has passed since the last, so a drive that counts time in SYNCs
@@ -160,6 +163,8 @@ DEFAULT_PERIOD = 0.02
 SDO_TIMEOUT = 0.3
 """How long one SDO request waits for its answer [s] (one try)."""
 _QUIET_SEND_TIMEOUT = 0.05
+_PERIOD_SHARE = 0.5  # of the period, the most a per-period SYNC waits for its TPDOs
+_PERIOD_FRAME_BITS = 111  # a CAN 2.0A frame of 8 bytes with worst-case stuffing and the interframe space
 """How long the emergency stop and close wait to hand one frame to the interface [s]."""
 _NOTIFIER_CYCLE = 0.1
 """python-can's receive thread wakes this often [s], so close() returns quickly."""
@@ -259,6 +264,7 @@ class CanArmDriver(ArmDriver):
         except ConfigError as exc:
             self._can_device = exc
         self.counters = CanCounters()
+        self.link.budget = config.late_budget
         self._cond = threading.Condition()
         self._network: canopen.Network | None = None
         self._watch = _BusWatch(self)
@@ -563,7 +569,8 @@ class CanArmDriver(ArmDriver):
         k = self._begin_sync()
         self._send_quiet(COB_SYNC, b"")
         if not (self._bus_off or self._lost):
-            self._collect(k, strict=False)
+            with contextlib.suppress(DriverError):
+                self._collect(k, self.pdo_wait())
         self._send_quiet(COB_NMT, bytes([NMT_STOP, 0]))
         self._estopped = True
 
@@ -616,7 +623,8 @@ class CanArmDriver(ArmDriver):
                         self._send_quiet(drive.rpdo.cob_id, bytes(drive.rpdo.data))
                     k = self._begin_sync()
                     self._send_quiet(COB_SYNC, b"")
-                    self._collect(k, strict=False)
+                    with contextlib.suppress(DriverError):
+                        self._collect(k, self.pdo_wait())
                 for drive in self._drives:
                     self._send_quiet(COB_NMT, bytes([NMT_RESET_COMMUNICATION, drive.id]))
         finally:
@@ -680,7 +688,7 @@ class CanArmDriver(ArmDriver):
 
     def _read(self) -> JointState:
         if not self._estopped:
-            self._sync()
+            self._sync(per_period=True)
             if self.state is Lifecycle.ACTIVE:
                 self._check_enabled()
         return self._joint_state()
@@ -796,44 +804,71 @@ class CanArmDriver(ArmDriver):
                     self._setpoint_pending = False
             return self._sync_index
 
-    def _sync(self, name_faults: bool = True) -> None:
-        """One SYNC and every drive's TPDO1 and TPDO2 after it (DeviceTimeout naming the missing ones), the
-        drives' heartbeats checked, the faults of drives in Fault named."""
+    def _sync(self, name_faults: bool = True, per_period: bool = False) -> None:
+        """One SYNC and every drive's TPDO1 and TPDO2 after it, the drives' heartbeats checked, the faults
+        of drives in Fault named.
+
+        Per period (`read()`), the TPDOs are waited for `pdo_wait()`; a SYNC some of whose TPDOs did
+        not come is a late period (the drive's last values stand; a DeviceTimeout naming what is
+        missing past the late budget). In bring-up and the state sequences, a SYNC with TPDOs missing
+        is sent again, up to the late budget, each waited for `pdo_timeout`."""
         self._check_link()
         network = self._network
         assert network is not None
-        k = self._begin_sync()
-        self._host_heartbeat_if_due()
-        self._send(network.sync.transmit, "SYNC")
-        self.counters.syncs += 1
-        self._collect(k, strict=True)
+        resyncs = 0 if per_period else self.link.budget
+        for attempt in range(1 + resyncs):
+            if attempt:
+                self.link.retry()
+            k = self._begin_sync()
+            self._host_heartbeat_if_due()
+            self._send(network.sync.transmit, "SYNC")
+            self.counters.syncs += 1
+            wait = self.pdo_wait() if per_period else self.config.pdo_timeout
+            missing = self._collect(k, wait)
+            if not missing:
+                if per_period:
+                    self.link.on_time()
+                break
+            self.counters.missed_tpdos += sum(int(one) + int(two) for _, one, two in missing)
+            why = self._missing_text(missing, k, wait)
+            if per_period:
+                self.link.late(why)  # the drives' last values stand (a DeviceTimeout past the budget)
+                break
+        else:
+            raise DeviceTimeout(self.device, f"{why} (SYNC sent {1 + resyncs} times)")
         self._check_heartbeats()
         if name_faults:
             self._name_faults()
 
-    def _collect(self, k: int, strict: bool) -> None:
-        timeout = self.config.pdo_timeout
+    def pdo_wait(self) -> float:
+        """How long a per-period SYNC waits for its TPDOs [s]: half the period, at least four wire times
+        of the period's frames at the bit rate (`_PERIOD_FRAME_BITS` each), at most `pdo_timeout`."""
+        frames = 3 * len(self._drives) + 1  # an RPDO1, a TPDO1 and a TPDO2 per drive, and the SYNC
+        wire = frames * _PERIOD_FRAME_BITS / self.config.bitrate
+        return min(self.config.pdo_timeout, max(4 * wire, _PERIOD_SHARE * self._period))
+
+    def _collect(self, k: int, wait: float) -> list[tuple[_Drive, bool, bool]]:
+        """Wait up to `wait` for every drive's TPDO1 and TPDO2 after SYNC `k`; (drive, TPDO1 missing, TPDO2
+        missing) of each drive still missing one (DeviceDisconnected when the link went away)."""
         with self._cond:
             self._cond.wait_for(lambda: self._bus_off or self._lost is not None or all(
-                d.tpdo1_sync == k and d.tpdo2_sync == k for d in self._drives), timeout=timeout)
+                d.tpdo1_sync == k and d.tpdo2_sync == k for d in self._drives), timeout=wait)
             missing = [(d, d.tpdo1_sync != k, d.tpdo2_sync != k) for d in self._drives
                        if d.tpdo1_sync != k or d.tpdo2_sync != k]
-        if not strict:
-            return
         self._check_link()
-        if not missing:
-            return
-        self.counters.missed_tpdos += sum(int(one) + int(two) for _, one, two in missing)
-        ms = f"{timeout * 1000:.0f} ms"
+        return missing
+
+    def _missing_text(self, missing: list[tuple[_Drive, bool, bool]], k: int, wait: float) -> str:
+        """What did not come after SYNC `k`, naming the drives (or all of them, and the bus)."""
+        ms = f"{wait * 1000:.0f} ms"
         if len(missing) == len(self._drives) and all(one and two for _, one, two in missing):
             ids = ", ".join(str(d.id) for d in self._drives)
-            raise DeviceTimeout(self.device, f"no TPDO from any drive (nodes {ids}) within {ms} of SYNC {k}: "
-                                f"nothing answers on {self.device}")
+            return f"no TPDO from any drive (nodes {ids}) within {ms} of SYNC {k}: nothing answers on {self.device}"
         parts = []
         for drive, one, two in missing:
             which = "TPDO1 and TPDO2" if one and two else ("TPDO1" if one else "TPDO2")
             parts.append(f"no {which} from {drive.label}")
-        raise DeviceTimeout(self.device, f"{'; '.join(parts)} within {ms} of SYNC {k}")
+        return f"{'; '.join(parts)} within {ms} of SYNC {k}"
 
     def _name_faults(self) -> None:
         """A drive whose statusword says Fault gets a fault name: its EMCY's (waited for up to pdo_timeout, it

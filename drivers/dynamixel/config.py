@@ -46,6 +46,7 @@ from drivers.dynamixel.control_table import (
 )
 from drivers.errors import ConfigError
 from drivers.jaw import jaw_closure, jaw_position
+from drivers.link_health import DEFAULT_LATE_BUDGET
 
 GRIPPER_NAME = "gripper"
 """The gripper's name in fault messages (no joint may take it when there is a gripper)."""
@@ -160,6 +161,7 @@ class DynamixelConfig:
     gripper: ServoGripper | None = None
     baudrate: int = 1_000_000
     retries: int = 2
+    late_budget: int = DEFAULT_LATE_BUDGET
     watchdog: float = 0.5
     return_delay: float = 0.0
     fast_sync_read: bool = True
@@ -199,8 +201,8 @@ class DynamixelConfig:
             raise ConfigError(source, error_line(exc, model=_Entry)) from None
         return cls(joints=tuple(j.to_joint() for j in table.joints),
                    gripper=None if table.gripper is None else table.gripper.to_gripper(),
-                   baudrate=table.baudrate, retries=table.retries, watchdog=table.watchdog,
-                   return_delay=table.return_delay, fast_sync_read=table.fast_sync_read,
+                   baudrate=table.baudrate, retries=table.retries, late_budget=table.late_budget,
+                   watchdog=table.watchdog, return_delay=table.return_delay, fast_sync_read=table.fast_sync_read,
                    latency_timer=table.latency_timer)
 
 
@@ -367,6 +369,7 @@ class _Entry(Schema):
     driver: str = "dynamixel"
     baudrate: int = 1_000_000
     retries: int = Field(2, ge=0, le=20)
+    late_budget: int = Field(DEFAULT_LATE_BUDGET, ge=0, le=10_000)
     watchdog: float = Field(0.5, ge=0.0, le=127 * WATCHDOG_UNIT)
     return_delay: float = Field(0.0, ge=0.0, le=254 * RETURN_DELAY_UNIT)
     fast_sync_read: bool = True

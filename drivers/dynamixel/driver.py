@@ -153,6 +153,8 @@ class DynamixelDriver(ArmDriver):
         self._moving_status = np.zeros(len(self._ids), dtype=np.int64)
         self._off_goal = np.zeros(len(self._ids), dtype=np.int64)
         self._host_time = 0.0
+        self._have_reading = False  # a state block has been read (a late period can keep it)
+        self.link.budget = config.late_budget
         self._tick_last: int | None = None
         self._tick_host = 0.0
         self._tick_total_ms = 0
@@ -498,19 +500,34 @@ class DynamixelDriver(ArmDriver):
             self._sent_gripper = int(self._goals[-1])
             self._gripper_sends = max(0, self._gripper_sends - 1)
 
-    def _poll(self) -> None:
-        """One (Fast) Sync Read of the state block into the last reading (counts)."""
+    def _poll(self, per_period: bool = False) -> None:
+        """One (Fast) Sync Read of the state block into the last reading (counts).
+
+        `per_period` (read()): a read that got no valid reply in 1 + `retries` tries (each sized by the
+        SDK on the wire time and the adapter's latency timer) is a late period (`drivers.link_health`):
+        the last reading stands, and only more than `late_budget` of them in a row are the
+        DeviceTimeout naming the silent servos. Retries are not cut at a share of the period: a
+        lockstep servo answers the same whenever it is asked, so the run stays the same under load."""
         if self._state_read is None:
             self._build_groups()
         group = self._state_read
         assert group is not None
         try:
-            self.bus.sync_read(group, self._fast)
-            self._fast_failures = 0
-        except DeviceTimeout:
-            if not self._fast:
+            try:
+                self.bus.sync_read(group, self._fast)
+                self._fast_failures = 0
+            except DeviceTimeout:
+                if not self._fast:
+                    raise
+                self._diagnose_fast_read()
+        except DeviceTimeout as exc:
+            if not (per_period and self._have_reading):
                 raise
-            self._diagnose_fast_read()
+            self.link.late(exc.cause)
+            return
+        if per_period:
+            self.link.on_time()
+        self._have_reading = True
         self._host_time = time.monotonic()
         block = np.frombuffer(b"".join(group.data), dtype=_STATE)  # every servo's block in one go
         self._advance_tick(int(block["tick"][0]))
@@ -590,7 +607,7 @@ class DynamixelDriver(ArmDriver):
                 self._faults[dxl_id] = (*latched, "bus_watchdog")
 
     def _read(self) -> JointState:
-        self._poll()
+        self._poll(per_period=True)
         if self.bus.alerts:
             self._check_alerts()
         if self._torque_on:

@@ -20,6 +20,7 @@ from pydantic import Field, ValidationError, field_validator, model_validator
 from drivers.config_schema import GearRatio, Schema, bad_value, error_line
 from drivers.errors import ConfigError
 from drivers.jaw import jaw_closure, jaw_position
+from drivers.link_health import DEFAULT_LATE_BUDGET
 from drivers.pulse_card.wire import AxisConfig
 
 
@@ -134,6 +135,7 @@ class PulseCardConfig:
     baudrate: int = 1_000_000
     reply_timeout: float = 0.05
     retries: int = 3
+    late_budget: int = DEFAULT_LATE_BUDGET
     watchdog: float = 0.5
     zero_on_configure: bool = False
     gripper: StepperGripper | None = None
@@ -163,7 +165,7 @@ class PulseCardConfig:
         return cls(joints=tuple(j.to_joint() for j in table.joints),
                    gripper=None if table.gripper is None else table.gripper.to_gripper(),
                    baudrate=table.baudrate, reply_timeout=table.reply_timeout, retries=table.retries,
-                   watchdog=table.watchdog, zero_on_configure=table.zero_on_configure)
+                   late_budget=table.late_budget, watchdog=table.watchdog, zero_on_configure=table.zero_on_configure)
 
 
 # --- the [driver] table's schema ----------------------------------------------------------------
@@ -264,6 +266,7 @@ class _Entry(Schema):
     baudrate: int = Field(1_000_000, ge=1200, le=2**31 - 1)
     reply_timeout: float = Field(0.05, ge=1e-3, le=5.0)
     retries: int = Field(3, ge=0, le=20)
+    late_budget: int = Field(DEFAULT_LATE_BUDGET, ge=0, le=10_000)
     watchdog: float = Field(0.5, ge=0.0, le=65.0)
     zero_on_configure: bool = False
     joints: list[_Joint] = Field(min_length=1)

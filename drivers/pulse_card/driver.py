@@ -5,6 +5,15 @@ absolute step target (round half to even), sends the difference to where the car
 will end (`planned`), and gets the card's STATUS back in the same exchange. A configured
 gripper is one more card axis (axis n_joints): the host keeps its closure target and moves the
 axis toward it within the gripper's rate and acceleration limits in the same MOVE frame.
+
+A lossy link on a real-time card: the per-period exchange is bounded by the period, not by
+`reply_timeout`. Each try waits a few wire times of the request and its reply (`try_timeout`:
+5.2 ms at 1 Mbaud, where a round trip is 1.3 ms), tries are repeated (same SEQ: the card answers
+a duplicate from its cache, never queues it twice) until half the period is spent, and a period
+whose MOVE got no answer is a late period (`drivers.link_health`): the last STATUS stands, and
+the next period first asks STATUS where the card's queue ends before it sends a MOVE relative to
+it. The driver never sends a MOVE into a full queue (a late period too). A lockstep card waits for
+the host, so there every request keeps its whole `retries` x `reply_timeout` budget.
 """
 
 from __future__ import annotations
@@ -26,6 +35,7 @@ from drivers.pulse_card.config import PulseCardConfig
 from drivers.pulse_card.profile import steps_toward
 from drivers.pulse_card.wire import (
     ACK_BIT,
+    FRAME_OVERHEAD,
     NAK,
     Command,
     Fault,
@@ -48,6 +58,9 @@ _log = logging.getLogger(__name__)
 PROTOCOL_VERSION = 1
 _MAX_RAMP_SEGMENTS = 200
 _STATUS_MAX_AGE = 0.002  # s: a MOVE's STATUS older than this is re-polled on a real-time card
+_PERIOD_SHARE = 0.5  # of the period, the most a real-time card's per-period exchange may take
+_WIRE_TIMES_PER_TRY = 4  # a try's timeout, in wire times of the request and its reply
+_MIN_TRY_TIMEOUT = 0.004  # s: a try never waits less (the host's scheduling, the USB adapter's latency)
 
 
 @dataclass
@@ -94,6 +107,10 @@ class PulseCardDriver(ArmDriver):
         self._n_axes = config.n_axes
         self._gripper_target: float | None = None  # closure; set to where the jaw is on enable
         self._gripper_rate = 0  # steps/s of the gripper's last segment (the card's r_prev)
+        self._unconfirmed = False  # the last period's exchange got no answer: the card's queue end is unknown
+        self._late_read = False  # this period's exchange was late: read() returns the last STATUS
+        self._status_bytes = FRAME_OVERHEAD + 16  # a STATUS reply's length on the wire, updated from replies
+        self.link.budget = config.late_budget
 
     @classmethod
     def from_config(cls, entry: Mapping[str, Any], device: str) -> PulseCardDriver:
@@ -151,8 +168,27 @@ class PulseCardDriver(ArmDriver):
                     return frame
                 self.counters.stale_replies += 1
 
+    def try_timeout(self, request_bytes: int) -> float:
+        """How long one try of a per-period exchange waits [s]: `_WIRE_TIMES_PER_TRY` wire times of the
+        request and a STATUS reply at the configured baud rate (10 bits a byte), at least
+        `_MIN_TRY_TIMEOUT`, at most `reply_timeout`."""
+        wire = (request_bytes + self._status_bytes) * 10 / self.config.baudrate
+        return min(self.config.reply_timeout, max(_MIN_TRY_TIMEOUT, _WIRE_TIMES_PER_TRY * wire))
+
     def _request(self, cmd: Command, payload: bytes = b"", retries: int | None = None) -> bytes:
-        """Send one request, resend it on silence, and return the ACK payload."""
+        """Send one request, resend it on silence, and return the ACK payload (DeviceTimeout after
+        1 + `retries` tries of `reply_timeout`)."""
+        reply = self._exchange(cmd, payload, retries=retries)
+        assert reply is not None
+        return reply
+
+    def _period_request(self, cmd: Command, payload: bytes, deadline: float) -> bytes | None:
+        """A per-period request to a real-time card: tries of `try_timeout` until `deadline` (at least
+        one); the ACK payload, or None when no answer came in time (the caller counts a late period)."""
+        return self._exchange(cmd, payload, deadline=deadline)
+
+    def _exchange(self, cmd: Command, payload: bytes, retries: int | None = None,
+                  deadline: float | None = None) -> bytes | None:
         if self._port is None:
             raise DeviceDisconnected(self.device, "port is not open")
         tries = 1 + (self.config.retries if retries is None else retries)
@@ -160,19 +196,24 @@ class PulseCardDriver(ArmDriver):
         self._seq = (self._seq + 1) & 0xFF
         seq = self._seq
         frame = encode_frame(seq, cmd, payload)
+        timeout = self.config.reply_timeout if deadline is None else self.try_timeout(len(frame))
         self.counters.requests += 1
         reply: Frame | None = None
-        for attempt in range(tries):
+        attempt = 0
+        while attempt < tries if deadline is None else (attempt == 0 or time.monotonic() < deadline):
             if attempt:
                 self.counters.retransmits += 1
+                self.link.retry()
                 self._parser.reset()
-                _log.debug("%s: no reply to %s seq %d, resending (try %d of %d)",
-                           self.device, cmd.name, seq, attempt + 1, tries)
+                _log.debug("%s: no reply to %s seq %d, resending (try %d)", self.device, cmd.name, seq, attempt + 1)
             self._send(frame)
-            reply = self._receive_until(seq, time.monotonic() + self.config.reply_timeout)
+            attempt += 1
+            reply = self._receive_until(seq, time.monotonic() + timeout)
             if reply is not None:
                 break
         if reply is None:
+            if deadline is not None:
+                return None
             raise DeviceTimeout(
                 self.device,
                 f"pulse card did not answer {cmd.name} (seq {seq}) after {tries} tries of "
@@ -208,6 +249,7 @@ class PulseCardDriver(ArmDriver):
             raise ProtocolError(self.device, f"STATUS has {len(status.axes)} axes, need {self._n_axes}")
         self._status = status
         self._status_host_time = time.monotonic()
+        self._status_bytes = FRAME_OVERHEAD + len(payload)
         self.counters.card_crc_errors = status.crc_errors
         self.counters.card_duplicates = status.duplicates
         self._advance_clock(status.card_time_us)
@@ -378,31 +420,63 @@ class PulseCardDriver(ArmDriver):
         period_us = round(period * 1e6)
         if not 1 <= period_us <= 0xFFFFFFFF:
             raise ProtocolError(self.device, f"period {period} s does not fit the card's u32 microseconds")
+        realtime = self.identity is not None and not self.identity.lockstep
+        deadline = time.monotonic() + _PERIOD_SHARE * period
+        self._late_read = False
+        if gripper is not None:
+            self._gripper_target = gripper
+        if realtime and self._unconfirmed:
+            # the last MOVE got no answer: it may or may not be queued, so ask where the queue ends
+            reply = self._period_request(Command.STATUS, b"", deadline)
+            if reply is None:
+                self._late("no answer to STATUS after an unanswered MOVE")
+                return
+            self._decode_status(reply, Command.STATUS)
+            self._unconfirmed = False
+        status = self._status
+        if realtime and self.identity is not None and status.queue_depth >= self.identity.queue_capacity:
+            self._late(f"card queue full ({status.queue_depth} of {self.identity.queue_capacity} segments): "
+                       "MOVE held back")
+            return
         n_target = self.step_targets(targets)
-        planned = np.array([a.planned for a in self._status.axes[: len(self.joints)]], dtype=np.int64)
+        planned = np.array([a.planned for a in status.axes[: len(self.joints)]], dtype=np.int64)
         counts = [int(c) for c in n_target - planned]
         if any(abs(c) > 2**31 - 1 for c in counts):
             raise ProtocolError(self.device, "step count does not fit the card's i32")
-        realtime = self.identity is not None and not self.identity.lockstep
-        if gripper is not None:
-            self._gripper_target = gripper
         if self.has_gripper:
-            if realtime and self._status.queue_depth == 0:
+            if realtime and status.queue_depth == 0:
                 self._gripper_rate = 0  # the queue ran dry: the jaw motor has stopped
             counts.append(self._gripper_count(period_us))
         self._residual = targets - (self._home + n_target * self._step_angle)
         self._last_period_us = period_us
-        if realtime and self._status.queue_depth == 0:
+        if realtime and status.queue_depth == 0:
             # A real-time card idles when its queue runs dry, and restarts from rest under its
             # acceleration limit. Starting from rest, queue one still segment first, so that
             # every MOVE lands behind the one executing: one period of lead absorbs jitter.
-            self._decode_status(self._request(Command.MOVE, encode_move(period_us, [0] * len(counts))), Command.MOVE)
-        payload = self._request(Command.MOVE, encode_move(period_us, counts))
+            still = self._period_request(Command.MOVE, encode_move(period_us, [0] * len(counts)), deadline)
+            if still is None:
+                self._unconfirmed = True
+                self._late("no answer to the still MOVE that restarts an idle card")
+                return
+            self._decode_status(still, Command.MOVE)
+        move = encode_move(period_us, counts)
+        payload = self._period_request(Command.MOVE, move, deadline) if realtime else self._request(Command.MOVE, move)
+        if payload is None:
+            self._unconfirmed = True
+            self._late(f"no answer to MOVE within {_PERIOD_SHARE * period * 1e3:.0f} ms "
+                       f"(tries of {self.try_timeout(len(move) + FRAME_OVERHEAD) * 1e3:.1f} ms)")
+            return
         status = self._decode_status(payload, Command.MOVE)
         if realtime and status.queue_depth < 2:
             self.counters.queue_underruns += 1
         self._status_fresh = True
+        self.link.on_time()
         self._check_faults(status)
+
+    def _late(self, why: str) -> None:
+        """A late period: counted (a DeviceTimeout past the budget); read() returns the last STATUS."""
+        self._late_read = True
+        self.link.late(why)
 
     def _gripper_count(self, period_us: int) -> int:
         """This period's gripper steps toward its closure target; remembers the segment's rate."""
@@ -419,8 +493,17 @@ class PulseCardDriver(ArmDriver):
         # nothing happened since: no other exchange, and (on a real-time card) still recent.
         age = time.monotonic() - self._status_host_time
         lockstep = self.identity is not None and self.identity.lockstep
-        if self._status is None or not self._status_fresh or not (lockstep or age <= _STATUS_MAX_AGE):
+        if self._late_read and self._status is not None:
+            self._late_read = False  # this period's exchange was late: the last STATUS stands
+        elif self._status is None or not self._status_fresh:
             self._poll_status()
+        elif not lockstep and age > _STATUS_MAX_AGE:
+            # a real-time card's STATUS from this period's MOVE, grown old: a fresher one if it comes in
+            # time, else the MOVE's stands (the period's exchange did complete)
+            share = _PERIOD_SHARE * self._last_period_us / 1e6
+            reply = self._period_request(Command.STATUS, b"", time.monotonic() + share)
+            if reply is not None:
+                self._decode_status(reply, Command.STATUS)
         self._status_fresh = False
         status = self._status
         assert status is not None

@@ -42,6 +42,9 @@ def add_parser(sub: Any) -> None:
                               "whose [driver] table (driver = \"can_arm\") describes the drives")
     emulate.add_argument("--scenario", type=Path, metavar="SCENARIO",
                          help="bench: the scenario whose work cell the world holds (default: the built-in one)")
+    emulate.add_argument("--faults", type=Path, metavar="PLAN.toml",
+                         help="bench: a fault plan (a [faults] table, as `hil run --faults`): its wire faults and its "
+                              "faults at periods on the twin's clock")
     emulate.add_argument("--fps", type=arguments.fps, default=30.0, help="bench: camera frame rate (30)")
     emulate.add_argument("--write-bench", type=Path, metavar="OUT.toml",
                          help="bench: write a physical bench file pointing at the emulated devices")
@@ -56,10 +59,12 @@ def _emulate(args: Any) -> int:
     if args.device == "bench":
         from hil.emulated.twin import serve_bench
         from hil.run import load_bench, load_scenario
+        from hil.run.fault_plan import load_fault_plan
 
         bench_cfg, scenario = load_bench(args.bench_file), load_scenario(args.scenario)
         return serve_bench(bench_cfg, scenario, seed=args.seed, fps=args.fps, write_bench=args.write_bench,
-                           placements=args.placements, corrupt=args.corrupt, drop=args.drop)
+                           placements=args.placements, corrupt=args.corrupt, drop=args.drop,
+                           plan=None if args.faults is None else load_fault_plan(args.faults))
     if args.device == "dynamixel":
         from hil.emulated.serve import serve_dynamixel
 

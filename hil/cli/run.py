@@ -20,17 +20,22 @@ def add_parser(sub: Any) -> None:
     run.add_argument("--seed", type=int, help="seed (default: the scenario's)")
     run.add_argument("--realtime", action="store_true", help="fixed period on the wall clock (default: lockstep)")
     run.add_argument("--summary", type=Path, metavar="RUN.json", help="also write the summary JSON here")
-    run.set_defaults(func=lambda a: run_cli(a.scenario, a.bench, a.out, a.seed, a.realtime, a.summary))
+    run.add_argument("--faults", type=Path, metavar="PLAN.toml",
+                     help="a fault plan (a [faults] table: wire faults, device and camera faults at periods); "
+                          "replaces the scenario's [faults]")
+    run.set_defaults(func=lambda a: run_cli(a.scenario, a.bench, a.out, a.seed, a.realtime, a.summary, a.faults))
 
 
 def run_cli(scenario: Path | None, bench_path: Path | None, out: Path | None, seed: int | None, realtime: bool,
-            summary: Path | None) -> int:
+            summary: Path | None, faults: Path | None = None) -> int:
     """`hil run`: exit 0 on success, 1 on a fault or unmet success criteria, 2 on bad input."""
     from control.vision.classifier import ModelError
     from hil.run import load_bench, load_scenario, run_bench
+    from hil.run.fault_plan import load_fault_plan
 
     bench = load_bench(bench_path)
     sc = load_scenario(scenario)
+    plan = None if faults is None else load_fault_plan(faults)
     if seed is not None and seed < 0:
         raise BenchConfigError(f"--seed must be >= 0, got {seed}")
     out = out or Path("run.mcap")
@@ -39,7 +44,7 @@ def run_cli(scenario: Path | None, bench_path: Path | None, out: Path | None, se
     if summary is not None and not summary.parent.is_dir():
         raise BenchConfigError(f"--summary {summary}: no such directory {summary.parent}")
     try:
-        result = run_bench(bench, sc, out, seed=seed, realtime=realtime or None, progress=sys.stderr)
+        result = run_bench(bench, sc, out, seed=seed, realtime=realtime or None, progress=sys.stderr, plan=plan)
     except ModelError as exc:
         print(f"hil run: {exc}", file=sys.stderr)
         return 2

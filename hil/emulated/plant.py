@@ -18,6 +18,7 @@ import numpy as np
 from control.kinematics import yaw_of
 from drivers import ArmDriver, JointState
 from hil.emulated.arm import emulated_arm
+from hil.emulated.camera_faults import FaultyCamera
 from hil.emulated.synthetic_camera import SyntheticCamera
 from hil.run.cameras import pinhole_model
 from hil.run.config import BenchConfig
@@ -40,10 +41,14 @@ class EmulatedPlant(Plant):
         self.overhead_pose = overhead_camera_pose(bench.overhead_height, bench.overhead_above)
         self._gripper_pose: Callable[[], np.ndarray] = lambda: np.eye(4)
         pose = self.overhead_pose
-        self.overhead = SyntheticCamera.of_workcell(self.scene, lambda: pose, now, pinhole_model(bench.overhead),
-                                                    seed=seed, source="overhead")
-        self.gripper = SyntheticCamera.of_workcell(self.scene, lambda: self._gripper_pose(), now,
-                                                   pinhole_model(bench.gripper), seed=seed + 1, source="gripper")
+        self.faulty = {
+            "overhead": FaultyCamera(SyntheticCamera.of_workcell(self.scene, lambda: pose, now,
+                                                                 pinhole_model(bench.overhead), seed=seed,
+                                                                 source="overhead"), "overhead"),
+            "gripper": FaultyCamera(SyntheticCamera.of_workcell(self.scene, lambda: self._gripper_pose(), now,
+                                                                pinhole_model(bench.gripper), seed=seed + 1,
+                                                                source="gripper"), "gripper")}
+        self.overhead, self.gripper = self.faulty["overhead"], self.faulty["gripper"]
         self.arm: EmulatedArm | None = None
         self._judged = 0
 
@@ -97,3 +102,17 @@ class EmulatedPlant(Plant):
         """A device fault of the emulated arm (its `FAULTS`; any other is refused with one line)."""
         assert self.arm is not None, "connect() first"
         self.arm.inject(fault, joint)
+
+    def fault_names(self) -> tuple[str, ...]:
+        """The emulated arm's `FAULTS`."""
+        assert self.arm is not None, "connect() first"
+        return tuple(self.arm.FAULTS)
+
+    def unplug(self) -> None:
+        """Take the emulated device away as a pulled cable does."""
+        assert self.arm is not None, "connect() first"
+        self.arm.unplug()
+
+    def camera_fault(self, camera: str, kind: str, reads: int) -> None:
+        """The synthetic camera `camera` fails as `kind` for `reads` reads (0: to the end)."""
+        self.faulty[camera].start(kind, reads)

@@ -28,6 +28,7 @@ from hil.emulated.serve import until_signal
 from hil.run.cameras import DEFAULT_OBJECT_TOP, gripper_mount, pinhole_model
 from hil.run.config import BenchConfig, ScenarioConfig
 from hil.run.config_files import BenchConfigError, set_toml_values
+from hil.run.fault_plan import CAMERA_FAULTS, UNPLUG, FaultPlan
 from hil.run.tasks import make_workcell
 from sim_backends.emulated_arm import EmulatedArmError, EmulatorOptions, WireFaults, make_emulated_arm
 from sim_backends.mjpeg_camera import MjpegCameraServer
@@ -39,14 +40,24 @@ class BenchTwin:
     """Card, cameras and world of an emulated bench, served until `stop()` (or the `with` block ends)."""
 
     def __init__(self, bench: BenchConfig, scenario: ScenarioConfig, *, seed: int | None = None,
-                 fps: float = 30.0, world_hz: float = 200.0, port: int = 0, faults: WireFaults | None = None) -> None:
+                 fps: float = 30.0, world_hz: float = 200.0, port: int = 0, faults: WireFaults | None = None,
+                 plan: FaultPlan | None = None) -> None:
+        """`plan`'s faults at periods are applied on the twin's clock (period x the bench's period after
+        start); its camera faults are refused (the MJPEG streams have none)."""
         self.bench, self.scenario = bench, scenario
+        self.pending = [] if plan is None else list(plan.at)
+        for f in self.pending:
+            if f.fault in CAMERA_FAULTS:
+                raise BenchConfigError(f"hil emulate bench: fault {f.fault!r}: the twin's MJPEG cameras take no "
+                                       "injected faults (hil run applies them on an emulated bench)")
         self.seed = scenario.seed if seed is None else seed
         try:
             self.emulator = make_emulated_arm(bench.driver, EmulatorOptions(mode="realtime", period_s=bench.period_s,
                                                                             faults=faults, seed=self.seed))
         except EmulatedArmError as exc:
             raise BenchConfigError(f"{bench.path}: {exc}") from None
+        if plan is not None:
+            plan.check(self.emulator.FAULTS, self.emulator.joint_names)
         self.cell = make_workcell(scenario, self.seed)
         self.world = self.cell.to_point_world()
         self.lock = threading.Lock()
@@ -131,6 +142,12 @@ class BenchTwin:
             return self._tool.copy()
 
     def _step_world(self) -> None:
+        while self.pending and self.pending[0].period * self.bench.period_s <= self.world_steps * self.world_period:
+            f = self.pending.pop(0)
+            if f.fault == UNPLUG:
+                self.emulator.unplug()
+            else:
+                self.emulator.inject(f.fault, f.joint)
         q = self.emulator.true_joint_angles()
         closure = self.emulator.true_gripper_closure()
         tool = forward(self.arm, q)
@@ -145,10 +162,16 @@ class BenchTwin:
 
 
 def serve_bench(bench: BenchConfig, scenario: ScenarioConfig, *, seed: int | None, fps: float,
-                write_bench: Path | None, placements: Path | None, corrupt: float = 0.0, drop: float = 0.0) -> int:
-    """`hil emulate bench`: print the device and camera URLs, serve until SIGINT/SIGTERM, report placements."""
-    plan = WireFaults(corrupt=corrupt, drop=drop, seed=seed or 0)
-    twin = BenchTwin(bench, scenario, seed=seed, fps=fps, faults=plan)
+                write_bench: Path | None, placements: Path | None, corrupt: float = 0.0, drop: float = 0.0,
+                plan: FaultPlan | None = None) -> int:
+    """`hil emulate bench`: print the device and camera URLs, serve until SIGINT/SIGTERM, report placements.
+    `plan` (`--faults PLAN.toml`) adds its wire faults to `corrupt`/`drop` (the larger of each) and its
+    faults at periods on the twin's clock."""
+    wire = plan.wire(seed or 0) if plan is not None else None
+    faults = WireFaults(corrupt=max(corrupt, wire.corrupt if wire else 0.0), drop=max(drop, wire.drop if wire else 0.0),
+                        seed=wire.seed if wire else seed or 0, delay=wire.delay if wire else 0.0,
+                        delay_s=wire.delay_s if wire else 0.0)
+    twin = BenchTwin(bench, scenario, seed=seed, fps=fps, faults=faults, plan=plan)
     with twin, until_signal() as stopped:
         # The first line is the same contract as `hil emulate pulse-card`: "device: PATH".
         print(f"device: {twin.device_path}")

@@ -22,9 +22,10 @@ from drivers import ArmDriver
 from drivers.errors import BenchFault
 from hil.run.clocks import LockstepClock, RealtimeClock
 from hil.run.config import BenchConfig, ScenarioConfig
+from hil.run.fault_plan import CAMERA_FAULTS, UNPLUG, FaultAt, FaultPlan
 from hil.run.jobs import job_class
 from hil.run.loop import BenchLoop, BenchParts, Injector
-from hil.run.plant import plant_class
+from hil.run.plant import Plant, plant_class
 from hil.run.result import Fault, RunResult
 from hil.run.supervisor import Supervisor
 from hil.run.tasks import RunError, make_workcell
@@ -34,7 +35,7 @@ from recordings import Recorder
 
 def run_bench(bench: BenchConfig, scenario: ScenarioConfig, out: Path, *, seed: int | None = None,
               realtime: bool | None = None, faults: Any = None, inject: Injector | None = None,
-              progress: TextIO | None = None) -> RunResult:
+              progress: TextIO | None = None, plan: FaultPlan | None = None) -> RunResult:
     """Assemble the bench, run the scenario's tasks, tear everything down; the run's result.
 
     An emulated bench starts its emulated arm and renders its cameras from the simulated world; a
@@ -42,12 +43,19 @@ def run_bench(bench: BenchConfig, scenario: ScenarioConfig, out: Path, *, seed: 
     runs on the wall clock). Ctrl-C stops the arm, closes the recording and re-raises. A camera
     that cannot be opened, an unknown controller or a scene the overhead camera cannot calibrate
     on is bad input (`BenchConfigError`), raised before the arm moves.
+
+    `plan` (default: the scenario's [faults]) is what goes wrong, applied by the emulated arm and the
+    plant (hil/run/fault_plan.py); a fault the arm cannot produce is refused before the arm moves.
+    `faults` (an arm's own wire-fault object) and `inject` (a per-period hook) are the test hooks.
     """
     try:
         controller_cls = controller_class(scenario.controller)
     except UnknownController as exc:
         raise RunError(f"{scenario.path}: scenario.controller: {exc}") from None
     seed = scenario.seed if seed is None else seed
+    plan = plan if plan is not None else scenario.faults
+    if plan is not None and faults is None:
+        faults = plan.wire(seed)
     plant_cls = plant_class(bench.kind)
     use_realtime = (bench.clock == "realtime" if realtime is None else realtime) or plant_cls.wall_clock_only
     cell = make_workcell(scenario, seed)
@@ -65,6 +73,8 @@ def run_bench(bench: BenchConfig, scenario: ScenarioConfig, out: Path, *, seed: 
         wall0 = time.perf_counter()
         recorder = Recorder(out, run_info=run_info, attachments=attachments)
         stack.callback(lambda: recorder.close(result.summary()))
+        if plan is not None and plant_cls.fault_names is Plant.fault_names:
+            raise RunError(f"{bench.path}: a {bench.kind} bench takes no fault plan")
         try:
             driver = plant.connect(realtime=use_realtime, faults=faults)
         except BenchFault as exc:
@@ -90,8 +100,12 @@ def run_bench(bench: BenchConfig, scenario: ScenarioConfig, out: Path, *, seed: 
             telemetry=Telemetry(recorder, clock, driver.joint_names, bench.record_every), clock=clock,
             detector=getattr(job, "detector", None), mount=job.mount, gripper_matrix=bench.gripper.matrix,
             gripper_dist=bench.gripper.dist_coeffs, tool_from_camera=hand_eye)
-        loop = BenchLoop(parts, period_s=bench.period_s, max_periods=scenario.max_periods, inject=inject,
-                         progress=show)
+        if plan is not None:
+            names = plant.fault_names()
+            assert names is not None
+            plan.check(names, driver.joint_names)
+        loop = BenchLoop(parts, period_s=bench.period_s, max_periods=scenario.max_periods,
+                         inject=_injector(plan, inject, parts.telemetry), progress=show)
         try:
             loop.log("INFO", "bench", f"run start: {job.start_line()}, controller {scenario.controller}, "
                      f"clock {clock.name}, seed {seed}, {bench.kind} bench on {plant.device}")
@@ -112,10 +126,39 @@ def run_bench(bench: BenchConfig, scenario: ScenarioConfig, out: Path, *, seed: 
             result.periods = clock.periods
             result.sim_time_s = clock.now()
             result.clock_stats = clock.stats()
+            result.link = driver.link_stats()
             result.wall_time_s = time.perf_counter() - wall0
             if progress is not None:
                 print(file=progress)
     return result
+
+
+def _injector(plan: FaultPlan | None, inject: Injector | None, telemetry: Telemetry) -> Injector | None:
+    """The loop's per-period hook: the plan's faults at their periods (each logged to /events), then `inject`."""
+    if plan is None or not plan.at:
+        return inject
+    extra = inject
+
+    def apply(plant: Plant, f: FaultAt) -> None:
+        where = f" on {f.joint}" if f.joint else (f" on the {f.camera} camera" if f.camera else "")
+        telemetry.log("WARNING", "faults", f"fault injected: {f.fault}{where} (plan, period {f.period})")
+        if f.fault == UNPLUG:
+            plant.unplug()
+        elif f.fault in CAMERA_FAULTS:
+            assert f.camera is not None
+            plant.camera_fault(f.camera, f.fault, f.frames)
+        else:
+            plant.inject(f.fault, f.joint)
+
+    pending = list(plan.at)
+
+    def hook(period: int, plant: Plant) -> None:
+        while pending and pending[0].period <= period:
+            apply(plant, pending.pop(0))
+        if extra is not None:
+            extra(period, plant)
+
+    return hook
 
 
 def _controller_setup(bench: BenchConfig, scenario: ScenarioConfig, driver: ArmDriver,

@@ -21,6 +21,7 @@ from drivers.config_schema import error_line
 from hil.run.arm_model import ArmModel, ArmModelError, arm_model
 from hil.run.builtin_files import DEFAULT_BENCH_FILE, DEFAULT_SCENARIO_FILE
 from hil.run.config_files import BenchConfigError, builtin_config, load_toml
+from hil.run.fault_plan import FaultPlan
 from hil.run.file_schemas import BUILTIN_WORKCELLS, BenchFile, Camera, ScenarioFile, Servo
 from sim_backends.workcell import WorkCellError, load_workcell
 
@@ -119,6 +120,7 @@ class ScenarioConfig:
     job: str = "pick_place"
     servo: Servo = field(default_factory=Servo)
     controller_options: Any = None
+    faults: FaultPlan | None = None
 
 
 def load_bench(path: str | Path | None = None) -> BenchConfig:
@@ -174,4 +176,5 @@ def load_scenario(path: str | Path | None = None) -> ScenarioConfig:
     return ScenarioConfig(path=p, workcell=sc.workcell, seed=sc.seed, tasks=tuple(sc.tasks), controller=sc.controller,
                           state_timeout_periods=sc.state_timeout_periods, max_periods=sc.max_periods,
                           min_placed=file.success.min_placed, job=sc.job, servo=file.servo,
-                          controller_options=options)
+                          controller_options=options,
+                          faults=None if file.faults is None else FaultPlan.from_table(file.faults, f"{p} [faults]"))

@@ -15,6 +15,7 @@ from pydantic import Field, Strict, ValidationInfo, field_validator
 
 from control.reactive_laws import TABLE_V_X_REF
 from drivers.config_schema import Pair, Schema, bad_value
+from hil.run.fault_plan import FaultsTable
 
 
 class Camera(Schema):
@@ -239,3 +240,5 @@ class ScenarioFile(Schema):
     servo: Servo = Field(default_factory=Servo)
     controller: dict[str, Any] = Field(default_factory=dict)
     """The controller's own options, checked by its `parse_options`."""
+    faults: FaultsTable | None = None
+    """What goes wrong in the run (hil/run/fault_plan.py); `hil run --faults PLAN.toml` replaces it."""

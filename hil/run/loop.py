@@ -35,6 +35,11 @@ from sim_backends.workcell.layout import SceneObject
 #: a test and fault hook: called at the start of every period with (period, the plant)
 Injector = Callable[[int, Plant], None]
 
+SETTLE_PERIODS = 10
+"""Periods `move_to` holds its goal after the trajectory ends, at least."""
+ARRIVED_RAD = 0.01
+"""How close [rad] every measured joint must be to `move_to`'s goal for the arm to have arrived."""
+
 
 @dataclass
 class BenchParts:
@@ -94,6 +99,8 @@ class BenchLoop:
         self.driver.write(q_cmd, self.period_s, gripper=closure)
         self.jaw_target = self.jaw_target if closure is None else closure
         self.state = self.driver.read()
+        for line in self.driver.take_link_events():
+            self.log("WARNING", self.driver.device, line)
         if self.state.faults and self.driver.last_error is not None:
             # a latched device fault is reported by read (the data stays readable); it ends the run
             raise self.driver.last_error
@@ -113,14 +120,23 @@ class BenchLoop:
 
     def move_to(self, pose: ToolPose, duration: float = 2.0, near: np.ndarray | None = None) -> None:
         """Joint-space minimum-jerk move (the approach to the ready pose); the IK solution nearest
-        `near` (default: where the arm is)."""
+        `near` (default: where the arm is). It holds the goal for `SETTLE_PERIODS`, and longer (up to
+        `duration` more) until the measured joints are within `ARRIVED_RAD` of it: an arm slowed on
+        the way (late periods of a lossy link) still starts its task from the pose it was sent to."""
         ik = self.arm.solve(pose, self.state.positions if near is None else near)
         if not ik.ok or ik.q is None:
             raise SafetyStop("controller", f"ready pose unreachable: {ik.reason}")
         for q in min_jerk(self.state.positions, ik.q, duration, self.period_s):
             self.act(q)
-        for _ in range(10):
+        for _ in range(SETTLE_PERIODS):
             self.act(ik.q)
+        for _ in range(round(duration / self.period_s)):
+            if np.max(np.abs(self.state.positions - ik.q)) <= ARRIVED_RAD:
+                return
+            self.act(ik.q)
+        off = float(np.max(np.abs(self.state.positions - ik.q)))
+        raise SafetyStop("controller", f"ready pose not reached: a joint {np.degrees(off):.2f} deg off after "
+                         f"{duration:.1f} s more")
 
     # --- sensing -------------------------------------------------------------------------------
     def observe(self, obj: SceneObject) -> tuple[Detection, ...]:
@@ -128,7 +144,7 @@ class BenchLoop:
         pose the next command starts from (control/vision/latency.py)."""
         frame = self.plant.gripper.read()
         now = self.plant.camera_now()
-        self.supervisor.camera("gripper", frame.stamp, now)
+        self.supervisor.camera("gripper", frame.stamp, now, frame.image)
         assert self.parts.detector is not None, "a pick-and-place bench has a shape detector"
         dets = [d for d in self.parts.detector(frame.image) if d.colour == obj.colour and d.label == obj.kind]
         if not dets:

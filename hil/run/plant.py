@@ -111,6 +111,18 @@ class Plant(ABC):
         """Inject a device fault by name (a test and fault-campaign hook); refused by a plant without."""
         raise ValueError(f"{self.device}: a {self.bench.kind} arm takes no injected faults (asked for {fault!r})")
 
+    def fault_names(self) -> tuple[str, ...] | None:
+        """The device faults `inject` can produce (None: this plant takes no fault plan)."""
+        return None
+
+    def unplug(self) -> None:
+        """Pull the arm's cable (a fault plan's `unplug`)."""
+        raise ValueError(f"{self.device}: a {self.bench.kind} arm cannot be unplugged by the bench")
+
+    def camera_fault(self, camera: str, kind: str, reads: int) -> None:
+        """Make camera `camera` fail as `kind` (hil/run/fault_plan.py CAMERA_FAULTS) for `reads` reads."""
+        raise ValueError(f"{self.device}: a {self.bench.kind} bench's cameras take no injected faults")
+
 
 def plant_class(kind: str) -> type[Plant]:
     """The plant for a bench of `kind` ("emulated" or "physical")."""

@@ -61,6 +61,7 @@ class RunResult:
     servos: list[ServoOutcome] = field(default_factory=list)
     starts_total: int = 0
     step_times_s: list[float] = field(default_factory=list)
+    link: dict[str, int] = field(default_factory=dict)
 
     @property
     def converged(self) -> bool:
@@ -84,7 +85,8 @@ class RunResult:
     def summary(self) -> dict[str, Any]:
         """The summary JSON (keys objects_total ... recording are a contract; a servo job's keys are
         sim_time_s, wall_time_s, periods, faults, recording, success, final_error_px, converged, steps
-        and step_time_ms {median, p99})."""
+        and step_time_ms {median, p99}; both: clock_stats on the wall clock, and link {retries,
+        late_periods, longest_late_streak}: the driver's per-period exchange, drivers/link_health.py)."""
         common = {"sim_time_s": round(self.sim_time_s, 6), "wall_time_s": round(self.wall_time_s, 3),
                   "periods": self.periods,
                   "faults": [{"device": f.device, "cause": f.cause, "period": f.period} for f in self.faults],
@@ -94,7 +96,8 @@ class RunResult:
         job = self._servo_summary() if self.job == "servo" else {
             "objects_total": self.objects_total, "objects_placed": self.objects_placed, "placements": self.placements,
             "object_states": self.object_states}
-        return {**job, **common, **({"clock_stats": self.clock_stats} if self.clock_stats else {})}
+        return {**job, **common, **({"clock_stats": self.clock_stats} if self.clock_stats else {}),
+                **({"link": self.link} if self.link else {})}
 
     def _servo_summary(self) -> dict[str, Any]:
         """A servo job's own keys."""

@@ -257,7 +257,7 @@ class ServoJob:
 
     def _look(self, loop: BenchLoop) -> tuple[np.ndarray, list[str]]:
         frame = loop.plant.gripper.read()
-        loop.supervisor.camera("gripper", frame.stamp, loop.plant.camera_now())
+        loop.supervisor.camera("gripper", frame.stamp, loop.plant.camera_now(), frame.image)
         return self.features(frame.image)
 
     def _true_depths(self, loop: BenchLoop) -> np.ndarray | None:

@@ -1,7 +1,7 @@
 """The safety supervisor between the controller and the driver (one check per period).
 
 Joint limits and the maximum joint step (control/joint_safety), the workspace bound (no tool
-point below the table plane minus a margin), and a stale-camera check. A violation raises
+point below the table plane minus a margin), and a stale- or black-frame check. A violation raises
 `SafetyStop`, which the loop turns into a controlled stop naming the device and the cause.
 """
 
@@ -14,6 +14,12 @@ import numpy as np
 from control.joint_safety import clamp_to_limits, limit_step
 from control.kinematics import DHArm, tool_pose
 from drivers.errors import BenchFault
+
+BLACK_LEVEL = 8
+"""A frame none of whose sampled pixels reaches this level (of 255) is black."""
+BLACK_SAMPLE_STEP = 8
+"""Every this many rows and columns are sampled for the black-frame check (cheap, and a lit scene has
+far larger bright regions)."""
 
 
 class SafetyStop(BenchFault):
@@ -54,11 +60,17 @@ class Supervisor:
                              f"minus {self.table_margin * 1e3:.0f} mm")
         return q_cmd, limited
 
-    def camera(self, name: str, frame_stamp: float | None, now: float) -> None:
-        """Refuse to servo on a frame older than `stale_after_s` (or on none at all)."""
+    def camera(self, name: str, frame_stamp: float | None, now: float, image: np.ndarray | None = None) -> None:
+        """Refuse to servo on a frame older than `stale_after_s` (or on none at all), or on a black one
+        (every sampled pixel below `BLACK_LEVEL`: a covered lens, a camera that delivers nothing)."""
         if frame_stamp is None:
             raise SafetyStop(f"camera/{name}", "no frame")
         age = now - frame_stamp
         if age > self.stale_after_s:
             raise SafetyStop(f"camera/{name}",
                              f"stale frame: {age * 1e3:.0f} ms old > {self.stale_after_s * 1e3:.0f} ms")
+        if image is not None and image.size:
+            brightest = int(image[::BLACK_SAMPLE_STEP, ::BLACK_SAMPLE_STEP].max())
+            if brightest < BLACK_LEVEL:
+                raise SafetyStop(f"camera/{name}", f"black frame (brightest sampled pixel {brightest} of 255): "
+                                 "lens covered or camera failed")

@@ -125,8 +125,7 @@ def wire_plan(faults: Any) -> CanFaultPlan | None:
     if faults is None or isinstance(faults, CanFaultPlan):
         return faults
     if isinstance(faults, WireFaults):
-        return CanFaultPlan(seed=faults.seed, corrupt_rx=faults.corrupt, corrupt_tx=faults.corrupt,
-                            drop_rx=faults.drop, drop_tx=faults.drop)
+        return CanFaultPlan(**faults.link_fields())
     raise EmulatedArmError(f"{_WHO}: faults must be WireFaults or a CanFaultPlan, got {type(faults).__name__}")
 
 
@@ -136,6 +135,7 @@ class EmulatedCanArm(EmulatedArm):
     driver_name = "can_arm"
     FAULTS = ("following_error", "over_current", "heartbeat_lost", "tpdo_drop", "bus_off", "silent")
     DEVICE_WIDE_FAULTS = frozenset({"bus_off", "silent"})
+    SURVIVABLE_FAULTS = frozenset({"tpdo_drop"})  # one TPDO1 lost: a late period
     BACKGROUND_STATS = frozenset({"frames_received"})  # the master's heartbeat (COB 0x77F) on the wall clock
 
     def __init__(self, joints: list[DriveMechanics], gripper: GripperDrive | DigitalOutputGripper | None,

@@ -240,6 +240,9 @@ class CanDriveBus:
             return False
         if not self._faults.transmit(cob_id.to_bytes(2, "little") + data):
             return False
+        delay = self._faults.take_delay()
+        if delay:
+            time.sleep(delay)  # an injected late frame (the bus thread waits, as a slow drive would)
         try:
             bus.send(can.Message(arbitration_id=cob_id, data=data, is_extended_id=False))
         except can.CanError:

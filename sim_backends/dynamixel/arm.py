@@ -86,8 +86,7 @@ class EmulatedDynamixelArm(EmulatedArm):
             raise EmulatedArmError(f"emulated dynamixel: servo IDs must be unique, got {ids}")
         faults = options.faults
         if isinstance(faults, WireFaults):
-            faults = DynamixelFaultPlan(seed=faults.seed, corrupt_rx=faults.corrupt, corrupt_tx=faults.corrupt,
-                                        drop_rx=faults.drop, drop_tx=faults.drop)
+            faults = DynamixelFaultPlan(**faults.link_fields())
         elif faults is not None and not isinstance(faults, DynamixelFaultPlan):
             raise EmulatedArmError(f"emulated dynamixel: faults must be WireFaults or a DynamixelFaultPlan, "
                                    f"got {type(faults).__name__}")

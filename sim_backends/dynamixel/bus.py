@@ -348,7 +348,7 @@ class DynamixelBusEmulator(PtyServer[DynamixelFaultPlan]):
         for reply in replies:
             wire = self._faults.on_tx(reply.data)
             if wire is not None:
-                out.append(Reply(reply.servo_id, reply.delay_s, wire))
+                out.append(Reply(reply.servo_id, reply.delay_s + self._faults.take_delay(), wire))
                 self._replies_sent += 1
         return out
 

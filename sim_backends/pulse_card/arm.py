@@ -66,8 +66,7 @@ class EmulatedPulseCardArm(EmulatedArm):
         self._gripper = gripper
         faults = options.faults
         if isinstance(faults, WireFaults):
-            faults = FaultPlan(seed=faults.seed, corrupt_rx=faults.corrupt, corrupt_tx=faults.corrupt,
-                               drop_rx=faults.drop, drop_tx=faults.drop)
+            faults = FaultPlan(**faults.link_fields())
         elif faults is not None and not isinstance(faults, FaultPlan):
             raise EmulatedArmError(f"emulated pulse card: faults must be WireFaults or a pulse-card FaultPlan, "
                                    f"got {type(faults).__name__}")

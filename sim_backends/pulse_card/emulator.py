@@ -125,7 +125,12 @@ class PulseCardEmulator(PtyServer[FaultPlan]):
     thread_name = "pulse-card emulator"
 
     def _serve_bytes(self, data: bytes) -> None:
-        for frame in self._process(data, time.monotonic()):
+        replies = self._process(data, time.monotonic())
+        with self._lock:
+            delay = self._faults.take_delay()
+        if delay:
+            time.sleep(delay)  # an injected late reply
+        for frame in replies:
             self._port.write(frame)
 
     def _process(self, data: bytes, now: float) -> list[bytes]:
