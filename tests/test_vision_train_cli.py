@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import os
 import re
 import subprocess
@@ -10,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from control.vision.classifier import ShapeClassifier
+from control.vision.classifier import MODEL_VERSION, ShapeClassifier
 from hil.tools.train_shapes import default_model_path
 
 HIL = [sys.executable, "-m", "hil"]
@@ -35,7 +36,7 @@ def test_default_path_is_under_the_cache_dir_and_bad_input_is_one_line(tmp_path:
     env = {**os.environ, "XDG_CACHE_HOME": str(tmp_path / "cache")}
     done = _run("train-shapes", "--scenes", "2", "--labels", "tsai", env=env)
     assert done.returncode == 0, done.stderr
-    path = tmp_path / "cache" / "visual-servo-hil" / "shapes-tsai-v1.model"
+    path = tmp_path / "cache" / "visual-servo-hil" / "shapes-tsai-v2.model"
     assert path.is_file() and f"wrote {path}" in done.stdout
     bad = _run("train-shapes", "--labels", "coco")
     assert bad.returncode == 2 and bad.stderr.count("\n") == 1 and "invalid choice" in bad.stderr
@@ -45,6 +46,12 @@ def test_default_path_is_under_the_cache_dir_and_bad_input_is_one_line(tmp_path:
 
 def test_default_model_path_follows_xdg_cache_home(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
-    assert default_model_path("pan") == tmp_path / "visual-servo-hil" / "shapes-pan-v1.model"
+    assert default_model_path("pan") == tmp_path / "visual-servo-hil" / "shapes-pan-v2.model"
     monkeypatch.delenv("XDG_CACHE_HOME")
-    assert default_model_path() == Path.home() / ".cache" / "visual-servo-hil" / "shapes-tsai-v1.model"
+    assert default_model_path() == Path.home() / ".cache" / "visual-servo-hil" / "shapes-tsai-v2.model"
+    from hil.cli.shapes import add_parser
+
+    sub = argparse.ArgumentParser().add_subparsers()
+    add_parser(sub)
+    out = next(a for a in sub.choices["train-shapes"]._actions if a.dest == "out")
+    assert f"shapes-LABELS-v{MODEL_VERSION}.model" in out.help  # the help does not import the classifier

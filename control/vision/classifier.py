@@ -4,18 +4,14 @@ scikit-learn's SVC is LIBSVM (opencv-python-headless has no cv2.ml): an RBF kern
 standardised features, balanced class weights. Two label sets: "tsai" (sphere, cube,
 round_hole, square_hole) and "pan" (circle, square, triangle, cross).
 
-Model file (`save`/`load`), format "visual-servo-hil/shape-model" version 1: one line of
-UTF-8 JSON header, then a pickle of the fitted sklearn Pipeline. The header holds format,
-version, feature_version, feature_names, features_used, label_set, labels, sklearn version, training seed,
-sample count and the SHA-256 of the pickle, so a stale or damaged file is refused before
-anything is unpickled. Pickle runs code when loaded: load only files you trust (your own).
+Model file (`save`/`load`): format "visual-servo-hil/shape-model" version 2, an .npz of the
+training set, the pipeline's settings and its decision values, read without pickle (format in
+control/vision/shape_model_file.py). `load` refits the pipeline and refuses the file unless the
+decision values come back; stale features or label sets and version-1 (pickle) files are refused.
 """
 
 from __future__ import annotations
 
-import hashlib
-import json
-import pickle
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -27,9 +23,18 @@ from sklearn.preprocessing import StandardScaler
 from sklearn.svm import SVC
 
 from control.vision.features import FEATURE_NAMES, FEATURE_VERSION, GEOMETRIC_FEATURE_NAMES
+from control.vision.shape_model_file import (
+    MODEL_FORMAT,
+    MODEL_VERSION,
+    ModelError,
+    StoredModel,
+    read_model_file,
+    retrain_hint,
+    write_model_file,
+)
 
-MODEL_FORMAT = "visual-servo-hil/shape-model"
-MODEL_VERSION = 1
+__all__ = ["LABEL_SETS", "LABEL_SET_FEATURES", "MODEL_FORMAT", "MODEL_VERSION", "ModelError", "ShapeClassifier"]
+
 LABEL_SETS: dict[str, tuple[str, ...]] = {
     "tsai": ("sphere", "cube", "round_hole", "square_hole"),
     "pan": ("circle", "square", "triangle", "cross"),
@@ -37,11 +42,9 @@ LABEL_SETS: dict[str, tuple[str, ...]] = {
 #: the features each label set's SVM sees: Tsai's needs appearance (hole vs solid); Pan's
 #: shapes each have one colour, so its SVM sees geometry only and colour stays with eq. 12
 LABEL_SET_FEATURES: dict[str, tuple[str, ...]] = {"tsai": FEATURE_NAMES, "pan": GEOMETRIC_FEATURE_NAMES}
-_RETRAIN = "retrain with `hil train-shapes`"
-
-
-class ModelError(Exception):
-    """A shape model file that is missing, stale or corrupted; the message is one line."""
+#: how close a refit's decision values must come to the stored ones (LIBSVM repeats itself exactly)
+CHECK_RTOL = 1e-7
+CHECK_ATOL = 1e-9
 
 
 class ShapeClassifier:
@@ -75,10 +78,25 @@ class ShapeClassifier:
         unknown = sorted(set(labels) - set(self.labels))
         if unknown:
             raise ValueError(f"labels {unknown} are not in label set {self.label_set!r}")
-        self.pipeline.fit(x[:, self._columns], list(labels))
-        self.samples = len(x)
-        self._fitted = True
+        if len(labels) != len(x):
+            raise ValueError(f"{len(x)} feature rows but {len(labels)} labels")
+        inputs = x[:, self._columns]
+        bad = int(np.sum(~np.isfinite(inputs)))
+        if bad:
+            raise ValueError(f"features hold {bad} NaN or inf values in the columns the SVM sees")
+        self._fit_inputs(inputs, np.array([self.labels.index(lab) for lab in labels], dtype=np.int64))
         return self
+
+    def _fit_inputs(self, inputs: np.ndarray, label_index: np.ndarray) -> np.ndarray:
+        """Fit the pipeline on the SVM's columns and label indices; keep both and the decision values on
+        them (the model file stores all three) and return the decision values."""
+        inputs = np.array(inputs, dtype=np.float64, order="C")  # a copy in the layout a loaded file has
+        self.pipeline.fit(inputs, [self.labels[i] for i in label_index])
+        decision = self.pipeline.decision_function(inputs)
+        self._training = StoredModel({}, inputs, label_index, decision)
+        self.samples = len(inputs)
+        self._fitted = True
+        return decision
 
     def _inputs(self, features: np.ndarray) -> np.ndarray | None:
         """The SVM's columns of an (n, len(FEATURE_NAMES)) array; None for n = 0."""
@@ -109,74 +127,73 @@ class ShapeClassifier:
         return [(str(classes[i]), float(scores[r, i])) for r, i in enumerate(best)]
 
     def header(self) -> dict[str, Any]:
-        """The model file's header (without the payload hash)."""
+        """The model file's header: versions, label set, sample count and every pipeline step's settings."""
+        steps = [{"step": name, "estimator": type(est).__name__, "params": est.get_params(deep=False)}
+                 for name, est in self.pipeline.steps]
         return {"format": MODEL_FORMAT, "version": MODEL_VERSION, "feature_version": FEATURE_VERSION,
                 "feature_names": list(FEATURE_NAMES),
                 "features_used": list(self.features), "label_set": self.label_set, "labels": list(self.labels),
-                "sklearn": sklearn.__version__, "seed": self.seed, "samples": self.samples}
+                "sklearn": sklearn.__version__, "seed": self.seed, "samples": self.samples, "pipeline": steps}
 
     def save(self, path: Path) -> None:
-        """Write the versioned model file to `path` (parent directories are created)."""
+        """Write the model file to `path` (parent directories are created; the write is atomic).
+
+        Raises ModelError if the training set or the decision values hold NaN or inf.
+        """
         if not self._fitted:
             raise ValueError("cannot save an untrained shape classifier")
-        payload = pickle.dumps(self.pipeline, protocol=pickle.HIGHEST_PROTOCOL)
-        header = {**self.header(), "payload_sha256": hashlib.sha256(payload).hexdigest()}
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(path.name + ".tmp")
-        tmp.write_bytes(json.dumps(header).encode() + b"\n" + payload)
-        tmp.replace(path)
+        stored = self._training
+        write_model_file(Path(path), StoredModel(self.header(), stored.features, stored.labels, stored.decision))
 
     @classmethod
     def load(cls, path: Path, label_set: str | None = None) -> ShapeClassifier:
-        """Read a model written by `save`; raises ModelError if missing, stale or corrupted.
+        """Read a model written by `save`, refitted and checked; raises ModelError (one line) if unusable.
 
-        Only load trusted files: the payload is a pickle. `label_set`, if given, must match.
+        `label_set`, if given, must match. No file's content is ever unpickled.
         """
         path = Path(path)
-        try:
-            blob = path.read_bytes()
-        except FileNotFoundError:
-            raise ModelError(f"no shape model at {path}: run `hil train-shapes`") from None
-        except OSError as exc:
-            raise ModelError(f"cannot read shape model {path}: {exc.strerror}") from None
-        head, sep, payload = blob.partition(b"\n")
-        try:
-            header = json.loads(head.decode())
-            if not sep or not isinstance(header, dict):
-                raise ValueError
-        except ValueError:
-            raise ModelError(f"shape model {path} is corrupted (no valid header); {_RETRAIN}") from None
-        if header.get("format") != MODEL_FORMAT:
-            raise ModelError(f"{path} is not a shape model (format {header.get('format')!r}); {_RETRAIN}")
-        if header.get("version") != MODEL_VERSION:
-            raise ModelError(f"shape model {path} has file version {header.get('version')}, this bench reads "
-                             f"version {MODEL_VERSION}; {_RETRAIN}")
+        stored = read_model_file(path, label_set, LABEL_SETS)
+        header = stored.header
+        stored_set = header.get("label_set")
+        retrain = retrain_hint(path, label_set or (stored_set if stored_set in LABEL_SETS else None))
         if header.get("feature_version") != FEATURE_VERSION or header.get("feature_names") != list(FEATURE_NAMES):
             raise ModelError(f"shape model {path} was trained for features v{header.get('feature_version')}, "
-                             f"this bench computes features v{FEATURE_VERSION}; {_RETRAIN}")
-        stored_set = header.get("label_set")
+                             f"this bench computes features v{FEATURE_VERSION}; {retrain}")
         if stored_set not in LABEL_SETS or header.get("labels") != list(LABEL_SETS[stored_set]):
-            raise ModelError(f"shape model {path} has an unknown label set {stored_set!r}; {_RETRAIN}")
-        if header.get("features_used") != list(LABEL_SET_FEATURES[stored_set]):
-            raise ModelError(f"shape model {path} was trained on other features than features v{FEATURE_VERSION} "
-                             f"uses for {stored_set!r}; {_RETRAIN}")
-        if header.get("sklearn") != sklearn.__version__:
-            raise ModelError(f"shape model {path} was trained with scikit-learn {header.get('sklearn')}, "
-                             f"this bench has {sklearn.__version__}; {_RETRAIN}")
+            raise ModelError(f"shape model {path} has an unknown label set {stored_set!r}; {retrain}")
         if label_set is not None and stored_set != label_set:
-            raise ModelError(f"shape model {path} classifies the {stored_set!r} labels, not {label_set!r}; "
-                             f"{_RETRAIN} --labels {label_set}")
-        if hashlib.sha256(payload).hexdigest() != header.get("payload_sha256"):
-            raise ModelError(f"shape model {path} is corrupted (checksum mismatch); {_RETRAIN}")
+            raise ModelError(f"shape model {path} classifies the {stored_set!r} labels, not {label_set!r}; {retrain}")
+        used = LABEL_SET_FEATURES[stored_set]
+        if header.get("features_used") != list(used) or stored.features.shape[1] != len(used):
+            raise ModelError(f"shape model {path} was trained on other features than features v{FEATURE_VERSION} "
+                             f"uses for {stored_set!r}; {retrain}")
+        seed = header.get("seed", 0)
+        model = cls(stored_set, seed=seed if isinstance(seed, int) else 0)
+        model._apply_settings(path, header.get("pipeline"), retrain)
         try:
-            pipeline = pickle.loads(payload)
-        except Exception as exc:  # a pickle can fail in many ways; all mean the file is unusable
-            raise ModelError(f"shape model {path} is corrupted ({type(exc).__name__}); {_RETRAIN}") from None
-        if not isinstance(pipeline, Pipeline):
-            raise ModelError(f"shape model {path} is corrupted (payload is not a Pipeline); {_RETRAIN}")
-        model = cls(stored_set, seed=int(header.get("seed", 0)))
-        model.pipeline = pipeline
-        model.samples = int(header.get("samples", 0))
-        model._fitted = True
+            decision = model._fit_inputs(stored.features, stored.labels.astype(np.int64))
+        except (TypeError, ValueError) as exc:  # sklearn's parameter checks, or one class only
+            message = " ".join(str(exc).split())
+            raise ModelError(f"shape model {path} cannot be refitted ({message}); {retrain}") from None
+        if decision.shape != stored.decision.shape or not np.allclose(decision, stored.decision, rtol=CHECK_RTOL,
+                                                                        atol=CHECK_ATOL):
+            raise ModelError(f"shape model {path} does not reproduce its decision values when refitted (trained "
+                             f"with scikit-learn {header.get('sklearn')}, this bench has {sklearn.__version__}); "
+                             f"{retrain}")
         return model
+
+    def _apply_settings(self, path: Path, steps: object, retrain: str) -> None:
+        """Set the file's step parameters on this classifier's own pipeline (same steps, same estimators)."""
+        if not isinstance(steps, list) or not all(isinstance(step, dict) and isinstance(step.get("params"), dict)
+                                                  for step in steps):
+            raise ModelError(f"shape model {path} is corrupted (no valid pipeline settings); {retrain}")
+        ours = ", ".join(f"{name}={type(est).__name__}" for name, est in self.pipeline.steps)
+        theirs = ", ".join(f"{step.get('step')}={step.get('estimator')}" for step in steps)
+        if theirs != ours:
+            raise ModelError(f"shape model {path} holds the pipeline {theirs}, this bench builds {ours}; {retrain}")
+        params = {f"{step['step']}__{key}": value for step in steps for key, value in step["params"].items()}
+        unknown = sorted(set(params) - set(self.pipeline.get_params(deep=True)))
+        if unknown:
+            raise ModelError(f"shape model {path} sets {', '.join(unknown)}, which this scikit-learn "
+                             f"({sklearn.__version__}) does not have; {retrain}")
+        self.pipeline.set_params(**params)

@@ -10,7 +10,7 @@ def add_parser(sub: Any) -> None:
     """Register `hil train-shapes` and `hil orient`."""
     train = sub.add_parser("train-shapes", help="train the SVM shape classifier on rendered work cells")
     train.add_argument("--out", type=Path, metavar="PATH",
-                       help="model file (default: ~/.cache/visual-servo-hil/shapes-LABELS-v1.model)")
+                       help="model file (default: ~/.cache/visual-servo-hil/shapes-LABELS-v2.model)")
     train.add_argument("--seed", type=int, default=0, help="seed of the scenes (0)")
     train.add_argument("--scenes", type=int, default=60, metavar="N", help="training scenes, 3 views each (60)")
     train.add_argument("--labels", choices=["tsai", "pan"], default="tsai",

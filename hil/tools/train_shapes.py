@@ -1,9 +1,10 @@
 """`hil train-shapes`: train the SVM shape classifier on rendered work cells and save the model.
 
-The model file (format "visual-servo-hil/shape-model" v1, see control/vision/classifier.py)
-goes by default to `default_model_path(label_set)`:
-$XDG_CACHE_HOME/visual-servo-hil/shapes-<labels>-v1.model (~/.cache when XDG_CACHE_HOME is
-unset); `ShapeClassifier.load(default_model_path(labels))` reads it back.
+The model file (format "visual-servo-hil/shape-model" v2: an .npz without pickle, see
+control/vision/shape_model_file.py) goes by default to `default_model_path(label_set)`:
+$XDG_CACHE_HOME/visual-servo-hil/shapes-<labels>-v2.model (~/.cache when XDG_CACHE_HOME is
+unset; the version in the name keeps older files out of the way); `ShapeClassifier.load(
+default_model_path(labels))` reads it back.
 """
 
 from __future__ import annotations
