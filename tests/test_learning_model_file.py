@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import pickle
 import zipfile
 from pathlib import Path
 
@@ -171,3 +172,20 @@ def test_save_refuses_non_finite_parameters(tmp_path: Path) -> None:
     with pytest.raises(ModelFileError, match="not saved, the parameters contain NaN or inf"):
         save_model(tmp_path / "servo.npz", model)
     assert not (tmp_path / "servo.npz").exists()
+
+
+@pytest.mark.parametrize("entry", ["header", "parameters"])
+def test_an_object_array_is_refused_without_unpickling(model: FcmacTs | Cmac, tmp_path: Path, entry: str,
+                                                       monkeypatch: pytest.MonkeyPatch) -> None:
+    path = tmp_path / "servo.npz"
+    save_model(path, model)
+    with np.load(path) as archive:
+        entries = {name: archive[name] for name in archive.files}
+    entries[entry] = np.array([{"run": "code"}], dtype=object)
+    np.savez(path, **entries)  # saving an object array pickles it; loading must not
+
+    def refuse(*_args: object, **_kwargs: object) -> None:
+        raise AssertionError("pickle was called")
+    monkeypatch.setattr(pickle, "load", refuse)
+    monkeypatch.setattr(pickle, "loads", refuse)
+    assert "allow_pickle=False" in _error(path)
