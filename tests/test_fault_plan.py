@@ -74,7 +74,8 @@ def test_a_fault_the_arm_cannot_produce_is_refused_in_one_line_before_the_arm_mo
 
 @pytest.mark.parametrize(("text", "message"), [
     ('[faults]\ndrop = 1.5\n', "faults.drop"),
-    ('[faults]\n[[faults.at]]\nperiod = 3\nfault = "camera_black"\n', "faults.at[0].camera: expected gripper or overhead"),
+    ('[faults]\n[[faults.at]]\nperiod = 3\nfault = "camera_black"\n',
+     "faults.at[0].camera: expected gripper or overhead"),
     ('[faults]\n[[faults.at]]\nperiod = -1\nfault = "stall"\n', "faults.at[0].period"),
     ('[faults]\nlouder = 1\n', "louder"),
     ('[faults\n', "invalid TOML"),
