@@ -34,10 +34,15 @@ class LinkHealth:
         """`n` requests sent again within a period (a lost or damaged reply)."""
         self.retries += n
 
-    def late(self, why: str) -> None:
-        """This period's exchange did not complete (`why`, one line); past the budget a DeviceTimeout."""
+    def late(self, why: str, streak: int | None = None) -> None:
+        """This period's exchange did not complete (`why`, one line); past the budget a DeviceTimeout.
+
+        `streak`: the run of late periods that counts against the budget when the device is many (a
+        bus of drives: the longest run of one drive's misses, so that one lost frame here and another
+        from a different drive next period do not add up to a silent device); default, every late
+        period in a row."""
         self.late_periods += 1
-        self.streak += 1
+        self.streak = self.streak + 1 if streak is None else streak
         self.longest_streak = max(self.longest_streak, self.streak)
         if self.streak > self.budget:
             raise DeviceTimeout(self.device, f"{why}; {self.streak} periods in a row (late budget "

@@ -207,7 +207,7 @@ def test_dynamixel_driver_table_errors(tmp_path: Path, edits: dict[str, Any], ke
     ({"scenario.max_periods": 0}, "scenario.max_periods", "a value >= 1", "0"),
     ({"scenario.speed": 2}, "scenario.speed",
      "one of controller, job, max_periods, seed, state_timeout_periods, tasks, workcell", "unknown key 'speed'"),
-    ({"extra": {"a": 1}}, "extra", "one of controller, scenario, servo, success", "unknown key 'extra'"),
+    ({"extra": {"a": 1}}, "extra", "one of controller, faults, scenario, servo, success", "unknown key 'extra'"),
     ({"success.min_placed": True}, "success.min_placed", "an integer", "True"),
     ({"scenario.state_timeout_periods": 1.5}, "scenario.state_timeout_periods", "an integer", r"1\.5"),
     ({"scenario.controller": "fast"}, "scenario.controller", "one of cmac, fcmac_ts, hardware_aware, ibvs, ideal",

@@ -54,7 +54,7 @@ def test_a_device_fault_at_a_period_is_injected_named_stopped_and_recorded(tmp_p
 
 @pytest.mark.timeout(120)
 def test_a_frozen_gripper_camera_is_a_stale_frame_stop(tmp_path: Path) -> None:
-    plan = '[faults]\n[[faults.at]]\nperiod = 120\nfault = "camera_frozen"\ncamera = "gripper"\nframes = 0\n'
+    plan = '[faults]\n[[faults.at]]\nperiod = 120\nfault = "camera_frozen"\ncamera = "gripper"\nperiods = 0\n'
     code, summary, out = _run(tmp_path, plan, "frozen")
     assert code == 1
     [fault] = summary["faults"]
@@ -68,8 +68,8 @@ def test_a_fault_the_arm_cannot_produce_is_refused_in_one_line_before_the_arm_mo
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2
     assert err[-1].endswith("faults.at[0].fault: this bench's emulated arm cannot produce 'overheating'; it can: "
-                            "stall, driver_fault, silent, unplug, camera_frozen, camera_black, camera_lost, "
-                            "camera_late"), err
+                            "stall, limit_switch, driver_fault, silent, unplug, camera_frozen, camera_black, "
+                            "camera_lost, camera_late"), err
 
 
 @pytest.mark.parametrize(("text", "message"), [
@@ -106,18 +106,23 @@ class _Counting:
 
 
 def test_camera_faults_frozen_black_lost_late_and_their_length() -> None:
-    cam = FaultyCamera(_Counting(), "gripper")
+    """Each fault for a while on the bench clock (here: the camera's own frame count), then good frames."""
+    inner = _Counting()
+    cam = FaultyCamera(inner, "gripper", lambda: float(inner.n))
     assert cam.read().stamp == 1.0
-    cam.start("camera_frozen", 2)
-    assert [cam.read().stamp for _ in range(3)] == [1.0, 1.0, 2.0]  # two frozen reads, then fresh
-    cam.start("camera_black", 1)
+    cam.start("camera_frozen", 2.0)  # until the clock reaches 3
+    assert [cam.read().stamp for _ in range(3)] == [1.0, 1.0, 1.0]  # frozen: no new frame is even taken
+    inner.n = 3
+    assert cam.read().stamp == 4.0
+    cam.start("camera_black", 1.0)
     black = cam.read()
-    assert black.image.max() == 0 and black.stamp == 3.0
-    cam.start("camera_late", 2)
-    assert [cam.read().stamp for _ in range(3)] == [2.0, 4.0, 6.0]  # one frame behind, twice
-    cam.start("camera_lost", 0)
+    assert black.image.max() == 0 and black.stamp == 5.0
+    assert cam.read().image.max() == 100
+    cam.start("camera_late", 2.0)
+    assert [cam.read().stamp for _ in range(3)] == [6.0, 7.0, 9.0]  # one frame behind while it lasts
+    cam.start("camera_lost", 0.0)
     for _ in range(2):
         with pytest.raises(CameraError, match="camera gripper: no frame"):
             cam.read()
     cam.clear()
-    assert cam.read().stamp == 7.0
+    assert cam.read().stamp == 10.0

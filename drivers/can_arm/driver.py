@@ -36,8 +36,8 @@ Faults (section 6): an EMCY latches a named fault on its drive ("following error
 0x603F. A latched fault is reported in `read().faults` (the base class then moves to ERROR with a
 DeviceFault) until `recover()`. A per-period SYNC whose TPDOs do not all come within `pdo_wait()`
 (half the period, at most `pdo_timeout`) is a late period: the drive's last values stand, and only
-more than `late_budget` late periods in a row are a DeviceTimeout naming the node and the joint
-(`drivers.link_health`); a drive heartbeat missing is one at once. An error frame with the bus-off
+more than `late_budget` late periods in a row of one drive are a DeviceTimeout naming the node and
+the joint (`drivers.link_health`); a drive heartbeat missing is one at once. An error frame with the bus-off
 bit is DeviceDisconnected "bus-off on <device>". Frames that are not the profile's are counted
 (`counters.ignored_frames`), never raised.
 
@@ -162,6 +162,9 @@ DEFAULT_PERIOD = 0.02
 """The control period [s] written to 0x60C2 at configure; `write(..., period)` rewrites it when it differs."""
 SDO_TIMEOUT = 0.3
 """How long one SDO request waits for its answer [s] (one try)."""
+SDO_TRIES = 3
+"""Tries of one SDO request (canopen's `MAX_RETRIES` counts the first: 1 means never resent): a request or
+answer lost on the bus is sent again, as every SDO request here is safe to repeat."""
 _QUIET_SEND_TIMEOUT = 0.05
 _PERIOD_SHARE = 0.5  # of the period, the most a per-period SYNC waits for its TPDOs
 _PERIOD_FRAME_BITS = 111  # a CAN 2.0A frame of 8 bytes with worst-case stuffing and the interframe space
@@ -211,6 +214,7 @@ class _Drive:
         self.inputs = 0
         self.tpdo1_sync = -1
         self.tpdo2_sync = -1
+        self.missed_syncs = 0  # per-period SYNCs in a row this drive missed a TPDO of
         self.arrived = 0.0
         # the next RPDO1, the last one sent, and the one applied at the last SYNC
         self.controlword = CW_DISABLE_VOLTAGE
@@ -361,6 +365,7 @@ class CanArmDriver(ArmDriver):
         for node_id, name in zip(self.config.node_ids, self.config.names, strict=True):
             node = canopen.RemoteNode(node_id, drive_object_dictionary())
             node.sdo.RESPONSE_TIMEOUT = SDO_TIMEOUT
+            node.sdo.MAX_RETRIES = SDO_TRIES
             network.add_node(node)
             drive = _Drive(node_id, name, node, is_joint=len(self._drives) < self._n)
             node.nmt.add_heartbeat_callback(lambda state, d=drive: self._on_heartbeat(d, state))
@@ -825,6 +830,9 @@ class CanArmDriver(ArmDriver):
             self.counters.syncs += 1
             wait = self.pdo_wait() if per_period else self.config.pdo_timeout
             missing = self._collect(k, wait)
+            late = {id(d) for d, _, _ in missing}
+            for drive in self._drives:
+                drive.missed_syncs = drive.missed_syncs + 1 if id(drive) in late else 0
             if not missing:
                 if per_period:
                     self.link.on_time()
@@ -832,7 +840,8 @@ class CanArmDriver(ArmDriver):
             self.counters.missed_tpdos += sum(int(one) + int(two) for _, one, two in missing)
             why = self._missing_text(missing, k, wait)
             if per_period:
-                self.link.late(why)  # the drives' last values stand (a DeviceTimeout past the budget)
+                # the drives' last values stand; a DeviceTimeout once one drive misses more than the budget in a row
+                self.link.late(why, streak=max(d.missed_syncs for d in self._drives))
                 break
         else:
             raise DeviceTimeout(self.device, f"{why} (SYNC sent {1 + resyncs} times)")
@@ -1050,7 +1059,7 @@ class CanArmDriver(ArmDriver):
         except SdoCommunicationError as exc:
             if "No SDO response" in str(exc):
                 raise DeviceTimeout(self.device, f"{drive.label} did not answer the SDO for {what} within "
-                                    f"{SDO_TIMEOUT:g} s") from None
+                                    f"{SDO_TIMEOUT:g} s ({SDO_TRIES} tries)") from None
             raise ProtocolError(self.device, f"{drive.label} answered the SDO for {what} wrongly: {exc}") from None
         except (can.CanError, OSError, RuntimeError) as exc:
             self._check_link()

@@ -500,6 +500,10 @@ class DynamixelDriver(ArmDriver):
             self._sent_gripper = int(self._goals[-1])
             self._gripper_sends = max(0, self._gripper_sends - 1)
 
+    def link_stats(self) -> dict[str, int]:
+        """The per-period exchange's health (`drivers.link_health`), its retries counted by the bus."""
+        return {**self.link.stats(), "retries": self.bus.counters.retries}
+
     def _poll(self, per_period: bool = False) -> None:
         """One (Fast) Sync Read of the state block into the last reading (counts).
 

@@ -12,7 +12,9 @@ A lossy link on a real-time card: the per-period exchange is bounded by the peri
 a duplicate from its cache, never queues it twice) until half the period is spent, and a period
 whose MOVE got no answer is a late period (`drivers.link_health`): the last STATUS stands, and
 the next period first asks STATUS where the card's queue ends before it sends a MOVE relative to
-it. The driver never sends a MOVE into a full queue (a late period too). A lockstep card waits for
+it. The driver never sends a MOVE into a full queue (a late period too). A queue that runs dry while
+streaming gets one more period of lead (up to `_MAX_LEAD`), so a loop that is often late does not
+restart the motors from rest every time. A lockstep card waits for
 the host, so there every request keeps its whole `retries` x `reply_timeout` budget.
 """
 
@@ -61,6 +63,7 @@ _STATUS_MAX_AGE = 0.002  # s: a MOVE's STATUS older than this is re-polled on a 
 _PERIOD_SHARE = 0.5  # of the period, the most a real-time card's per-period exchange may take
 _WIRE_TIMES_PER_TRY = 4  # a try's timeout, in wire times of the request and its reply
 _MIN_TRY_TIMEOUT = 0.004  # s: a try never waits less (the host's scheduling, the USB adapter's latency)
+_MAX_LEAD = 3  # periods of lead a real-time card's queue may be given after underruns
 
 
 @dataclass
@@ -108,6 +111,8 @@ class PulseCardDriver(ArmDriver):
         self._gripper_target: float | None = None  # closure; set to where the jaw is on enable
         self._gripper_rate = 0  # steps/s of the gripper's last segment (the card's r_prev)
         self._unconfirmed = False  # the last period's exchange got no answer: the card's queue end is unknown
+        self._lead = 1  # periods of still segment queued when a real-time card restarts from rest
+        self._streaming = False  # a MOVE has been answered since enable (a dry queue now is an underrun)
         self._late_read = False  # this period's exchange was late: read() returns the last STATUS
         self._status_bytes = FRAME_OVERHEAD + 16  # a STATUS reply's length on the wire, updated from replies
         self.link.budget = config.late_budget
@@ -321,6 +326,7 @@ class PulseCardDriver(ArmDriver):
         status = self._poll_status()
         self._check_faults(status)
         self._residual[:] = 0.0
+        self._lead, self._streaming, self._unconfirmed = 1, False, False
         self._hold_gripper(status)
 
     def _hold_gripper(self, status: Status) -> None:
@@ -451,9 +457,14 @@ class PulseCardDriver(ArmDriver):
         self._last_period_us = period_us
         if realtime and status.queue_depth == 0:
             # A real-time card idles when its queue runs dry, and restarts from rest under its
-            # acceleration limit. Starting from rest, queue one still segment first, so that
-            # every MOVE lands behind the one executing: one period of lead absorbs jitter.
-            still = self._period_request(Command.MOVE, encode_move(period_us, [0] * len(counts)), deadline)
+            # acceleration limit (each joint cut by its own ratio: the tool leaves its path). Starting
+            # from rest, queue a still segment of `_lead` periods first, so that every MOVE lands
+            # behind the one executing: the lead absorbs that much lateness. One period at first; each
+            # time the queue runs dry again while streaming, one more (up to `_MAX_LEAD`).
+            if self._streaming:
+                self._lead = min(self._lead + 1, _MAX_LEAD)
+            still = self._period_request(Command.MOVE, encode_move(self._lead * period_us, [0] * len(counts)),
+                                         deadline)
             if still is None:
                 self._unconfirmed = True
                 self._late("no answer to the still MOVE that restarts an idle card")
@@ -467,6 +478,7 @@ class PulseCardDriver(ArmDriver):
                        f"(tries of {self.try_timeout(len(move) + FRAME_OVERHEAD) * 1e3:.1f} ms)")
             return
         status = self._decode_status(payload, Command.MOVE)
+        self._streaming = True
         if realtime and status.queue_depth < 2:
             self.counters.queue_underruns += 1
         self._status_fresh = True

@@ -44,10 +44,10 @@ class EmulatedPlant(Plant):
         self.faulty = {
             "overhead": FaultyCamera(SyntheticCamera.of_workcell(self.scene, lambda: pose, now,
                                                                  pinhole_model(bench.overhead), seed=seed,
-                                                                 source="overhead"), "overhead"),
+                                                                 source="overhead"), "overhead", now),
             "gripper": FaultyCamera(SyntheticCamera.of_workcell(self.scene, lambda: self._gripper_pose(), now,
                                                                 pinhole_model(bench.gripper), seed=seed + 1,
-                                                                source="gripper"), "gripper")}
+                                                                source="gripper"), "gripper", now)}
         self.overhead, self.gripper = self.faulty["overhead"], self.faulty["gripper"]
         self.arm: EmulatedArm | None = None
         self._judged = 0
@@ -113,6 +113,6 @@ class EmulatedPlant(Plant):
         assert self.arm is not None, "connect() first"
         self.arm.unplug()
 
-    def camera_fault(self, camera: str, kind: str, reads: int) -> None:
-        """The synthetic camera `camera` fails as `kind` for `reads` reads (0: to the end)."""
-        self.faulty[camera].start(kind, reads)
+    def camera_fault(self, camera: str, kind: str, duration_s: float) -> None:
+        """The synthetic camera `camera` fails as `kind` for `duration_s` of bench time (0: to the end)."""
+        self.faulty[camera].start(kind, duration_s)

@@ -105,7 +105,7 @@ def run_bench(bench: BenchConfig, scenario: ScenarioConfig, out: Path, *, seed: 
             assert names is not None
             plan.check(names, driver.joint_names)
         loop = BenchLoop(parts, period_s=bench.period_s, max_periods=scenario.max_periods,
-                         inject=_injector(plan, inject, parts.telemetry), progress=show)
+                         inject=_injector(plan, inject, parts.telemetry, bench.period_s), progress=show)
         try:
             loop.log("INFO", "bench", f"run start: {job.start_line()}, controller {scenario.controller}, "
                      f"clock {clock.name}, seed {seed}, {bench.kind} bench on {plant.device}")
@@ -127,13 +127,18 @@ def run_bench(bench: BenchConfig, scenario: ScenarioConfig, out: Path, *, seed: 
             result.sim_time_s = clock.now()
             result.clock_stats = clock.stats()
             result.link = driver.link_stats()
+            if result.link.get("retries") or result.link.get("late_periods"):
+                loop.log("WARNING" if result.link.get("late_periods") else "INFO", driver.device,
+                         f"link: {result.link['retries']} retries, {result.link['late_periods']} late periods "
+                         f"(longest streak {result.link['longest_late_streak']})")
             result.wall_time_s = time.perf_counter() - wall0
             if progress is not None:
                 print(file=progress)
     return result
 
 
-def _injector(plan: FaultPlan | None, inject: Injector | None, telemetry: Telemetry) -> Injector | None:
+def _injector(plan: FaultPlan | None, inject: Injector | None, telemetry: Telemetry,
+              period_s: float) -> Injector | None:
     """The loop's per-period hook: the plan's faults at their periods (each logged to /events), then `inject`."""
     if plan is None or not plan.at:
         return inject
@@ -146,7 +151,7 @@ def _injector(plan: FaultPlan | None, inject: Injector | None, telemetry: Teleme
             plant.unplug()
         elif f.fault in CAMERA_FAULTS:
             assert f.camera is not None
-            plant.camera_fault(f.camera, f.fault, f.frames)
+            plant.camera_fault(f.camera, f.fault, f.periods * period_s)
         else:
             plant.inject(f.fault, f.joint)
 

@@ -12,7 +12,7 @@
     fault = "stall"   # a device fault of the bench's emulated arm, "unplug", or a camera fault
     joint = "elbow"   # where a device fault has a place: a joint name or "gripper" (else the device)
     camera = "gripper"  # a camera fault's camera
-    frames = 1        # a camera fault's length: this many frames read (0: to the end of the run)
+    periods = 1       # a camera fault's length [periods] (0: to the end of the run)
 
 The wire faults are applied by whichever emulated arm the bench uses (`WireFaults`); a device
 fault by the arm's `inject` (its `FAULTS`; `unplug` pulls its cable); a camera fault by the plant's
@@ -49,7 +49,7 @@ class FaultAt(Schema):
     fault: str = Field(min_length=1)
     joint: str | None = None
     camera: str | None = None
-    frames: int = Field(1, ge=0)
+    periods: int = Field(1, ge=0)
 
     @model_validator(mode="after")
     def _where(self) -> FaultAt:

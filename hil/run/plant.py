@@ -119,8 +119,9 @@ class Plant(ABC):
         """Pull the arm's cable (a fault plan's `unplug`)."""
         raise ValueError(f"{self.device}: a {self.bench.kind} arm cannot be unplugged by the bench")
 
-    def camera_fault(self, camera: str, kind: str, reads: int) -> None:
-        """Make camera `camera` fail as `kind` (hil/run/fault_plan.py CAMERA_FAULTS) for `reads` reads."""
+    def camera_fault(self, camera: str, kind: str, duration_s: float) -> None:
+        """Make camera `camera` fail as `kind` (hil/run/fault_plan.py CAMERA_FAULTS) for `duration_s` [s]
+        of bench time (0: to the end of the run)."""
         raise ValueError(f"{self.device}: a {self.bench.kind} bench's cameras take no injected faults")
 
 

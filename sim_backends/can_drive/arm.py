@@ -26,7 +26,7 @@ import numpy as np
 
 from sim_backends.can_drive.bus import CanDriveBus
 from sim_backends.can_drive.drive import DriveSpec, EmulatedDrive
-from sim_backends.can_drive.faults import OVER_CURRENT, CanFaultPlan
+from sim_backends.can_drive.faults import OVER_CURRENT, OVER_TEMPERATURE, OVER_VOLTAGE, CanFaultPlan
 from sim_backends.can_drive.objects import HOST_NODE_ID
 from sim_backends.emulated_arm import EmulatedArm, EmulatedArmError, EmulatorOptions, WireFaults
 
@@ -133,7 +133,8 @@ class EmulatedCanArm(EmulatedArm):
     """A `CanDriveBus` with the arm's drives, and the arm's ground truth from their shafts."""
 
     driver_name = "can_arm"
-    FAULTS = ("following_error", "over_current", "heartbeat_lost", "tpdo_drop", "bus_off", "silent")
+    FAULTS = ("following_error", "over_current", "over_voltage", "over_temperature", "heartbeat_lost", "tpdo_drop",
+              "bus_off", "silent")
     DEVICE_WIDE_FAULTS = frozenset({"bus_off", "silent"})
     SURVIVABLE_FAULTS = frozenset({"tpdo_drop"})  # one TPDO1 lost: a late period
     BACKGROUND_STATS = frozenset({"frames_received"})  # the master's heartbeat (COB 0x77F) on the wall clock
@@ -290,6 +291,10 @@ class EmulatedCanArm(EmulatedArm):
                     drive.axis.blocked = True
                 elif fault == "over_current":
                     drive.inject(OVER_CURRENT)
+                elif fault == "over_voltage":
+                    drive.inject(OVER_VOLTAGE)
+                elif fault == "over_temperature":
+                    drive.inject(OVER_TEMPERATURE)
                 elif fault == "heartbeat_lost":
                     drive.heartbeat_stopped = True
                 elif fault == "tpdo_drop":

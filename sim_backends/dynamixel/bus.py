@@ -278,8 +278,9 @@ class DynamixelBusEmulator(PtyServer[DynamixelFaultPlan]):
 
     def _serve_bytes(self, data: bytes) -> None:
         for reply in self._process(data):
-            if reply.delay_s > 0 and self.mode == "realtime":
-                time.sleep(reply.delay_s)
+            wait = reply.late_s + (reply.delay_s if self.mode == "realtime" else 0.0)
+            if wait > 0:
+                time.sleep(wait)  # the servo's Return Delay Time (real time only), and an injected late reply
             self._port.write(reply.data)
         if not data:
             with self._idle:
@@ -348,7 +349,7 @@ class DynamixelBusEmulator(PtyServer[DynamixelFaultPlan]):
         for reply in replies:
             wire = self._faults.on_tx(reply.data)
             if wire is not None:
-                out.append(Reply(reply.servo_id, reply.delay_s + self._faults.take_delay(), wire))
+                out.append(Reply(reply.servo_id, reply.delay_s, wire, self._faults.take_delay()))
                 self._replies_sent += 1
         return out
 

@@ -56,11 +56,13 @@ GROUP = frozenset({SYNC_READ, SYNC_WRITE, FAST_SYNC_READ, BULK_READ, BULK_WRITE,
 
 @dataclass(frozen=True, slots=True)
 class Reply:
-    """A status packet to send after ``delay_s`` (the sender's Return Delay Time)."""
+    """A status packet to send after ``delay_s`` (the sender's Return Delay Time, simulated in lockstep) and
+    ``late_s`` (an injected late reply: waited in either mode)."""
 
     servo_id: int
     delay_s: float
     data: bytes
+    late_s: float = 0.0
 
 
 @dataclass(frozen=True, slots=True)

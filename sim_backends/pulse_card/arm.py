@@ -55,7 +55,7 @@ class EmulatedPulseCardArm(EmulatedArm):
     """A `PulseCardEmulator` with one axis per joint (plus the gripper's), and the arm's truth."""
 
     driver_name = "pulse_card"
-    FAULTS = ("stall", "driver_fault", "silent")
+    FAULTS = ("stall", "limit_switch", "driver_fault", "silent")
     DEVICE_WIDE_FAULTS = frozenset({"driver_fault", "silent"})  # DRIVER is card-wide (protocol: fault_axes)
 
     def __init__(self, joints: list[tuple[str, StepperMechanics]], gripper: tuple[StepperMechanics, int, int] | None,
@@ -143,6 +143,8 @@ class EmulatedPulseCardArm(EmulatedArm):
     def _inject(self, fault: str, joint: int | None) -> None:
         if fault == "stall":
             self.emulator.stall_axis(0 if joint is None else joint)
+        elif fault == "limit_switch":
+            self.emulator.trip_limit_switch(0 if joint is None else joint)
         elif fault == "driver_fault":
             self.emulator.driver_fault()
         else:

@@ -86,6 +86,13 @@ class PulseCardEmulator(PtyServer[FaultPlan]):
             self.card.advance(time.monotonic())
             self.card.set_limit_switch(axis, at_steps, direction)
 
+    def trip_limit_switch(self, axis: int) -> None:
+        """A limit switch on ``axis`` closes where the motor is now (it trips at once: LIMIT latched)."""
+        with self._lock:
+            self.card.advance(time.monotonic())
+            ax = self.card.axes[axis]
+            self.card.set_limit_switch(axis, ax.motor - ax.encoder_zero, +1)
+
     def clear_limit_switch(self, axis: int) -> None:
         """Remove the limit switch of ``axis``."""
         with self._lock:
