@@ -14,8 +14,13 @@ from dataclasses import dataclass, field
 
 from drivers.errors import DeviceTimeout
 
-DEFAULT_LATE_BUDGET = 5
-"""Late periods in a row a driver tolerates by default (0.1 s at 50 Hz) before a DeviceTimeout."""
+DEFAULT_LATE_BUDGET = 25
+"""Late periods in a row a driver whose per-period exchange is bounded by the period tolerates by default
+before a DeviceTimeout: 0.5 s at 50 Hz, as long as the devices' own watchdogs wait for a silent host
+(the pulse card's `watchdog`, the CAN drives' host heartbeat timeout): the host does not give up on a
+device sooner than the device gives up on the host. A device that falls silent is named within that;
+one that answers late (`answered`) never runs the streak up. A driver whose late period itself takes
+longer (every retry of a Dynamixel Sync Read spent) sets a smaller one."""
 
 
 @dataclass
@@ -51,6 +56,10 @@ class LinkHealth:
 
     def on_time(self) -> None:
         """This period's exchange completed: the streak ends."""
+        self.streak = 0
+
+    def answered(self) -> None:
+        """A late answer came (the device is there, only slow): the streak ends, the late period stays counted."""
         self.streak = 0
 
     def take_events(self) -> list[str]:

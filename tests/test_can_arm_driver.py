@@ -497,7 +497,7 @@ def test_the_host_heartbeat_really_lost_faults_every_drive(bench: tuple[Any, Can
 NOT_LATCHED = [  # (fault, error type, message, bound in periods)
     ("heartbeat_lost", DeviceTimeout, r"no heartbeat from node 3 \(elbow\) for \d+ ms", math.ceil(0.35 / TS) + 6),
     ("bus_off", DeviceDisconnected, r"bus-off on virtual:", 1),
-    ("silent", DeviceTimeout, r"no TPDO1 and TPDO2 from node 3 \(elbow\) within 10 ms of SYNC \d+; 6 periods", 6),
+    ("silent", DeviceTimeout, r"no TPDO1 and TPDO2 from node 3 \(elbow\) within 10 ms of SYNC \d+; 26 periods", 26),
 ]
 
 
@@ -540,7 +540,7 @@ def test_one_lost_tpdo_is_a_late_period_counted_and_the_arm_goes_on(bench: tuple
     assert driver.link_stats() == {"retries": 0, "late_periods": 1, "longest_late_streak": 1}
     assert driver.counters.missed_tpdos == 1
     [event] = driver.take_link_events()
-    assert re.fullmatch(r"late period \(1 in a row, budget 5\): no TPDO1 from node 3 \(elbow\) within 10 ms of "
+    assert re.fullmatch(r"late period \(1 in a row, budget 25\): no TPDO1 from node 3 \(elbow\) within 10 ms of "
                         r"SYNC \d+", event), event
     assert driver.link.streak == 0  # the next SYNC's TPDOs came
 

@@ -489,3 +489,66 @@ def test_home_offset_maps_counter_zero_to_the_home_angle(arm_entry: dict[str, An
     state = driver.read()
     assert np.allclose(state.positions, goal, atol=1e-12)
     driver.close()
+
+
+def _paced(driver: PulseCardDriver, targets: list[np.ndarray]) -> list[Any]:
+    """One write and read per period on the wall clock; the states read."""
+    t0, states = time.monotonic(), []
+    for k, q in enumerate(targets, start=1):
+        driver.write(q, TS)
+        states.append(driver.read())
+        time.sleep(max(0.0, t0 + k * TS - time.monotonic()))
+    return states
+
+
+@pytest.mark.parametrize("lost", ["replies", "requests"])
+def test_an_unanswered_move_on_a_real_time_card_is_a_late_period_and_never_a_double_move(
+        arm_entry: dict[str, Any], lost: str) -> None:
+    """Every try of one period's MOVE lost (its replies: the card queued it; its requests: it never saw
+    it): the period is late (counted, named, the last STATUS stands), the next period asks STATUS where
+    the queue ends, and the arm ends exactly on the commanded steps, moved once."""
+    with PulseCardEmulator(n_axes=AXES, mode="realtime") as emu:
+        driver = _driver(arm_entry, emu.device_path)
+        driver.configure()
+        driver.enable()
+        ramp = [np.radians([3.0, 0, 0, 0, 0]) * min(k, 10) / 10 for k in range(1, 16)]
+        _paced(driver, ramp[:5])
+        driver.take_link_events()
+        before = driver.read()
+        with emu.lock:
+            (emu.faults.drop_next_tx if lost == "replies" else emu.faults.drop_next_rx)(20)
+        start = time.monotonic()
+        driver.write(ramp[5], TS)
+        late = driver.read()
+        spent = time.monotonic() - start
+        with emu.lock:
+            emu.faults.pending_drop_tx = emu.faults.pending_drop_rx = 0
+        assert driver.link.late_periods == 1 and driver.state is Lifecycle.ACTIVE
+        assert spent < TS, f"a late period took {spent * 1e3:.1f} ms, more than the period"
+        assert late.stamp == before.stamp  # the last STATUS stands
+        [event] = driver.take_link_events()
+        assert "late period (1 in a row, budget 25): no answer to MOVE" in event, event
+        _paced(driver, ramp[6:])
+        time.sleep(0.15)
+        rest = driver.read()
+        driver.close()
+    target = driver.step_targets(ramp[-1])
+    assert np.array_equal(np.rint((rest.positions - driver._home) / driver._step_angle), target)
+    assert driver.link.streak == 0
+
+
+def test_a_real_time_card_is_never_sent_a_move_into_a_full_queue(arm_entry: dict[str, Any]) -> None:
+    """A host that runs ahead of the card (here: writes back to back) finds the queue full: the MOVE is held
+    back as a late period, never refused by the card with QUEUE_FULL."""
+    with PulseCardEmulator(n_axes=AXES, mode="realtime", queue_capacity=3) as emu:
+        driver = _driver(arm_entry, emu.device_path, late_budget=50)
+        driver.configure()
+        driver.enable()
+        for k in range(8):
+            driver.write(np.radians([0.2 * k, 0, 0, 0, 0]), TS)
+            driver.read()
+        events = driver.take_link_events()
+        depth = driver.status.queue_depth if driver.status else -1
+        driver.close()
+    assert driver.link.late_periods >= 1 and depth <= 3, (driver.link_stats(), depth)
+    assert any("card queue full (3 of 3 segments): MOVE held back" in e for e in events), events

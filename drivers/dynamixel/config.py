@@ -46,7 +46,6 @@ from drivers.dynamixel.control_table import (
 )
 from drivers.errors import ConfigError
 from drivers.jaw import jaw_closure, jaw_position
-from drivers.link_health import DEFAULT_LATE_BUDGET
 
 GRIPPER_NAME = "gripper"
 """The gripper's name in fault messages (no joint may take it when there is a gripper)."""
@@ -161,7 +160,7 @@ class DynamixelConfig:
     gripper: ServoGripper | None = None
     baudrate: int = 1_000_000
     retries: int = 2
-    late_budget: int = DEFAULT_LATE_BUDGET
+    late_budget: int = 5
     watchdog: float = 0.5
     return_delay: float = 0.0
     fast_sync_read: bool = True
@@ -369,7 +368,9 @@ class _Entry(Schema):
     driver: str = "dynamixel"
     baudrate: int = 1_000_000
     retries: int = Field(2, ge=0, le=20)
-    late_budget: int = Field(DEFAULT_LATE_BUDGET, ge=0, le=10_000)
+    late_budget: int = Field(5, ge=0, le=10_000)
+    """Late periods in a row before a DeviceTimeout: each is a Sync Read whose 1 + retries tries all failed
+    (about 0.1 s with the 16 ms latency timer), so 5 is about the 0.5 s Bus Watchdog."""
     watchdog: float = Field(0.5, ge=0.0, le=127 * WATCHDOG_UNIT)
     return_delay: float = Field(0.0, ge=0.0, le=254 * RETURN_DELAY_UNIT)
     fast_sync_read: bool = True

@@ -7,15 +7,16 @@ gripper is one more card axis (axis n_joints): the host keeps its closure target
 axis toward it within the gripper's rate and acceleration limits in the same MOVE frame.
 
 A lossy link on a real-time card: the per-period exchange is bounded by the period, not by
-`reply_timeout`. Each try waits a few wire times of the request and its reply (`try_timeout`:
-5.2 ms at 1 Mbaud, where a round trip is 1.3 ms), tries are repeated (same SEQ: the card answers
-a duplicate from its cache, never queues it twice) until half the period is spent, and a period
-whose MOVE got no answer is a late period (`drivers.link_health`): the last STATUS stands, and
-the next period first asks STATUS where the card's queue ends before it sends a MOVE relative to
-it. The driver never sends a MOVE into a full queue (a late period too). A queue that runs dry while
-streaming gets one more period of lead (up to `_MAX_LEAD`), so a loop that is often late does not
-restart the motors from rest every time. A lockstep card waits for
-the host, so there every request keeps its whole `retries` x `reply_timeout` budget.
+`reply_timeout`. Each try waits a few wire times of the request and its reply (`try_timeout`: 6 ms
+at 1 Mbaud for six axes, where MOVE and STATUS take 1.5 ms on the wire), tries are repeated (same
+SEQ: the card answers a duplicate from its cache, never queues it twice) until half the period is
+spent, and a period whose MOVE got no answer is a late period (`drivers.link_health`): the last
+STATUS stands, and the next period takes that MOVE's answer if it has come since (a slow link),
+else asks STATUS where the card's queue ends, before it sends a MOVE relative to it. The driver
+never sends a MOVE into a full queue (a late period too). A queue that runs dry while streaming
+gets one more period of lead (up to `_MAX_LEAD`), so a loop that is often late does not restart the
+motors from rest every time. A lockstep card waits for the host, so there every request keeps its
+whole `retries` x `reply_timeout` budget.
 """
 
 from __future__ import annotations
@@ -63,6 +64,7 @@ _STATUS_MAX_AGE = 0.002  # s: a MOVE's STATUS older than this is re-polled on a 
 _PERIOD_SHARE = 0.5  # of the period, the most a real-time card's per-period exchange may take
 _WIRE_TIMES_PER_TRY = 4  # a try's timeout, in wire times of the request and its reply
 _MIN_TRY_TIMEOUT = 0.004  # s: a try never waits less (the host's scheduling, the USB adapter's latency)
+_READ_POLL_S = 0.001  # s: how far a read may outlast its try's deadline before the port's timeout is set again
 _MAX_LEAD = 3  # periods of lead a real-time card's queue may be given after underruns
 
 
@@ -111,6 +113,7 @@ class PulseCardDriver(ArmDriver):
         self._gripper_target: float | None = None  # closure; set to where the jaw is on enable
         self._gripper_rate = 0  # steps/s of the gripper's last segment (the card's r_prev)
         self._unconfirmed = False  # the last period's exchange got no answer: the card's queue end is unknown
+        self._unanswered: tuple[int, Command] | None = None  # (seq, command) of the last request given up on
         self._lead = 1  # periods of still segment queued when a real-time card restarts from rest
         self._streaming = False  # a MOVE has been answered since enable (a dry queue now is an underrun)
         self._late_read = False  # this period's exchange was late: read() returns the last STATUS
@@ -160,6 +163,8 @@ class PulseCardDriver(ArmDriver):
             if remaining <= 0:
                 return None
             try:
+                if abs(self._port.timeout - remaining) > _READ_POLL_S:
+                    self._port.timeout = remaining  # a read ends on the try's deadline, not on reply_timeout
                 chunk = self._port.read(max(1, self._port.in_waiting))
             except (serial.SerialException, OSError) as exc:
                 raise DeviceDisconnected(self.device, f"pulse card unplugged or port closed ({exc})") from exc
@@ -218,12 +223,17 @@ class PulseCardDriver(ArmDriver):
                 break
         if reply is None:
             if deadline is not None:
+                self._unanswered = (seq, cmd)
                 return None
             raise DeviceTimeout(
                 self.device,
                 f"pulse card did not answer {cmd.name} (seq {seq}) after {tries} tries of "
                 f"{self.config.reply_timeout * 1e3:.0f} ms",
             )
+        return self._reply_payload(cmd, reply)
+
+    def _reply_payload(self, cmd: Command, reply: Frame) -> bytes:
+        """The ACK payload of `reply` to `cmd` (a NAK or another code raised)."""
         if reply.cmd == NAK:
             self.counters.naks += 1
             self._raise_nak(cmd, reply.payload)
@@ -326,7 +336,7 @@ class PulseCardDriver(ArmDriver):
         status = self._poll_status()
         self._check_faults(status)
         self._residual[:] = 0.0
-        self._lead, self._streaming, self._unconfirmed = 1, False, False
+        self._lead, self._streaming, self._unconfirmed, self._unanswered = 1, False, False, None
         self._hold_gripper(status)
 
     def _hold_gripper(self, status: Status) -> None:
@@ -432,12 +442,14 @@ class PulseCardDriver(ArmDriver):
         if gripper is not None:
             self._gripper_target = gripper
         if realtime and self._unconfirmed:
-            # the last MOVE got no answer: it may or may not be queued, so ask where the queue ends
-            reply = self._period_request(Command.STATUS, b"", deadline)
-            if reply is None:
-                self._late("no answer to STATUS after an unanswered MOVE")
-                return
-            self._decode_status(reply, Command.STATUS)
+            # the last MOVE got no answer in its period: its answer may still come (a slow link), else it may
+            # or may not be queued, so ask where the queue ends
+            if not self._late_answer(deadline):
+                reply = self._period_request(Command.STATUS, b"", deadline)
+                if reply is None:
+                    self._late("no answer to STATUS after an unanswered MOVE")
+                    return
+                self._decode_status(reply, Command.STATUS)
             self._unconfirmed = False
         status = self._status
         if realtime and self.identity is not None and status.queue_depth >= self.identity.queue_capacity:
@@ -484,6 +496,21 @@ class PulseCardDriver(ArmDriver):
         self._status_fresh = True
         self.link.on_time()
         self._check_faults(status)
+
+    def _late_answer(self, deadline: float) -> bool:
+        """The answer to the last unanswered request, if it has come since (a slow link, not a lost frame):
+        decoded, and True. It is waited for a try at most, and never past `deadline`."""
+        if self._unanswered is None:
+            return False
+        seq, cmd = self._unanswered
+        self._unanswered = None
+        wait = min(self.try_timeout(FRAME_OVERHEAD), max(0.0, deadline - time.monotonic()))
+        reply = self._receive_until(seq, time.monotonic() + wait)
+        if reply is None:
+            return False
+        self._decode_status(self._reply_payload(cmd, reply), cmd)
+        self.link.answered()
+        return True
 
     def _late(self, why: str) -> None:
         """A late period: counted (a DeviceTimeout past the budget); read() returns the last STATUS."""

@@ -14,7 +14,7 @@ import time
 from dataclasses import dataclass
 
 from sim_backends.pty_server import PtyServer
-from sim_backends.pulse_card.card import DEFAULT_MODEL, DEFAULT_SERIAL, PulseCard, parse_mode
+from sim_backends.pulse_card.card import DEFAULT_MODEL, DEFAULT_SERIAL, QUEUE_CAPACITY, PulseCard, parse_mode
 from sim_backends.pulse_card.faults import FaultPlan
 from sim_backends.pulse_card.receiver import Frame, Receiver, encode_frame
 
@@ -53,6 +53,7 @@ class PulseCardEmulator(PtyServer[FaultPlan]):
         faults: FaultPlan | None = None,
         serial_number: int = DEFAULT_SERIAL,
         model: str = DEFAULT_MODEL,
+        queue_capacity: int = QUEUE_CAPACITY,
     ) -> None:
         """Create the card and its pty (not yet served; see :meth:`start`).
 
@@ -63,7 +64,8 @@ class PulseCardEmulator(PtyServer[FaultPlan]):
         super().__init__(faults if faults is not None else FaultPlan(seed=seed))
         self.mode = mode
         self.card = PulseCard(
-            n_axes, mode=mode, serial_number=serial_number, model=model, epoch=time.monotonic()
+            n_axes, mode=mode, serial_number=serial_number, model=model, epoch=time.monotonic(),
+            queue_capacity=queue_capacity,
         )
         self._receiver = Receiver()
         self._rx_frames = 0
