@@ -24,6 +24,9 @@ from typing import Any, ClassVar, Self
 import numpy as np
 
 MODES = ("lockstep", "realtime")
+WIRE_FAULTS = ("drop_rx", "drop_tx", "corrupt_rx", "corrupt_tx")
+"""One-shot wire faults every arm with a link plan takes: the next frames it receives (rx) or sends (tx)
+lost or with a bit flipped."""
 
 
 class EmulatedArmError(ValueError):
@@ -148,6 +151,21 @@ class EmulatedArm(ABC):
     @abstractmethod
     def stats(self) -> dict[str, float]:
         """The emulator's counters by name (frames, replies, injected faults)."""
+
+    def link_faults(self) -> Any:
+        """The link's fault plan (a `sim_backends.link_faults.LinkFaults`), changed under `lock`; an arm
+        without one refuses wire faults at a period."""
+        raise EmulatedArmError(f"emulated {self.driver_name} arm takes no wire faults at a period")
+
+    def wire_fault(self, kind: str, count: int = 1) -> None:
+        """The next `count` frames lost or corrupted: `kind` is one of WIRE_FAULTS (rx: frames the device
+        receives; tx: frames it sends)."""
+        if kind not in WIRE_FAULTS:
+            raise EmulatedArmError(f"no wire fault {kind!r}; one of {', '.join(WIRE_FAULTS)}")
+        action, direction = kind.split("_")
+        plan = self.link_faults()
+        with self.lock:
+            getattr(plan, f"{action}_next_{direction}")(count)
 
     def inject(self, fault: str, joint: str | None = None) -> None:
         """Produce the device fault `fault` on `joint` (a joint name, "gripper", or None for the device)."""

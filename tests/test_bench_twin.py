@@ -126,3 +126,29 @@ def test_hil_run_on_the_twin_takes_the_physical_path_and_the_world_agrees(tmp_pa
         ("red_sphere", "red_box_round", True)]
     assert world["camera_errors"] == {}
     assert "placement: red_sphere -> red_box_round: correct" in stdout
+
+
+def test_the_twin_takes_the_same_fault_plans(tmp_path: Path) -> None:
+    """`hil emulate bench --faults PLAN.toml`: the plan's wire faults on the twin's link, its faults at
+    periods on the twin's clock; a camera fault (the MJPEG streams have none) refused in one line."""
+    from hil.emulated.twin import BenchTwin
+    from hil.run.config import load_scenario
+    from hil.run.config_files import BenchConfigError
+    from hil.run.fault_plan import load_fault_plan
+
+    bench = load_bench(builtin_config("pulse_card_5dof.toml"))
+    plan_file = tmp_path / "plan.toml"
+    plan_file.write_text('[faults]\nseed = 4\ncorrupt = 0.01\ndrop = 0.02\n'
+                         '[[faults.at]]\nperiod = 5\nfault = "silent"\n')
+    plan = load_fault_plan(plan_file)
+    with BenchTwin(bench, load_scenario(None), faults=plan.wire(0), plan=plan, port=0) as twin:
+        card = twin.emulator.emulator  # type: ignore[attr-defined]
+        assert (card.faults.corrupt_rx, card.faults.drop_tx, card.faults.seed) == (0.01, 0.02, 4)
+        deadline = time.monotonic() + 5.0
+        while not card.faults.silent and time.monotonic() < deadline:  # period 5: 0.1 s after the start
+            time.sleep(0.02)
+        assert card.faults.silent and not twin.pending
+    plan_file.write_text('[faults]\n[[faults.at]]\nperiod = 5\nfault = "camera_black"\ncamera = "gripper"\n')
+    with pytest.raises(BenchConfigError, match=r"^hil emulate bench: fault 'camera_black': the twin's MJPEG cameras "
+                       r"take no injected faults"):
+        BenchTwin(bench, load_scenario(None), plan=load_fault_plan(plan_file))

@@ -68,8 +68,8 @@ def test_a_fault_the_arm_cannot_produce_is_refused_in_one_line_before_the_arm_mo
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2
     assert err[-1].endswith("faults.at[0].fault: this bench's emulated arm cannot produce 'overheating'; it can: "
-                            "stall, limit_switch, driver_fault, silent, unplug, camera_frozen, camera_black, "
-                            "camera_lost, camera_late"), err
+                            "stall, limit_switch, driver_fault, silent, unplug, drop_rx, drop_tx, corrupt_rx, "
+                            "corrupt_tx, camera_frozen, camera_black, camera_lost, camera_late"), err
 
 
 @pytest.mark.parametrize(("text", "message"), [

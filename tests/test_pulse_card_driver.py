@@ -552,3 +552,35 @@ def test_a_real_time_card_is_never_sent_a_move_into_a_full_queue(arm_entry: dict
         driver.close()
     assert driver.link.late_periods >= 1 and depth <= 3, (driver.link_stats(), depth)
     assert any("card queue full (3 of 3 segments): MOVE held back" in e for e in events), events
+
+
+def test_one_write_timeout_in_a_real_time_period_is_a_failed_try_two_in_a_row_the_port_gone(
+        arm_entry: dict[str, Any], monkeypatch: pytest.MonkeyPatch) -> None:
+    """pyserial reports a write timeout when the host was not scheduled for longer than the write timeout
+    (tests/test_serial_port.py: the bytes may well have gone). In a per-period exchange one is that try's
+    failure; a second in a row is the port gone. (The port's write is made to time out: the only stand-in
+    here, the pty and the card are real.)"""
+    with PulseCardEmulator(n_axes=AXES, mode="realtime") as emu:
+        driver = _driver(arm_entry, emu.device_path)
+        driver.configure()
+        driver.enable()
+        port = driver._port
+        assert port is not None
+        real_write, timeouts = port.write, [1]
+
+        def write(data: bytes) -> int | None:
+            if timeouts[0] > 0:
+                timeouts[0] -= 1
+                real_write(data)  # the bytes go out; pyserial's clock says they did not in time
+                raise serial.SerialTimeoutException("Write timeout")
+            return real_write(data)
+
+        monkeypatch.setattr(port, "write", write)
+        _paced(driver, [np.radians([0.5, 0, 0, 0, 0])] * 3)
+        assert driver.state is Lifecycle.ACTIVE and timeouts == [0]
+        timeouts[0] = 2
+        with pytest.raises(DeviceDisconnected, match="Write timeout"):
+            for _ in range(3):
+                driver.write(np.radians([0.5, 0, 0, 0, 0]), TS)
+                driver.read()
+        driver.close()

@@ -114,6 +114,7 @@ class PulseCardDriver(ArmDriver):
         self._gripper_rate = 0  # steps/s of the gripper's last segment (the card's r_prev)
         self._unconfirmed = False  # the last period's exchange got no answer: the card's queue end is unknown
         self._unanswered: tuple[int, Command] | None = None  # (seq, command) of the last request given up on
+        self._write_timeouts = 0  # in a row
         self._lead = 1  # periods of still segment queued when a real-time card restarts from rest
         self._streaming = False  # a MOVE has been answered since enable (a dry queue now is an underrun)
         self._late_read = False  # this period's exchange was late: read() returns the last STATUS
@@ -149,10 +150,19 @@ class PulseCardDriver(ArmDriver):
         return self._status
 
     # --- transport ---------------------------------------------------------------------
-    def _send(self, data: bytes) -> None:
+    def _send(self, data: bytes, per_period: bool = False) -> None:
+        """Write one frame. In a per-period exchange one write timeout (the host not scheduled for longer
+        than the write timeout: pyserial's clock ran out, the bytes may well have gone) is that try's
+        failure, answered or not like any other; a second in a row, or any other error, is the port gone."""
         assert self._port is not None
         try:
             self._port.write(data)
+            self._write_timeouts = 0
+        except serial.SerialTimeoutException as exc:
+            self._write_timeouts += 1
+            if not per_period or self._write_timeouts > 1:
+                raise DeviceDisconnected(self.device, f"pulse card unplugged or port closed ({exc})") from exc
+            _log.warning("%s: write timeout in a per-period exchange; the reply decides", self.device)
         except (serial.SerialException, OSError) as exc:
             raise DeviceDisconnected(self.device, f"pulse card unplugged or port closed ({exc})") from exc
 
@@ -216,7 +226,7 @@ class PulseCardDriver(ArmDriver):
                 self.link.retry()
                 self._parser.reset()
                 _log.debug("%s: no reply to %s seq %d, resending (try %d)", self.device, cmd.name, seq, attempt + 1)
-            self._send(frame)
+            self._send(frame, per_period=deadline is not None)
             attempt += 1
             reply = self._receive_until(seq, time.monotonic() + timeout)
             if reply is not None:

@@ -113,6 +113,11 @@ class EmulatedPlant(Plant):
         assert self.arm is not None, "connect() first"
         self.arm.unplug()
 
+    def wire_fault(self, kind: str, count: int) -> None:
+        """The emulated arm's link loses or corrupts its next `count` frames."""
+        assert self.arm is not None, "connect() first"
+        self.arm.wire_fault(kind, count)
+
     def camera_fault(self, camera: str, kind: str, duration_s: float) -> None:
         """The synthetic camera `camera` fails as `kind` for `duration_s` of bench time (0: to the end)."""
         self.faulty[camera].start(kind, duration_s)

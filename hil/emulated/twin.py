@@ -28,7 +28,7 @@ from hil.emulated.serve import until_signal
 from hil.run.cameras import DEFAULT_OBJECT_TOP, gripper_mount, pinhole_model
 from hil.run.config import BenchConfig, ScenarioConfig
 from hil.run.config_files import BenchConfigError, set_toml_values
-from hil.run.fault_plan import CAMERA_FAULTS, UNPLUG, FaultPlan
+from hil.run.fault_plan import CAMERA_FAULTS, UNPLUG, WIRE_FAULTS, FaultPlan
 from hil.run.tasks import make_workcell
 from sim_backends.emulated_arm import EmulatedArmError, EmulatorOptions, WireFaults, make_emulated_arm
 from sim_backends.mjpeg_camera import MjpegCameraServer
@@ -146,6 +146,8 @@ class BenchTwin:
             f = self.pending.pop(0)
             if f.fault == UNPLUG:
                 self.emulator.unplug()
+            elif f.fault in WIRE_FAULTS:
+                self.emulator.wire_fault(f.fault, f.count)
             else:
                 self.emulator.inject(f.fault, f.joint)
         q = self.emulator.true_joint_angles()

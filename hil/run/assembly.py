@@ -22,7 +22,7 @@ from drivers import ArmDriver
 from drivers.errors import BenchFault
 from hil.run.clocks import LockstepClock, RealtimeClock
 from hil.run.config import BenchConfig, ScenarioConfig
-from hil.run.fault_plan import CAMERA_FAULTS, UNPLUG, FaultAt, FaultPlan
+from hil.run.fault_plan import CAMERA_FAULTS, UNPLUG, WIRE_FAULTS, FaultAt, FaultPlan
 from hil.run.jobs import job_class
 from hil.run.loop import BenchLoop, BenchParts, Injector
 from hil.run.plant import Plant, plant_class
@@ -146,9 +146,12 @@ def _injector(plan: FaultPlan | None, inject: Injector | None, telemetry: Teleme
 
     def apply(plant: Plant, f: FaultAt) -> None:
         where = f" on {f.joint}" if f.joint else (f" on the {f.camera} camera" if f.camera else "")
+        where += f" ({f.count} frames)" if f.fault in WIRE_FAULTS else ""
         telemetry.log("WARNING", "faults", f"fault injected: {f.fault}{where} (plan, period {f.period})")
         if f.fault == UNPLUG:
             plant.unplug()
+        elif f.fault in WIRE_FAULTS:
+            plant.wire_fault(f.fault, f.count)
         elif f.fault in CAMERA_FAULTS:
             assert f.camera is not None
             plant.camera_fault(f.camera, f.fault, f.periods * period_s)

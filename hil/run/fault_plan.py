@@ -13,11 +13,14 @@
     joint = "elbow"   # where a device fault has a place: a joint name or "gripper" (else the device)
     camera = "gripper"  # a camera fault's camera
     periods = 1       # a camera fault's length [periods] (0: to the end of the run)
+    count = 1         # a wire fault's frames (drop_rx, drop_tx, corrupt_rx, corrupt_tx: the next frames the
+                      # device receives / sends, lost or with a bit flipped)
 
-The wire faults are applied by whichever emulated arm the bench uses (`WireFaults`); a device
-fault by the arm's `inject` (its `FAULTS`; `unplug` pulls its cable); a camera fault by the plant's
-cameras (`CAMERA_FAULTS`). A fault the bench's arm cannot produce is refused with one line, before
-the arm moves (`check`). A physical bench takes no fault plan.
+The wire faults are applied by whichever emulated arm the bench uses (`WireFaults`; at a period,
+`EmulatedArm.wire_fault`); a device fault by the arm's `inject` (its `FAULTS`; `unplug` pulls its
+cable); a camera fault by the plant's cameras (`CAMERA_FAULTS`). A fault the bench's arm cannot
+produce is refused with one line, before the arm moves (`check`). A physical bench takes no fault
+plan.
 """
 
 from __future__ import annotations
@@ -41,6 +44,9 @@ error), and a frame one period older than it should be (`hil.emulated.camera_fau
 
 CAMERAS = ("gripper", "overhead")
 
+WIRE_FAULTS = ("drop_rx", "drop_tx", "corrupt_rx", "corrupt_tx")
+"""Wire faults at a period, `count` frames each (`sim_backends.emulated_arm.WIRE_FAULTS`)."""
+
 
 class FaultAt(Schema):
     """[[faults.at]]: one fault at one period."""
@@ -50,6 +56,7 @@ class FaultAt(Schema):
     joint: str | None = None
     camera: str | None = None
     periods: int = Field(1, ge=0)
+    count: int = Field(1, ge=1, le=100_000)
 
     @model_validator(mode="after")
     def _where(self) -> FaultAt:
@@ -117,11 +124,12 @@ class FaultPlan:
         """Refuse (one line, `BenchConfigError`) a fault the arm cannot produce or a joint it does not have."""
         where = self.source
         for i, f in enumerate(self.at):
-            if f.fault in CAMERA_FAULTS or f.fault == UNPLUG:
+            if f.fault in CAMERA_FAULTS or f.fault in WIRE_FAULTS or f.fault == UNPLUG:
                 continue
             if f.fault not in arm_faults:
+                can = ", ".join((*arm_faults, UNPLUG, *WIRE_FAULTS, *CAMERA_FAULTS))
                 raise BenchConfigError(f"{where}: faults.at[{i}].fault: this bench's emulated arm cannot produce "
-                                      f"{f.fault!r}; it can: {', '.join((*arm_faults, UNPLUG, *CAMERA_FAULTS))}")
+                                      f"{f.fault!r}; it can: {can}")
             if f.joint is not None and f.joint not in (*joints, "gripper"):
                 raise BenchConfigError(f"{where}: faults.at[{i}].joint: no joint {f.joint!r} on this arm "
                                       f"(joints: {', '.join((*joints, 'gripper'))})")

@@ -39,6 +39,8 @@ SETTLE_PERIODS = 10
 """Periods `move_to` holds its goal after the trajectory ends, at least."""
 ARRIVED_RAD = 0.01
 """How close [rad] every measured joint must be to `move_to`'s goal for the arm to have arrived."""
+ARRIVE_TIMEOUT_S = 5.0
+"""How long [s] after its trajectory `move_to` waits for the arm to arrive."""
 
 
 @dataclass
@@ -122,7 +124,8 @@ class BenchLoop:
         """Joint-space minimum-jerk move (the approach to the ready pose); the IK solution nearest
         `near` (default: where the arm is). It holds the goal for `SETTLE_PERIODS`, and longer (up to
         `duration` more) until the measured joints are within `ARRIVED_RAD` of it: an arm slowed on
-        the way (late periods of a lossy link) still starts its task from the pose it was sent to."""
+        the way (late periods of a lossy link) still starts its task from the pose it was sent to; one that
+        has not arrived `ARRIVE_TIMEOUT_S` after the trajectory ended is a SafetyStop."""
         ik = self.arm.solve(pose, self.state.positions if near is None else near)
         if not ik.ok or ik.q is None:
             raise SafetyStop("controller", f"ready pose unreachable: {ik.reason}")
@@ -130,13 +133,13 @@ class BenchLoop:
             self.act(q)
         for _ in range(SETTLE_PERIODS):
             self.act(ik.q)
-        for _ in range(round(duration / self.period_s)):
+        for _ in range(round(ARRIVE_TIMEOUT_S / self.period_s)):
             if np.max(np.abs(self.state.positions - ik.q)) <= ARRIVED_RAD:
                 return
             self.act(ik.q)
         off = float(np.max(np.abs(self.state.positions - ik.q)))
-        raise SafetyStop("controller", f"ready pose not reached: a joint {np.degrees(off):.2f} deg off after "
-                         f"{duration:.1f} s more")
+        raise SafetyStop("controller", f"ready pose not reached: a joint {np.degrees(off):.2f} deg off "
+                         f"{ARRIVE_TIMEOUT_S:.0f} s after the move ended")
 
     # --- sensing -------------------------------------------------------------------------------
     def observe(self, obj: SceneObject) -> tuple[Detection, ...]:

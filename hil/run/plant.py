@@ -119,6 +119,10 @@ class Plant(ABC):
         """Pull the arm's cable (a fault plan's `unplug`)."""
         raise ValueError(f"{self.device}: a {self.bench.kind} arm cannot be unplugged by the bench")
 
+    def wire_fault(self, kind: str, count: int) -> None:
+        """The next `count` frames of the arm's link lost or corrupted (hil/run/fault_plan.py WIRE_FAULTS)."""
+        raise ValueError(f"{self.device}: a {self.bench.kind} arm's link takes no injected faults")
+
     def camera_fault(self, camera: str, kind: str, duration_s: float) -> None:
         """Make camera `camera` fail as `kind` (hil/run/fault_plan.py CAMERA_FAULTS) for `duration_s` [s]
         of bench time (0: to the end of the run)."""

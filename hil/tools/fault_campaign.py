@@ -89,6 +89,7 @@ def fault_classes(bench_file: str, period: int = INJECT_PERIOD) -> list[FaultCla
     classes += [
         FaultClass(UNPLUG, _at(UNPLUG, "", period), False, period),
         FaultClass("lossy_link", LOSSY, True, None),
+        FaultClass("burst_loss", _at("drop_tx", "count = 3\n", period), True, period),
         FaultClass("late_replies", LATE_REPLIES, True, None),
         *(FaultClass(kind, _at(kind, camera, period), kind == "camera_late", period) for kind in CAMERA_FAULTS),
     ]

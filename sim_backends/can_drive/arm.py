@@ -29,6 +29,7 @@ from sim_backends.can_drive.drive import DriveSpec, EmulatedDrive
 from sim_backends.can_drive.faults import OVER_CURRENT, OVER_TEMPERATURE, OVER_VOLTAGE, CanFaultPlan
 from sim_backends.can_drive.objects import HOST_NODE_ID
 from sim_backends.emulated_arm import EmulatedArm, EmulatedArmError, EmulatorOptions, WireFaults
+from sim_backends.link_faults import LinkFaults
 
 _WHO = "emulated can_arm"
 _MISSING = object()
@@ -299,6 +300,10 @@ class EmulatedCanArm(EmulatedArm):
                     drive.heartbeat_stopped = True
                 elif fault == "tpdo_drop":
                     drive.drop_tpdo1 += 1
+
+    def link_faults(self) -> LinkFaults:
+        """The link's fault plan."""
+        return self.bus.faults
 
     def stats(self) -> dict[str, float]:
         """The bus's and drives' counters, and the headline ones by the contract's names."""

@@ -25,6 +25,7 @@ import numpy as np
 from sim_backends.dynamixel.bus import DynamixelBusEmulator, ServoSpec
 from sim_backends.dynamixel.faults import DynamixelFaultPlan
 from sim_backends.emulated_arm import EmulatedArm, EmulatedArmError, EmulatorOptions, WireFaults
+from sim_backends.link_faults import LinkFaults
 
 COUNTS_PER_REV = 4096
 CENTRE = 2048
@@ -191,6 +192,10 @@ class EmulatedDynamixelArm(EmulatedArm):
         if joint is None:
             raise EmulatedArmError(f"emulated dynamixel: fault {fault!r} needs a joint (a servo to fail)")
         self.bus.inject_hardware_error(self.servo_id(joint), fault)
+
+    def link_faults(self) -> LinkFaults:
+        """The link's fault plan."""
+        return self.bus.faults
 
     def stats(self) -> dict[str, float]:
         """The bus emulator's counters."""

@@ -20,6 +20,7 @@ from typing import Any, Self
 import numpy as np
 
 from sim_backends.emulated_arm import EmulatedArm, EmulatedArmError, EmulatorOptions, WireFaults
+from sim_backends.link_faults import LinkFaults
 from sim_backends.pulse_card.emulator import PulseCardEmulator
 from sim_backends.pulse_card.faults import FaultPlan
 
@@ -149,6 +150,10 @@ class EmulatedPulseCardArm(EmulatedArm):
             self.emulator.driver_fault()
         else:
             self.emulator.set_silent(True)
+
+    def link_faults(self) -> LinkFaults:
+        """The link's fault plan."""
+        return self.emulator.faults
 
     def stats(self) -> dict[str, float]:
         """The card emulator's frame counters."""

@@ -41,6 +41,11 @@ class EmulatorStats:
     """Good frames ignored because the card was silent."""
 
 
+STARVED_S = 0.05
+"""A gap between two reads of the server thread longer than this [s] (it reads every millisecond) means
+the thread was not scheduled: see `_serve_bytes`."""
+
+
 class PulseCardEmulator(PtyServer[FaultPlan]):
     """A :class:`PulseCard` behind a :class:`PtyPort`; ``with PulseCardEmulator() as emu:``."""
 
@@ -73,6 +78,7 @@ class PulseCardEmulator(PtyServer[FaultPlan]):
         self._extra_crc = 0
         self._extra_framing = 0
         self._ignored_silent = 0
+        self._last_serve = time.monotonic()
 
     # ----------------------------------------------------------------- fault injection
 
@@ -134,7 +140,14 @@ class PulseCardEmulator(PtyServer[FaultPlan]):
     thread_name = "pulse-card emulator"
 
     def _serve_bytes(self, data: bytes) -> None:
-        replies = self._process(data, time.monotonic())
+        now = time.monotonic()
+        if data and now - self._last_serve > STARVED_S:
+            # This thread did not run for a while (the machine's load: a real card is never away): the bytes
+            # it finds came while it was away, so they feed the watchdog before the card's clock catches up.
+            with self._lock:
+                self.card.last_rx = max(self.card.last_rx, now)
+        self._last_serve = now
+        replies = self._process(data, now)
         with self._lock:
             delay = self._faults.take_delay()
         if delay:
