@@ -44,7 +44,7 @@ def test_a_sphere_and_a_cube_are_placed_and_the_run_is_deterministic(tmp_path: P
     assert sa["objects_total"] == 2 and sa["objects_placed"] == 2 and not sa["faults"], sa
     assert all(p["correct"] and p["hole"].startswith(p["object"].split("_")[0]) for p in sa["placements"])
     assert sa["sim_time_s"] / sa["wall_time_s"] > 1.0  # faster than real time
-    for key in ("wall_time_s", "recording", "speed_vs_real_time"):
+    for key in ("wall_time_s", "recording", "speed_vs_real_time", "link"):  # link: retries follow host load
         sa.pop(key), sb.pop(key)
     assert sa == sb
     assert _measured(tmp_path / "a.mcap") == _measured(tmp_path / "b.mcap")

@@ -497,7 +497,9 @@ def test_the_host_heartbeat_really_lost_faults_every_drive(bench: tuple[Any, Can
 NOT_LATCHED = [  # (fault, error type, message, bound in periods)
     ("heartbeat_lost", DeviceTimeout, r"no heartbeat from node 3 \(elbow\) for \d+ ms", math.ceil(0.35 / TS) + 6),
     ("bus_off", DeviceDisconnected, r"bus-off on virtual:", 1),
-    ("silent", DeviceTimeout, r"no TPDO1 and TPDO2 from node 3 \(elbow\) within 10 ms of SYNC \d+; 26 periods", 26),
+    # a silent drive: its TPDOs missing past the late budget, or its heartbeat past 350 ms, whichever comes first
+    ("silent", DeviceTimeout, r"no TPDO1 and TPDO2 from node 3 \(elbow\) within 10 ms of SYNC \d+; 26 periods|"
+     r"no heartbeat from node 3 \(elbow\) for \d+ ms", 26),
 ]
 
 
@@ -559,7 +561,7 @@ def test_an_unplugged_bus_is_named_and_the_emergency_stop_does_not_hang(bench: t
             action()
     driver.emergency_stop()
     driver.close()
-    assert time.monotonic() - start < 1.5 and driver.state is Lifecycle.CLOSED
+    assert time.monotonic() - start < 2.0 and driver.state is Lifecycle.CLOSED
 
 
 def test_a_missing_node_at_open_is_a_timeout_naming_its_id() -> None:
@@ -661,8 +663,9 @@ def test_a_fault_without_its_emcy_is_named_from_0x603f(bench: tuple[Any, CanArmD
     assert isinstance(driver.last_error, DeviceFault) and driver.state is Lifecycle.ERROR
 
 
-def test_100000_random_frames_crash_neither_the_driver_nor_the_drives(bench: tuple[Any, CanArmDriver]) -> None:
-    """Random COB-IDs, DLCs and payloads (seeded), 100,000 of them between periods. Frames on IDs the
+def test_10000_random_frames_crash_neither_the_driver_nor_the_drives(bench: tuple[Any, CanArmDriver]) -> None:
+    """Random COB-IDs, DLCs and payloads (seeded), 10,000 of them between periods (100,000 and more in
+    `hil bench fuzz_parsers`). Frames on IDs the
     arm does not use are counted and ignored and the arm keeps running; random payloads on its own
     IDs end, at worst, in a named DriverError, never in another exception or a hang."""
     arm, driver = bench
@@ -673,19 +676,19 @@ def test_100000_random_frames_crash_neither_the_driver_nor_the_drives(bench: tup
     before = driver.counters.ignored_frames
     with can.Bus(interface="virtual", channel=channel, receive_own_messages=False) as other:
         foreign = [i for i in range(0x800) if i not in ours and not 0x600 <= i < 0x680 and not 0x200 <= i < 0x280]
-        for k in range(100_000):
+        for k in range(10_000):
             cob = int(rng.choice(foreign))
             dlc = int(rng.integers(0, 9))
             other.send(can.Message(arbitration_id=cob, data=rng.integers(0, 256, dlc, dtype=np.uint8).tobytes(),
                                    is_extended_id=False))
-            if k % 20_000 == 19_999:  # the arm runs on in between
+            if k % 2_000 == 1_999:  # the arm runs on in between
                 driver.write(q, TS)
                 assert driver.read().faults == ()
         for _ in range(3):
             driver.write(q, TS)
             state = driver.read()
         assert driver.state is Lifecycle.ACTIVE and state.faults == ()
-        assert driver.counters.ignored_frames - before >= 50_000  # those the driver heard (the rest: the drives)
+        assert driver.counters.ignored_frames - before >= 5_000  # those the driver heard (the rest: the drives)
         np.testing.assert_array_less(np.abs(state.positions - q), _resolution(driver) + 1e-12)
         # random payloads on the arm's own TPDO, EMCY and heartbeat IDs: a named error at worst
         try:

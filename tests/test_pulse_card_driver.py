@@ -525,7 +525,8 @@ def test_an_unanswered_move_on_a_real_time_card_is_a_late_period_and_never_a_dou
             emu.faults.pending_drop_tx = emu.faults.pending_drop_rx = 0
         assert driver.link.late_periods == 1 and driver.state is Lifecycle.ACTIVE
         assert spent < TS, f"a late period took {spent * 1e3:.1f} ms, more than the period"
-        assert late.stamp == before.stamp  # the last STATUS stands
+        assert late.stamp == before.stamp  # the last STATUS stands,
+        assert late.planned[0] > before.planned[0]  # moved on by the unanswered MOVE, which most likely landed
         [event] = driver.take_link_events()
         assert "late period (1 in a row, budget 25): no answer to MOVE" in event, event
         _paced(driver, ramp[6:])

@@ -167,6 +167,7 @@ SDO_TRIES = 3
 answer lost on the bus is sent again, as every SDO request here is safe to repeat."""
 _QUIET_SEND_TIMEOUT = 0.05
 _PERIOD_SHARE = 0.5  # of the period, the most a per-period SYNC waits for its TPDOs
+_BRINGUP_RESYNCS = 3  # SYNCs sent again in bring-up and the 402 sequences when TPDOs are missing
 _PERIOD_FRAME_BITS = 111  # a CAN 2.0A frame of 8 bytes with worst-case stuffing and the interframe space
 """How long the emergency stop and close wait to hand one frame to the interface [s]."""
 _NOTIFIER_CYCLE = 0.1
@@ -816,11 +817,11 @@ class CanArmDriver(ArmDriver):
         Per period (`read()`), the TPDOs are waited for `pdo_wait()`; a SYNC some of whose TPDOs did
         not come is a late period (the drive's last values stand; a DeviceTimeout naming what is
         missing past the late budget). In bring-up and the state sequences, a SYNC with TPDOs missing
-        is sent again, up to the late budget, each waited for `pdo_timeout`."""
+        is sent again, `_BRINGUP_RESYNCS` times, each waited for `pdo_timeout`."""
         self._check_link()
         network = self._network
         assert network is not None
-        resyncs = 0 if per_period else self.link.budget
+        resyncs = 0 if per_period else _BRINGUP_RESYNCS
         for attempt in range(1 + resyncs):
             if attempt:
                 self.link.retry()

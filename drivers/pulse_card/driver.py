@@ -11,7 +11,8 @@ A lossy link on a real-time card: the per-period exchange is bounded by the peri
 at 1 Mbaud for six axes, where MOVE and STATUS take 1.5 ms on the wire), tries are repeated (same
 SEQ: the card answers a duplicate from its cache, never queues it twice) until half the period is
 spent, and a period whose MOVE got no answer is a late period (`drivers.link_health`): the last
-STATUS stands, and the next period takes that MOVE's answer if it has come since (a slow link),
+STATUS stands (its `planned` moved on by that MOVE's counts, which most likely landed: a slow answer
+is far likelier than a lost request), and the next period takes that MOVE's answer if it has come since (a slow link),
 else asks STATUS where the card's queue ends, before it sends a MOVE relative to it. The driver
 never sends a MOVE into a full queue (a late period too). A queue that runs dry while streaming
 gets one more period of lead (up to `_MAX_LEAD`), so a loop that is often late does not restart the
@@ -115,6 +116,9 @@ class PulseCardDriver(ArmDriver):
         self._unconfirmed = False  # the last period's exchange got no answer: the card's queue end is unknown
         self._unanswered: tuple[int, Command] | None = None  # (seq, command) of the last request given up on
         self._write_timeouts = 0  # in a row
+        # joint counts of the MOVE given up on since the last STATUS: most likely queued (a slow answer, not a
+        # lost request), so a late period's `planned` includes them; the next STATUS says for sure
+        self._pending: np.ndarray | None = None
         self._lead = 1  # periods of still segment queued when a real-time card restarts from rest
         self._streaming = False  # a MOVE has been answered since enable (a dry queue now is an underrun)
         self._late_read = False  # this period's exchange was late: read() returns the last STATUS
@@ -275,6 +279,7 @@ class PulseCardDriver(ArmDriver):
         self._status = status
         self._status_host_time = time.monotonic()
         self._status_bytes = FRAME_OVERHEAD + len(payload)
+        self._pending = None
         self.counters.card_crc_errors = status.crc_errors
         self.counters.card_duplicates = status.duplicates
         self._advance_clock(status.card_time_us)
@@ -496,6 +501,7 @@ class PulseCardDriver(ArmDriver):
         payload = self._period_request(Command.MOVE, move, deadline) if realtime else self._request(Command.MOVE, move)
         if payload is None:
             self._unconfirmed = True
+            self._pending = np.array(counts[: len(self.joints)], dtype=np.int64)
             self._late(f"no answer to MOVE within {_PERIOD_SHARE * period * 1e3:.0f} ms "
                        f"(tries of {self.try_timeout(len(move) + FRAME_OVERHEAD) * 1e3:.1f} ms)")
             return
@@ -557,11 +563,14 @@ class PulseCardDriver(ArmDriver):
         status = self._status
         assert status is not None
         axes = status.axes[: len(self.joints)]
+        planned = np.array([a.planned for a in axes], dtype=np.int64)
+        if self._pending is not None:  # a late period: where the queue ends if the unanswered MOVE landed
+            planned = planned + self._pending
         return JointState(
             stamp=self._clock_base / 1e6,
             host_time=self._status_host_time,
             positions=self._home + np.array([a.position for a in axes]) * self._step_angle,
-            planned=self._home + np.array([a.planned for a in axes]) * self._step_angle,
+            planned=self._home + planned * self._step_angle,
             velocities=np.array([a.rate for a in axes]) * self._step_angle,
             faults=self._fault_names(status),
             residual=self._residual.copy(),
