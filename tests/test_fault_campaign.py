@@ -16,10 +16,12 @@ import pytest
 from hil.cli import main
 from hil.tools.fault_campaign import DEFAULT_BENCHES, Row, fault_classes, markdown, run_class
 
-SHARED = ("unplug", "lossy_link", "late_replies", "camera_frozen", "camera_black", "camera_lost", "camera_late")
+SHARED = ("unplug", "lossy_link", "burst_loss", "late_replies", "camera_frozen", "camera_black", "camera_lost",
+          "camera_late")
+ELSEWHERE = ("lossy_link",)  # through a scenario's [faults] table: tests/test_fault_plan.py
 EARLY = 20
 CASES = [(bench, f) for bench in DEFAULT_BENCHES for f in fault_classes(bench, EARLY)
-         if f.name not in SHARED or bench == DEFAULT_BENCHES[0]]
+         if (f.name not in SHARED or bench == DEFAULT_BENCHES[0]) and f.name not in ELSEWHERE]
 
 
 @pytest.mark.timeout(120)
