@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import sys
 from collections.abc import Callable
 from typing import TextIO
@@ -13,6 +14,7 @@ from benchmarks import (
     controller_step,
     cube_angle,
     dynamixel_bus,
+    fuzz_parsers,
     kinematics,
     orientation,
     pulse_card_roundtrip,
@@ -103,6 +105,12 @@ BENCHMARKS: dict[str, tuple[Callable[[bool], dict[str, float]], str]] = {
                                     bench=builtin_config("can_5dof.toml")),
         "`hil run --bench hil/configs/can_5dof.toml`: the default scenario over seeds on the emulated CiA 402 "
         "drives (all 8 placed, speed vs real time, lockstep, recording on)",
+    ),
+    "fuzz_parsers": (
+        lambda quick: fuzz_parsers.run(count=2000 if quick else 100_000,
+                                       workers=1 if quick else min(2, os.cpu_count() or 1),
+                                       progress=lambda line: print(line, file=sys.stderr, flush=True)),
+        "seeded fuzzing of every parser that reads outside bytes: inputs, rejected, crashes, hangs per parser",
     ),
     "twin_run": (
         lambda quick: twin_run.run(("red_sphere",) if quick else ("red_sphere", "green_cube")),
