@@ -173,6 +173,7 @@ class PulseCardDriver(ArmDriver):
             if reply is not None:
                 break
         if reply is None:
+            self._parser.reset()  # a damaged LEN must not hold the next request's reply in a partial frame
             raise DeviceTimeout(
                 self.device,
                 f"pulse card did not answer {cmd.name} (seq {seq}) after {tries} tries of "
