@@ -7,12 +7,17 @@ clean rejection with the parser's own error, garbage not taken as valid, a valid
 from __future__ import annotations
 
 import random
+import struct
 
 import pytest
 
+from benchmarks.fuzzing.dynamixel_replies import IDS
 from benchmarks.fuzzing.protocol_fuzz import unregister
 from benchmarks.fuzzing.pulse_card_driver import FuzzedCard, fuzzed_driver
 from drivers import DeviceTimeout
+from sim_backends.dynamixel.dispatch import Dispatcher
+from sim_backends.dynamixel.packet import PacketParser, encode_packet
+from sim_backends.dynamixel.servo import Servo
 
 # --- pulse-card driver -----------------------------------------------------------------------------------------
 
@@ -34,3 +39,14 @@ def test_pulse_card_a_reply_whose_len_lies_does_not_blind_the_next_requests() ->
     finally:
         driver.close()
         unregister("finding-len-lie")
+
+
+# --- Dynamixel ---------------------------------------------------------------------------------------------------
+
+
+def test_dynamixel_a_fast_sync_read_too_long_for_its_len_gets_no_reply() -> None:
+    """Fast Sync Read from the broadcast ID of 32,653 bytes from 27 IDs (one of them on the bus): the reply's LEN
+    would be 881,740, which does not fit its 16 bits (OverflowError in the emulator's thread)."""
+    params = struct.pack("<HH", 0x81BA, 0x7F8D) + bytes((0x22, 0xC5, 0x99, 0x01)) + bytes(range(100, 123))
+    found = PacketParser().feed(encode_packet(0xFE, 0x8A, params))
+    assert Dispatcher().handle(found[0], [Servo(i) for i in IDS], 0.0).replies == []

@@ -238,6 +238,8 @@ class Dispatcher:
         if not parts:
             return Outcome([])
         length_field = 1 + sum(length + 4 for _, _, length in entries)
+        if length_field > 0xFFFF:  # a reply longer than its 16-bit LEN can count: no servo can send it
+            return Outcome([])
         frame = bytearray(HEADER + bytes((BROADCAST_ID,)) + length_field.to_bytes(2, "little") + bytes((STATUS,)))
         for servo, error, data, length in parts:
             frame += bytes((error, servo.id)) + data.ljust(length, b"\x00")[:length]
