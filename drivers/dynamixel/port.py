@@ -45,13 +45,15 @@ _SYNC = b"\xff\xff\xfd"
 
 
 class Protocol2Handler(Protocol2PacketHandler):
-    """The SDK's Protocol 2.0 packet handler (framing, receive, group instructions), with two methods replaced.
+    """The SDK's Protocol 2.0 packet handler (framing, receive, group instructions), with three methods replaced.
 
     - `updateCRC`: the same CRC (polynomial 0x8005, init 0, MSB first: CRC-16/BUYPASS) computed in C
       by `anycrc` instead of a Python loop over a table, a fifth of the host's time per bus cycle.
     - `addStuffing`: the SDK builds the stuffed packet and throws it away, so it never stuffs what
       it sends; this one stuffs in place (only when the body holds FF FF FD, which the driver's own
       packets never do) and otherwise returns at once instead of filling a 1024-entry scratch list.
+    - `removeStuffing`: the SDK's drops a data byte of a status packet with stuffing followed later by
+      `FF FD FD` (found by benchmarks/fuzzing); this one removes exactly the stuffing bytes.
     """
 
     def updateCRC(self, crc_accum: int, data_blk_ptr: Any, data_blk_size: int) -> int:
@@ -67,6 +69,21 @@ class Protocol2Handler(Protocol2PacketHandler):
         stuffed = body.replace(_SYNC, _SYNC + b"\xfd")
         new_length = len(stuffed) + 2
         packet[:] = [*packet[:5], new_length & 0xFF, new_length >> 8, *stuffed, 0, 0]
+        return packet
+
+    def removeStuffing(self, packet: list[int]) -> list[int]:
+        """FF FF FD FD in INST..PARAMS back to FF FF FD, LEN shrunk to match (in place; the CRC kept).
+
+        The SDK's own compacts the list while it reads bytes it has already overwritten, so once it has
+        removed one stuffing byte it takes a later `FF FD FD` for stuffing too and drops a data byte.
+        """
+        length = packet[5] | packet[6] << 8
+        body = bytes(packet[7:5 + length])
+        if _SYNC + b"\xfd" not in body:
+            return packet
+        plain = body.replace(_SYNC + b"\xfd", _SYNC)
+        new_length = len(plain) + 2
+        packet[:] = [*packet[:5], new_length & 0xFF, new_length >> 8, *plain, *packet[5 + length:7 + length]]
         return packet
 
 
