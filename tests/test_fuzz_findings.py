@@ -8,16 +8,23 @@ from __future__ import annotations
 
 import random
 import struct
+from collections.abc import Iterator
+from typing import Any
 
+import can
+import numpy as np
 import pytest
 
+from benchmarks.fuzzing.can_driver import deliver
 from benchmarks.fuzzing.dynamixel_replies import IDS, loop_bus, status
 from benchmarks.fuzzing.protocol_fuzz import unregister
 from benchmarks.fuzzing.pulse_card_driver import FuzzedCard, fuzzed_driver
-from drivers import DeviceTimeout
+from drivers import DeviceTimeout, Lifecycle
+from drivers.can_arm import CanArmDriver
 from drivers.dynamixel.bus import BlockRead
 from drivers.dynamixel.driver import STATE_LENGTH, STATE_START
 from drivers.dynamixel.port import Protocol2Handler
+from hil.emulated.arm import default_driver_entry, emulated_arm
 from sim_backends.dynamixel.dispatch import Dispatcher
 from sim_backends.dynamixel.packet import PacketParser, encode_packet
 from sim_backends.dynamixel.servo import Servo
@@ -73,3 +80,55 @@ def test_dynamixel_status_with_stuffing_then_ff_fd_fd_keeps_its_data() -> None:
         assert group.received == [True] and group.data[0] == data
     finally:
         bus.close()
+
+
+# --- CAN arm driver ------------------------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def can_arm() -> Iterator[CanArmDriver]:
+    with emulated_arm(default_driver_entry("can_5dof.toml")) as (_arm, driver):
+        assert isinstance(driver, CanArmDriver)
+        yield driver
+
+
+def _drive(driver: CanArmDriver, node: int) -> Any:
+    return next(d for d in driver._drives if d.id == node)
+
+
+def test_can_frames_that_are_not_the_profiles_change_nothing(can_arm: CanArmDriver) -> None:
+    """canopen dispatched a 29-bit or CAN FD frame with a profile COB-ID, and a heartbeat of any length, to the
+    driver's callbacks; the driver counted them as ignored and used them anyway."""
+    drive = _drive(can_arm, 3)
+    before = (drive.statusword, drive.position, drive.hb_count, drive.nmt_state)
+    ignored = can_arm.counters.ignored_frames
+    for msg in (can.Message(arbitration_id=0x183, data=bytes(6), is_extended_id=True),
+                can.Message(arbitration_id=0x183, data=bytes(8), is_fd=True, is_extended_id=False),
+                can.Message(arbitration_id=0x703, data=b"\x00\x00", is_extended_id=False),
+                can.Message(arbitration_id=0x703, data=b"\x00", is_extended_id=True)):
+        deliver(can_arm, msg)
+    assert (drive.statusword, drive.position, drive.hb_count, drive.nmt_state) == before
+    assert can_arm.counters.ignored_frames == ignored + 4
+
+
+def test_can_a_frame_on_the_hosts_rpdo_cob_id_does_not_change_what_it_sends(can_arm: CanArmDriver) -> None:
+    """canopen subscribes the host's own RPDO maps: one 8-byte frame from another node on 0x201 made the host
+    send 8-byte RPDO1s from then on, which the drive ignores (it stopped following)."""
+    deliver(can_arm, can.Message(arbitration_id=0x201, data=bytes(range(8)), is_extended_id=False))
+    assert len(_drive(can_arm, 1).rpdo.data) == 6
+    target = can_arm.read().positions + 0.05
+    for _ in range(40):
+        can_arm.write(target, 0.02)
+        state = can_arm.read()
+    np.testing.assert_allclose(state.positions, target, atol=1e-3)
+
+
+def test_can_a_heartbeat_with_no_nmt_state_does_not_break_nmt_commands(can_arm: CanArmDriver) -> None:
+    """A heartbeat with state 0x7D: canopen stored it, and its next NMT command to that node failed looking the
+    state's name up (KeyError: 125), so recover() could not start the drive again."""
+    deliver(can_arm, can.Message(arbitration_id=0x704, data=b"\x7d", is_extended_id=False))
+    assert _drive(can_arm, 4).nmt_state != 0x7D
+    can_arm.emergency_stop()
+    can_arm.recover()
+    can_arm.enable()
+    assert can_arm.read().faults == () and can_arm.state is Lifecycle.ACTIVE

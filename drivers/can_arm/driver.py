@@ -62,12 +62,14 @@ import can
 import canopen
 import numpy as np
 from canopen.emcy import EmcyError
+from canopen.network import MessageListener
 from canopen.pdo import PdoMap
 from canopen.sdo import SdoAbortedError, SdoCommunicationError
 
 from drivers.base import ArmDriver, JointSpec, JointState, Lifecycle
 from drivers.can_arm.config import CanArmConfig, DriveGripper, OutputGripper
 from drivers.can_arm.device import CanDevice, parse_device
+from drivers.can_arm.listener import ProfileListener
 from drivers.can_arm.profile import (
     CAN_ERR_BUSOFF,
     COB_EMCY,
@@ -367,6 +369,8 @@ class CanArmDriver(ArmDriver):
         for d in self._drives:
             self._known_cobs.update({COB_EMCY + d.id: 8, COB_TPDO1 + d.id: TPDO1_BYTES, COB_TPDO2 + d.id: TPDO2_BYTES,
                                      COB_SDO_TX + d.id: 8, COB_HEARTBEAT + d.id: 1})
+        network.listeners[:] = [ProfileListener(network, self._known_cobs) if isinstance(listener, MessageListener)
+                                else listener for listener in network.listeners]
         self._bus_off = False
         self._lost = None
         self._configured = False
