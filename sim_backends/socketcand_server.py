@@ -169,9 +169,10 @@ def _hex(token: str, digits: int) -> int:
 
 
 def _dec(token: str, high: int) -> int:
-    if not token.isascii() or not token.isdigit() or int(token) > high:
+    digits = token.lstrip("0") or "0"  # counted before int(), which refuses over 4300 digits (ValueError)
+    if not token.isascii() or not token.isdigit() or len(digits) > len(str(high)) or int(digits) > high:
         raise _BadArguments(token)
-    return int(token)
+    return int(digits)
 
 
 def _parse_id(token: str) -> tuple[int, bool]:

@@ -7,6 +7,7 @@ clean rejection with the parser's own error, garbage not taken as valid, a valid
 from __future__ import annotations
 
 import random
+import socket
 import struct
 from collections.abc import Iterator
 from typing import Any
@@ -28,6 +29,7 @@ from hil.emulated.arm import default_driver_entry, emulated_arm
 from sim_backends.dynamixel.dispatch import Dispatcher
 from sim_backends.dynamixel.packet import PacketParser, encode_packet
 from sim_backends.dynamixel.servo import Servo
+from sim_backends.socketcand_server import SocketcandServer
 
 # --- pulse-card driver -----------------------------------------------------------------------------------------
 
@@ -132,3 +134,20 @@ def test_can_a_heartbeat_with_no_nmt_state_does_not_break_nmt_commands(can_arm: 
     can_arm.recover()
     can_arm.enable()
     assert can_arm.read().faults == () and can_arm.state is Lifecycle.ACTIVE
+
+
+# --- socketcand server ---------------------------------------------------------------------------------------------
+
+
+def test_socketcand_a_number_of_5000_digits_is_bad_arguments_not_a_dropped_client() -> None:
+    """`< statistics 999...9 >` (5000 digits): int() refuses more than 4300 digits with a ValueError, which ended
+    the client's reader thread (logged as a server bug) instead of being ignored as bad arguments."""
+    with SocketcandServer("finding-digits") as server, socket.create_connection(("127.0.0.1", server.port), 5) as sock:
+        assert sock.recv(64) == b"< hi >"
+        sock.sendall(b"< open finding-digits >")
+        assert sock.recv(64) == b"< ok >"
+        sock.sendall(b"< controlmode >")
+        assert sock.recv(64) == b"< ok >"
+        sock.sendall(b"< statistics " + b"9" * 5000 + b" >< echo >")
+        assert sock.recv(64) == b"< echo >"
+        assert server.stats.malformed == 1
