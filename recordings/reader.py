@@ -14,6 +14,8 @@ from __future__ import annotations
 import contextlib
 import io
 import os
+import struct
+import zlib
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -21,7 +23,18 @@ from typing import Any
 
 from mcap.exceptions import McapError
 from mcap.reader import SeekingReader
-from mcap.records import Attachment, Channel, Chunk, Footer, Header, Message, Metadata, Schema
+from mcap.records import (
+    Attachment,
+    Channel,
+    Chunk,
+    DataEnd,
+    Footer,
+    Header,
+    Message,
+    Metadata,
+    Schema,
+    Statistics,
+)
 from mcap.stream_reader import MAGIC_SIZE, StreamReader, breakup_chunk
 from mcap.writer import CompressionType
 from mcap.writer import Writer as McapWriter
@@ -29,8 +42,10 @@ from mcap_protobuf.decoder import DecoderFactory as ProtobufDecoderFactory
 from mcap_ros2.decoder import DecoderFactory as Ros2DecoderFactory
 
 from recordings.errors import RecordingError
+from recordings.recorder import LIBRARY
 
 _MAGIC = b"\x89MCAP0\r\n"
+_FOOTER_RECORD = 1 + 8 + 8 + 8 + 4  # opcode, length, summary start, summary offset start, summary CRC
 
 
 @dataclass(frozen=True)
@@ -152,15 +167,58 @@ def _open_checked(path: Path) -> int:
     return size
 
 
+def _summary_intact(f: io.BufferedReader, size: int) -> bool:
+    """The footer's summary CRC checks out (or is 0: none written). mcap's readers do not check it, and
+    the summary holds the schemas and channels the seeking read decodes with."""
+    if size < 2 * MAGIC_SIZE + _FOOTER_RECORD:
+        return False
+    footer_at = size - MAGIC_SIZE - _FOOTER_RECORD
+    f.seek(footer_at)
+    footer = f.read(_FOOTER_RECORD)
+    (summary_start,), (crc,) = struct.unpack_from("<Q", footer, 9), struct.unpack_from("<I", footer, 25)
+    if crc == 0:
+        return True
+    begin = summary_start or footer_at
+    if not MAGIC_SIZE <= begin <= footer_at:
+        return False
+    f.seek(begin)
+    return zlib.crc32(f.read(size - MAGIC_SIZE - 4 - begin)) == crc
+
+
+def _ours(header: Header | None) -> bool:
+    """The file was written by this project's Recorder, which always writes attachment CRCs."""
+    return header is not None and header.library.startswith(f"{LIBRARY} ")
+
+
+def _attachment_intact(f: io.BufferedReader, offset: int, strict: bool) -> bool:
+    """The CRC of the attachment record at `offset` checks out; mcap's readers skip it. A CRC of 0 means none
+    was written, except (`strict`) in a file of the Recorder's, where it is damage (a zero-filled block)."""
+    f.seek(offset)
+    head = f.read(9)
+    if len(head) < 9:
+        return False
+    (length,) = struct.unpack_from("<Q", head, 1)
+    content = f.read(length)
+    if len(content) != length or length < 4:
+        return False
+    crc = int.from_bytes(content[-4:], "little")
+    return (crc == 0 and not strict) or zlib.crc32(content[:-4]) == crc
+
+
 def _scan_complete(path: Path, size: int) -> _Scan | None:
     """The file through its summary section, or None if it has none (truncated) or it fails."""
     if size < 2 * MAGIC_SIZE + 40:
         return None
     try:
         with open(path, "rb") as f:
+            if not _summary_intact(f, size):
+                return None
             reader = SeekingReader(f, validate_crcs=True, record_size_limit=size)
             summary = reader.get_summary()
             if summary is None or summary.statistics is None:
+                return None
+            strict = _ours(reader.get_header())
+            if not all(_attachment_intact(f, index.offset, strict) for index in summary.attachment_indexes):
                 return None
             scan = _Scan(header=reader.get_header(), schemas=dict(summary.schemas),
                          channels=dict(summary.channels), chunks=len(summary.chunk_indexes))
@@ -183,26 +241,35 @@ class _BoundedReads:
     """
 
     def __init__(self, f: io.BufferedReader, size: int) -> None:
-        self._f, self._size = f, size
+        self._f, self._left = f, max(0, size - f.tell())  # counted here: a tell() per read is a system call
 
     def read(self, n: int = -1) -> bytes:
-        left = max(0, self._size - self._f.tell())
-        return self._f.read(left if n is None or n < 0 else min(n, left))
+        data = self._f.read(self._left if n is None or n < 0 else min(n, self._left))
+        self._left -= len(data)
+        return data
 
 
 def _scan_stream(path: Path, size: int) -> _Scan:
     """Every record that can be read in file order; stops at the first unreadable record.
 
     StreamReader(emit_chunks=True) + breakup_chunk rather than NonSeekingReader: the latter stops
-    at the first damaged chunk; taking chunks one by one lets the salvage skip it and read on.
+    at the first damaged chunk; taking chunks one by one lets the salvage skip it and read on. What
+    no CRC vouches for is not taken as data: an attachment whose CRC fails; the summary section's
+    schemas and channels (after DataEnd) unless the footer's summary CRC checks out; a footer that
+    is not at the end; and, in a file of the Recorder's (which writes every message, schema and
+    channel inside a chunk), a message, schema or channel outside any chunk. A complete-looking
+    scan with other counts of messages, attachments or metadata than the summary's (a record whose
+    opcode was damaged is skipped by mcap as an unknown record) is noted too.
     """
     scan = _Scan(complete=False)
+    summary: list[Any] | None = None  # None until DataEnd: then the summary section's records
     with open(path, "rb") as f:
         reader = StreamReader(_BoundedReads(f, size), emit_chunks=True, validate_crcs=False,
                               record_size_limit=size)
         records = reader.records
         offset = MAGIC_SIZE
         while True:
+            start = offset
             try:
                 record = next(records)
             except StopIteration:
@@ -213,21 +280,58 @@ def _scan_stream(path: Path, size: int) -> _Scan:
                 scan.stopped = f"byte {offset} of {size} ({reason})"
                 break
             offset = f.tell()
-            if isinstance(record, Chunk):
-                try:
-                    inner = breakup_chunk(record, validate_crc=True)
-                except Exception as exc:
-                    scan.notes.append(f"skipped a damaged chunk ending at byte {offset} ({type(exc).__name__})")
-                    continue
-                scan.chunks += 1
-                for item in inner:
-                    _take(scan, item)
-            elif isinstance(record, Footer):
-                scan.complete = True
+            if isinstance(record, Footer):
+                _footer(scan, summary or [], f, size, start, offset)
                 break
+            if isinstance(record, Chunk):
+                _chunk(scan, record, offset)
+            elif isinstance(record, DataEnd):
+                summary = []
+            elif summary is not None:
+                if isinstance(record, Schema | Channel | Statistics):
+                    summary.append(record)
+            elif isinstance(record, Attachment) and not _attachment_intact(f, start, _ours(scan.header)):
+                scan.notes.append(f"skipped a damaged attachment ending at byte {offset} (CRC)")
+            elif isinstance(record, Message | Schema | Channel) and _ours(scan.header):
+                scan.notes.append(f"skipped a {type(record).__name__.lower()} record outside any chunk at byte "
+                                  f"{start} (the recorder writes none)")
             else:
                 _take(scan, record)
+            f.seek(offset)
     return scan
+
+
+def _chunk(scan: _Scan, chunk: Chunk, end: int) -> None:
+    try:
+        inner = breakup_chunk(chunk, validate_crc=True)
+    except Exception as exc:
+        scan.notes.append(f"skipped a damaged chunk ending at byte {end} ({type(exc).__name__})")
+        return
+    scan.chunks += 1
+    for item in inner:
+        _take(scan, item)
+
+
+def _footer(scan: _Scan, summary: list[Any], f: io.BufferedReader, size: int, start: int, end: int) -> None:
+    """The footer ends the scan: complete if it is the file's; the summary's records used if its CRC checks out."""
+    if end != size - MAGIC_SIZE:
+        scan.notes.append(f"a footer record at byte {start}, not at the end of the file: stopped there")
+        return
+    scan.complete = True
+    if not summary:
+        return
+    if not _summary_intact(f, size):
+        scan.notes.append("the summary section is damaged (its CRC fails): its schemas and channels are not used")
+        return
+    for item in summary:
+        if not isinstance(item, Statistics):
+            _take(scan, item)
+            continue
+        for what, counted, found in (("messages", item.message_count, len(scan.messages)),
+                                     ("attachments", item.attachment_count, len(scan.attachments)),
+                                     ("metadata records", item.metadata_count, len(scan.metadata))):
+            if counted != found:
+                scan.notes.append(f"the summary counts {counted} {what}, the file holds {found}")
 
 
 def _take(scan: _Scan, record: Any) -> None:

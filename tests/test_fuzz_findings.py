@@ -10,6 +10,7 @@ import random
 import socket
 import struct
 from collections.abc import Iterator
+from pathlib import Path
 from typing import Any
 
 import can
@@ -18,14 +19,17 @@ import pytest
 
 from benchmarks.fuzzing.can_driver import deliver
 from benchmarks.fuzzing.dynamixel_replies import IDS, loop_bus, status
+from benchmarks.fuzzing.mcap_reader import record_offsets
 from benchmarks.fuzzing.protocol_fuzz import unregister
 from benchmarks.fuzzing.pulse_card_driver import FuzzedCard, fuzzed_driver
+from benchmarks.fuzzing.recording_sample import sample_recording
 from drivers import DeviceTimeout, Lifecycle
 from drivers.can_arm import CanArmDriver
 from drivers.dynamixel.bus import BlockRead
 from drivers.dynamixel.driver import STATE_LENGTH, STATE_START
 from drivers.dynamixel.port import Protocol2Handler
 from hil.emulated.arm import default_driver_entry, emulated_arm
+from recordings import RecordingError, read_recording
 from sim_backends.dynamixel.dispatch import Dispatcher
 from sim_backends.dynamixel.packet import PacketParser, encode_packet
 from sim_backends.dynamixel.servo import Servo
@@ -151,3 +155,68 @@ def test_socketcand_a_number_of_5000_digits_is_bad_arguments_not_a_dropped_clien
         sock.sendall(b"< statistics " + b"9" * 5000 + b" >< echo >")
         assert sock.recv(64) == b"< echo >"
         assert server.stats.malformed == 1
+
+
+# --- recordings ---------------------------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def sample(tmp_path_factory: pytest.TempPathFactory) -> tuple[bytes, Any]:
+    path = sample_recording(tmp_path_factory.mktemp("finding") / "sample.mcap")
+    return path.read_bytes(), read_recording(path)
+
+
+def _records(data: bytes, opcode: int) -> list[tuple[int, int]]:
+    return [(offset, length) for offset, length in record_offsets(data) if data[offset] == opcode]
+
+
+def _damaged(tmp_path: Path, data: bytes, at: int, value: int) -> Path:
+    out = bytearray(data)
+    out[at] = value
+    path = tmp_path / "damaged.mcap"
+    path.write_bytes(bytes(out))
+    return path
+
+
+def test_recording_a_damaged_summary_is_not_trusted(sample: tuple[bytes, Any], tmp_path: Path) -> None:
+    """A flipped bit in the summary's channel or schema records gave a complete read with another topic or other
+    decoded values (mcap does not check the footer's summary CRC)."""
+    data, truth = sample
+    offset, _ = _records(data, 0x04)[0]  # the summary's first channel record: its topic string
+    path = _damaged(tmp_path, data, offset + 9 + 2 + 2 + 4 + 1, data[offset + 9 + 2 + 2 + 4 + 1] ^ 0x20)
+    with pytest.raises(RecordingError, match="damaged"):
+        read_recording(path)
+    salvaged = read_recording(path, recover=True)
+    assert salvaged.counts == truth.counts and "summary section is damaged" in (salvaged.salvage or "")
+
+
+def test_recording_a_damaged_attachment_is_refused(sample: tuple[bytes, Any], tmp_path: Path) -> None:
+    """Attachment CRCs were never checked (mcap skips them): a flipped bit in bench.toml read back as complete."""
+    data, truth = sample
+    offset, length = _records(data, 0x09)[0]
+    path = _damaged(tmp_path, data, offset + 9 + length - 6, data[offset + 9 + length - 6] ^ 0x01)
+    with pytest.raises(RecordingError, match="attachment"):
+        read_recording(path)
+    salvaged = read_recording(path, recover=True)
+    assert len(salvaged.attachments) == len(truth.attachments) - 1 and salvaged.counts == truth.counts
+    zeroed = bytearray(data)  # a zero-filled CRC (a block lost in a crash) is damage in a Recorder's file
+    zeroed[offset + 9 + length - 4:offset + 9 + length] = bytes(4)
+    (tmp_path / "zeroed.mcap").write_bytes(bytes(zeroed))
+    with pytest.raises(RecordingError, match="attachment"):
+        read_recording(tmp_path / "zeroed.mcap")
+
+
+def test_recording_a_chunk_opcode_turned_footer_or_message_index_turned_message(sample: tuple[bytes, Any],
+                                                                                 tmp_path: Path) -> None:
+    """A chunk's opcode flipped to a footer's (0x06 -> 0x02) made the salvage stop there and call the file
+    complete; a message index's flipped to a message's (0x07 -> 0x05) put a garbage message in the salvage."""
+    data, truth = sample
+    second_chunk = _records(data, 0x06)[1][0]
+    with pytest.raises(RecordingError, match="footer record"):
+        read_recording(_damaged(tmp_path, data, second_chunk, 0x02))
+    index = _records(data, 0x07)[0][0]
+    salvaged = read_recording(_damaged(tmp_path, data, index, 0x05), recover=True)
+    assert salvaged.counts == truth.counts and "outside any chunk" in (salvaged.salvage or "")
+    unknown = _records(data, 0x06)[0][0]  # a chunk with an unknown opcode is skipped: the counts tell
+    with pytest.raises(RecordingError, match="the summary counts"):
+        read_recording(_damaged(tmp_path, data, unknown, 0x46))
