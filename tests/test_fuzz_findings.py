@@ -29,6 +29,8 @@ from drivers.dynamixel.bus import BlockRead
 from drivers.dynamixel.driver import STATE_LENGTH, STATE_START
 from drivers.dynamixel.port import Protocol2Handler
 from hil.emulated.arm import default_driver_entry, emulated_arm
+from hil.run.config import ConfigFileError, load_bench, load_scenario
+from hil.run.config_files import BenchConfigError, builtin_config
 from recordings import RecordingError, read_recording
 from sim_backends.dynamixel.dispatch import Dispatcher
 from sim_backends.dynamixel.packet import PacketParser, encode_packet
@@ -220,3 +222,30 @@ def test_recording_a_chunk_opcode_turned_footer_or_message_index_turned_message(
     unknown = _records(data, 0x06)[0][0]  # a chunk with an unknown opcode is skipped: the counts tell
     with pytest.raises(RecordingError, match="the summary counts"):
         read_recording(_damaged(tmp_path, data, unknown, 0x46))
+
+
+# --- bench and scenario files ----------------------------------------------------------------------------------------
+
+
+def test_config_a_file_that_is_not_utf8_is_one_line(tmp_path: Path) -> None:
+    """tomllib decodes before it parses: invalid UTF-8 raised UnicodeDecodeError, not a BenchConfigError."""
+    path = tmp_path / "bench.toml"
+    path.write_bytes(builtin_config("pulse_card_5dof.toml").read_bytes().replace(b"pulse card", b"pulse \xff card"))
+    with pytest.raises(BenchConfigError, match="not UTF-8 text"):
+        load_bench(path)
+
+
+def test_config_a_work_cell_name_too_long_for_a_path_is_one_line(tmp_path: Path) -> None:
+    """A 5000-character work cell: Path.is_file() raised OSError (file name too long) out of the validator."""
+    path = tmp_path / "scenario.toml"
+    path.write_text(f'[scenario]\nworkcell = "{"x" * 5000}"\n')
+    with pytest.raises(ConfigFileError, match=r"scenario\.workcell"):
+        load_scenario(path)
+
+
+def test_config_a_negative_seed_is_refused_at_load(tmp_path: Path) -> None:
+    """seed = -1 loaded, and the run then failed in numpy (default_rng takes no negative seed)."""
+    path = tmp_path / "scenario.toml"
+    path.write_text("[scenario]\nseed = -1\n")
+    with pytest.raises(ConfigFileError, match=r"scenario\.seed"):
+        load_scenario(path)

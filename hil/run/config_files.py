@@ -32,6 +32,8 @@ def load_toml(path: str | Path) -> dict[str, Any]:
         raise BenchConfigError(f"{p}: cannot read ({exc.strerror})") from None
     except tomllib.TOMLDecodeError as exc:
         raise BenchConfigError(f"{p}: invalid TOML: {exc}") from None
+    except UnicodeDecodeError as exc:  # tomllib decodes before it parses: not a TOMLDecodeError
+        raise BenchConfigError(f"{p}: invalid TOML: not UTF-8 text (byte {exc.start}: {exc.reason})") from None
 
 
 def driver_entry(config: dict[str, Any], path: str | Path) -> dict[str, Any]:

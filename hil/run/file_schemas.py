@@ -177,7 +177,7 @@ class Scenario(Schema):
     workcell: str = "default"
     """"default", "random", "pan", "pan_interference" or a work-cell file (relative to the scenario file),
     which becomes its path."""
-    seed: int = 0
+    seed: int = Field(0, ge=0)  # numpy's generators take no negative seed
     tasks: list[str] = Field(default_factory=list)
     """Object names in pick order; empty: every object of the cell."""
     controller: str = "hardware_aware"
@@ -190,7 +190,11 @@ class Scenario(Schema):
         if workcell in BUILTIN_WORKCELLS:
             return workcell
         path = Path(workcell) if Path(workcell).is_absolute() else info.context["directory"] / workcell
-        if not path.is_file():
+        try:
+            found = path.is_file()
+        except OSError:  # a name the file system refuses (too long): there is no such file either
+            found = False
+        if not found:
             raise ValueError(f'{", ".join(f"{chr(34)}{w}{chr(34)}" for w in BUILTIN_WORKCELLS)} or a work-cell file '
                              f'(there is no {path})')
         return str(path)
