@@ -6,9 +6,13 @@ clean rejection with the parser's own error, garbage not taken as valid, a valid
 
 from __future__ import annotations
 
+import copy
+import io
+import json
 import random
 import socket
 import struct
+import zipfile
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -17,12 +21,14 @@ import can
 import numpy as np
 import pytest
 
+from benchmarks.fuzzing import model_file as model_fuzz
 from benchmarks.fuzzing.can_driver import deliver
 from benchmarks.fuzzing.dynamixel_replies import IDS, loop_bus, status
 from benchmarks.fuzzing.mcap_reader import record_offsets
 from benchmarks.fuzzing.protocol_fuzz import unregister
 from benchmarks.fuzzing.pulse_card_driver import FuzzedCard, fuzzed_driver
 from benchmarks.fuzzing.recording_sample import sample_recording
+from control.learning import ModelFileError, load_model
 from drivers import DeviceTimeout, Lifecycle
 from drivers.can_arm import CanArmDriver
 from drivers.dynamixel.bus import BlockRead
@@ -249,3 +255,53 @@ def test_config_a_negative_seed_is_refused_at_load(tmp_path: Path) -> None:
     path.write_text("[scenario]\nseed = -1\n")
     with pytest.raises(ConfigFileError, match=r"scenario\.seed"):
         load_scenario(path)
+
+
+# --- model files -------------------------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def saved_model(tmp_path_factory: pytest.TempPathFactory) -> Any:
+    return model_fuzz._Source(model_fuzz._trained(model_fuzz.FcmacTs), tmp_path_factory.mktemp("model") / "m.npz")
+
+
+@pytest.mark.parametrize(("key", "value", "why"), [
+    (("memory",), 2**40, "parameters have shape"),  # MemoryError (96 TiB) out of the loader
+    (("inputs", "element_width"), [1e-300, 1e-300], "its tables would take"),  # MemoryError, or gigabytes made
+    (("inputs", "block_elements"), 2**64, "corrupted header"),  # OverflowError in numpy
+    (("kind",), ["fcmac_ts"], "unknown model kind"),  # TypeError: unhashable list
+])
+def test_model_a_header_value_is_one_line(saved_model: Any, tmp_path: Path, key: tuple[str, ...], value: Any,
+                                          why: str) -> None:
+    header = copy.deepcopy(saved_model.header)
+    table = header
+    for name in key[:-1]:
+        table = table[name]
+    table[key[-1]] = value
+    path = tmp_path / "model.npz"
+    path.write_bytes(model_fuzz._npz(header, saved_model.parameters))
+    with pytest.raises(ModelFileError, match=why):
+        load_model(path)
+
+
+def test_model_an_entry_read_only_in_part_still_has_its_crc_checked(saved_model: Any, tmp_path: Path) -> None:
+    """numpy reads an entry only as far as its array, so zipfile checks its CRC only if that is the entry's end:
+    damaged parameters followed by more bytes (the fuzzer's: an entry whose size field was grown) loaded."""
+
+    def npy(array: np.ndarray) -> bytes:
+        out = io.BytesIO()
+        np.save(out, array)
+        return out.getvalue()
+
+    parameters = saved_model.parameters.copy()
+    parameters[0, 0, 0, 0] += 1.0
+    out = io.BytesIO()
+    with zipfile.ZipFile(out, "w", zipfile.ZIP_DEFLATED) as archive:
+        archive.writestr("header.npy", npy(np.frombuffer(json.dumps(saved_model.header).encode(), np.uint8)))
+        archive.writestr("parameters.npy", npy(parameters) + random.Random(0).randbytes(100_000))
+    data = bytearray(out.getvalue())
+    data[data.rfind(b"PK\x01\x02") + 16] ^= 1  # the CRC of parameters.npy in the central directory
+    path = tmp_path / "model.npz"
+    path.write_bytes(bytes(data))
+    with pytest.raises(ModelFileError, match=r"CRC of its parameters\.npy entry fails"):
+        load_model(path)

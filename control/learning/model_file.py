@@ -33,6 +33,11 @@ KINDS: dict[str, type[FcmacTs] | type[Cmac]] = {FcmacTs.kind: FcmacTs, Cmac.kind
 _READ_ERRORS = (Exception,)
 
 
+_MAX_TABLE_CELLS = 2**22
+"""Input-table cells (inputs x (elements + 1) x layers) a model file may ask for: a servo model needs about
+10^4; a damaged element width or range asks for billions, which would exhaust memory before any check."""
+
+
 class ModelFileError(ValueError):
     """A model file that cannot be used, with one line saying why."""
 
@@ -84,11 +89,15 @@ def _read(path: Path) -> tuple[dict[str, Any], np.ndarray]:
         if "parameters" not in archive.files:
             raise ModelFileError(f"model file {path}: corrupted, the archive has no parameters entry")
         try:
+            # numpy reads an entry only as far as its array goes, so the zip's CRC of it may never be checked
+            damaged = archive.zip.testzip()
             raw = archive["header"]
             header = json.loads(raw.tobytes().decode()) if raw.dtype == np.uint8 and raw.ndim == 1 else None
             parameters = archive["parameters"]
         except _READ_ERRORS as error:
             raise ModelFileError(f"model file {path}: corrupted ({_one_line(error)})") from None
+        if damaged is not None:
+            raise ModelFileError(f"model file {path}: corrupted (the CRC of its {damaged} entry fails)")
     if not isinstance(header, dict):
         raise ModelFileError(f"model file {path}: corrupted header (not a JSON object)")
     return header, parameters
@@ -98,11 +107,17 @@ def _layout(path: Path, header: dict[str, Any]) -> InputLayout:
     """The header's input layout, or a ModelFileError naming the bad field."""
     inputs = header.get("inputs")
     try:
-        return InputLayout(names=tuple(inputs["names"]), lower=tuple(inputs["lower"]), upper=tuple(inputs["upper"]),
-                           element_width=tuple(inputs["element_width"]), layers=inputs["layers"],
-                           block_elements=inputs["block_elements"])
+        layout = InputLayout(names=tuple(inputs["names"]), lower=tuple(inputs["lower"]),
+                             upper=tuple(inputs["upper"]), element_width=tuple(inputs["element_width"]),
+                             layers=inputs["layers"], block_elements=inputs["block_elements"])
     except (TypeError, KeyError, ValueError) as error:
         raise ModelFileError(f"model file {path}: corrupted input layout ({_one_line(error)})") from None
+    elements = np.ceil((layout.upper_bounds - layout.lower_bounds) / layout.widths)
+    cells = layout.n_inputs * layout.layers * (float(elements.max()) + 1.0)
+    if not cells <= _MAX_TABLE_CELLS:
+        raise ModelFileError(f"model file {path}: corrupted input layout (its tables would take {cells:.3g} cells, "
+                             f"more than {_MAX_TABLE_CELLS})")
+    return layout
 
 
 def load_model(path: str | os.PathLike[str], expected_inputs: tuple[str, ...] | None = None,
@@ -121,7 +136,7 @@ def load_model(path: str | os.PathLike[str], expected_inputs: tuple[str, ...] | 
     if header.get("version") != VERSION:
         raise ModelFileError(f"model file {path}: format version {header.get('version')!r}, this code reads {VERSION}")
     file_kind = header.get("kind")
-    if file_kind not in KINDS:
+    if not isinstance(file_kind, str) or file_kind not in KINDS:  # a list or table is no kind (nor hashable)
         raise ModelFileError(f"model file {path}: unknown model kind {file_kind!r} (expected {', '.join(KINDS)})")
     if kind is not None and file_kind != kind:
         raise ModelFileError(f"model file {path}: holds a {file_kind} model, expected {kind}")
@@ -136,10 +151,14 @@ def load_model(path: str | os.PathLike[str], expected_inputs: tuple[str, ...] | 
         raise ModelFileError(f"model file {path}: model outputs ({', '.join(outputs)}) do not match "
                              f"the bench's ({', '.join(expected_outputs)})")
     training = header.get("training", {})
+    memory = header.get("memory")
+    if isinstance(memory, int) and layout.layers * memory > parameters.size:  # before tables that size are made
+        raise ModelFileError(f"model file {path}: parameters have shape {parameters.shape}, the header's layout "
+                             f"needs {layout.layers} x {memory} rows")
     try:
-        model = KINDS[file_kind](layout, tuple(outputs), memory=header["memory"],
+        model = KINDS[file_kind](layout, tuple(outputs), memory=memory,
                                  learning_rate=header["learning_rate"], seed=header["hash_seed"])
-    except (TypeError, KeyError, ValueError) as error:
+    except (TypeError, KeyError, ValueError, MemoryError, OverflowError) as error:
         raise ModelFileError(f"model file {path}: corrupted header ({_one_line(error)})") from None
     if parameters.shape != model.parameters.shape:
         raise ModelFileError(f"model file {path}: parameters have shape {parameters.shape}, the header's layout "
