@@ -1,9 +1,9 @@
 """Protocol 2.0 framing of the emulated Dynamixel bus, and its motion planner, in-process.
 
-Packets are built here with struct + anycrc (an encoder independent of the emulator's), and
-checked against the e-manual's worked examples. The fuzz test feeds 100,000 random and mutated
-packets to the parser and requires every intact packet back, in order, and every kind of
-rejection counted.
+Packets are built with struct + anycrc (benchmarks/fuzzing/dynamixel_packets.py, an encoder
+independent of the emulator's), and checked against the e-manual's worked examples. The fuzz tests
+feed a seeded sample of random and mutated packets to the parser (100,000 run in `hil bench
+fuzz_parsers`) and require every intact packet back, in order, and every kind of rejection counted.
 """
 
 from __future__ import annotations
@@ -12,11 +12,10 @@ import itertools
 import math
 import random
 import struct
-import time
 
-import anycrc
 import pytest
 
+from benchmarks.fuzzing.dynamixel_packets import CRC, fuzz, packet, stream
 from sim_backends.dynamixel.motion import (
     ACCELERATION_UNIT,
     PROFILE_RECTANGULAR,
@@ -28,17 +27,6 @@ from sim_backends.dynamixel.motion import (
     plan_velocity,
 )
 from sim_backends.dynamixel.packet import CrcFailure, Packet, PacketParser, crc16, encode_status, stuff, unstuff
-
-CRC = anycrc.Model("CRC16-BUYPASS")
-
-
-def packet(pid: int, inst: int, params: bytes = b"", *, stuffing: bool = False) -> bytes:
-    """An independent encoder: header, ID, LEN, INST, params (optionally stuffed), CRC little-endian."""
-    body = bytes((inst,)) + params
-    if stuffing:
-        body = body.replace(b"\xff\xff\xfd", b"\xff\xff\xfd\xfd")
-    frame = b"\xff\xff\xfd\x00" + struct.pack("<BH", pid, len(body) + 2) + body
-    return frame + struct.pack("<H", CRC.calc(frame))
 
 
 def test_crc_is_buypass_and_matches_the_emanual_ping() -> None:
@@ -97,84 +85,25 @@ def test_a_partial_packet_times_out_and_frees_what_it_swallowed() -> None:
     assert rx.timeouts == 1 and rx.pending == 0
 
 
-def _random_valid(rng: random.Random, allow_fd_after_sync: bool) -> tuple[bytes, tuple[int, int, bytes]]:
-    pid = rng.choice((rng.randrange(0, 253), 0xFE))
-    inst = rng.choice((0x01, 0x02, 0x03, 0x04, 0x05, 0x08, 0x82, 0x83, 0x8A, 0x92, 0x93, rng.randrange(256)))
-    params = bytes(rng.randrange(256) for _ in range(rng.choice((0, 1, 4, 6, rng.randrange(40)))))
-    if rng.random() < 0.1:
-        params += b"\xff\xff\xfd" + bytes((rng.randrange(256),))
-    stuffed = rng.random() < 0.5
-    if not stuffed and not allow_fd_after_sync:
-        params = params.replace(b"\xff\xff\xfd\xfd", b"\xff\xff\xfd\x00")  # an SDK packet cannot mean it
-    return packet(pid, inst, params, stuffing=stuffed), (pid, inst, params)
+FUZZ_PACKETS = 5_000
+"""Packets of the seeded burst stream here; `hil bench fuzz_parsers` runs 100,000 (benchmarks/fuzzing)."""
 
 
-def _mutate(rng: random.Random, wire: bytes) -> bytes:
-    out = bytearray(wire)
-    kind = rng.randrange(4)
-    if kind == 0:  # 1-3 distinct bit flips (the CRC's polynomial catches every such error)
-        for bit in rng.sample(range(8 * len(out)), rng.randint(1, 3)):
-            out[bit // 8] ^= 1 << (bit % 8)
-    elif kind == 1:  # truncation
-        del out[rng.randrange(4, len(out)) :]
-    elif kind == 2:  # length lie (never the true length)
-        true_len = out[5] | out[6] << 8
-        lie = rng.choice((0, 1, 2, true_len + rng.randint(1, 30), max(3, true_len - rng.randint(1, 3)), 0xFFFF))
-        if lie == true_len:
-            lie += 1
-        out[5:7] = struct.pack("<H", lie)
-    else:  # stuffing gone wrong: an FD inserted after the header
-        out.insert(rng.randrange(7, len(out)), 0xFD)
-    return bytes(out)
-
-
-def test_fuzz_100k_random_and_mutated_packets() -> None:
-    rng = random.Random(20261214)
-    chunks: list[bytes] = []
-    expected: list[tuple[int, int, bytes]] = []
-    for _ in range(100_000):
-        roll = rng.random()
-        if roll < 0.45:
-            wire, fields = _random_valid(rng, allow_fd_after_sync=False)
-            chunks.append(wire)
-            expected.append(fields)
-        elif roll < 0.85:
-            chunks.append(_mutate(rng, _random_valid(rng, allow_fd_after_sync=True)[0]))
-        else:
-            chunks.append(bytes(rng.randrange(256) for _ in range(rng.randrange(1, 12))))
-    rx = PacketParser()
-    found: list[Packet | CrcFailure] = []
-    start = time.perf_counter()
-    t, k = 0.0, 0
-    while k < len(chunks):  # bursts of packets, fed in random pieces, with idle gaps between bursts
-        m = rng.randint(1, 200)
-        burst = b"".join(chunks[k : k + m])
-        k += m
-        i = 0
-        while i < len(burst):
-            n = rng.randrange(1, 600)
-            found += rx.feed(burst[i : i + n], t)
-            i += n
-        t += 0.01
-        found += rx.poll(t)
-    elapsed = time.perf_counter() - start
-    packets = [(p.id, p.instruction, p.params) for p in found if isinstance(p, Packet)]
-    # Every intact packet comes back, in order, except where the stream itself is ambiguous: a
-    # truncated packet completed by the next bytes is a valid packet on the wire (and may take a
-    # following packet's first byte with it). A parser that failed to resynchronise after a
-    # rejection would lose thousands here.
-    recovered, j = 0, 0
-    for fields in packets:
-        if j < len(expected) and fields == expected[j]:
-            recovered, j = recovered + 1, j + 1
-        elif fields in expected[j : j + 2]:
-            j = expected.index(fields, j) + 1
-            recovered += 1
-    assert recovered >= 0.999 * len(expected), f"{len(expected) - recovered} of {len(expected)} packets lost"
-    assert len(packets) - recovered <= 0.001 * len(expected), f"{len(packets) - recovered} forged packets"
-    assert rx.packets == len(packets)
+def test_fuzz_random_and_mutated_packets_in_bursts() -> None:
+    result = stream(FUZZ_PACKETS)
+    # A parser that failed to resynchronise after a rejection would lose hundreds here.
+    assert result.recovered >= 0.999 * result.expected, f"{result.lost} of {result.expected} packets lost"
+    assert result.forged <= 0.001 * result.expected, f"{result.forged} forged packets"
+    rx = result.parser
+    assert rx.packets == result.packets
     assert min(rx.crc_errors, rx.bad_length, rx.bad_header, rx.timeouts, rx.garbage_bytes) > 0
-    assert elapsed < 5.0, f"parser too slow: {elapsed:.2f} s for {sum(map(len, chunks))} bytes"
+    assert result.seconds < 1.0, f"parser too slow: {result.seconds:.2f} s"
+
+
+def test_fuzz_each_input_alone_through_the_dispatcher() -> None:
+    tally = fuzz(3_000, seed=14)
+    assert tally.crashes == 0 and tally.hangs == 0, tally
+    assert tally.accepted > 500 and tally.rejected > 1000, tally
 
 
 # --------------------------------------------------------------------------- motion planner
