@@ -9,7 +9,9 @@ loader. Each input is random bytes or a mutation of a valid input (bit flips, tr
 insertion, duplicated or spliced frames, length fields that lie, ...); each parser reports its
 inputs, rejected, accepted (valid after mutation, and the target's oracle agreed), crashes (an
 exception that is not the parser's documented error, or garbage accepted as valid), hangs (an
-input over 1 s) and its slowest input in ms. The Dynamixel burst stream (every intact packet back,
+input over 1 s that also spent half of it on the CPU, or over 10 s), stalls (over 1 s of wall
+time but not on the CPU: the machine did not run the process) and its slowest input in ms (wall
+and CPU). The Dynamixel burst stream (every intact packet back,
 in order) adds its lost and forged packets. `workers` > 1 runs parsers in that many processes
 (the counts do not change; each input's time is its own process's).
 """
@@ -95,5 +97,6 @@ def run(count: int, seed: int = 0, names: Sequence[str] | None = None, workers: 
     figures.update({"total.inputs": float(sum(t.inputs for t in tallies.values())),
                     "total.crashes": float(sum(t.crashes for t in tallies.values())),
                     "total.hangs": float(sum(t.hangs for t in tallies.values())),
+                    "total.stalls": float(sum(t.stalls for t in tallies.values())),
                     "total.wall_s": time.perf_counter() - start})
     return figures

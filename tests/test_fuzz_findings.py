@@ -261,8 +261,9 @@ def test_config_a_negative_seed_is_refused_at_load(tmp_path: Path) -> None:
 
 
 @pytest.fixture(scope="module")
-def saved_model(tmp_path_factory: pytest.TempPathFactory) -> Any:
-    return model_fuzz._Source(model_fuzz._trained(model_fuzz.FcmacTs), tmp_path_factory.mktemp("model") / "m.npz")
+def saved_model(tmp_path_factory: pytest.TempPathFactory) -> model_fuzz.SavedModel:
+    path = tmp_path_factory.mktemp("model") / "m.npz"
+    return model_fuzz.SavedModel(model_fuzz.trained_model(model_fuzz.FcmacTs), path)
 
 
 @pytest.mark.parametrize(("key", "value", "why"), [
@@ -271,20 +272,21 @@ def saved_model(tmp_path_factory: pytest.TempPathFactory) -> Any:
     (("inputs", "block_elements"), 2**64, "corrupted header"),  # OverflowError in numpy
     (("kind",), ["fcmac_ts"], "unknown model kind"),  # TypeError: unhashable list
 ])
-def test_model_a_header_value_is_one_line(saved_model: Any, tmp_path: Path, key: tuple[str, ...], value: Any,
-                                          why: str) -> None:
+def test_model_a_header_value_is_one_line(saved_model: model_fuzz.SavedModel, tmp_path: Path,
+                                          key: tuple[str, ...], value: Any, why: str) -> None:
     header = copy.deepcopy(saved_model.header)
     table = header
     for name in key[:-1]:
         table = table[name]
     table[key[-1]] = value
     path = tmp_path / "model.npz"
-    path.write_bytes(model_fuzz._npz(header, saved_model.parameters))
+    path.write_bytes(model_fuzz.npz_bytes(header, saved_model.parameters))
     with pytest.raises(ModelFileError, match=why):
         load_model(path)
 
 
-def test_model_an_entry_read_only_in_part_still_has_its_crc_checked(saved_model: Any, tmp_path: Path) -> None:
+def test_model_an_entry_read_only_in_part_still_has_its_crc_checked(saved_model: model_fuzz.SavedModel,
+                                                                     tmp_path: Path) -> None:
     """numpy reads an entry only as far as its array, so zipfile checks its CRC only if that is the entry's end:
     damaged parameters followed by more bytes (the fuzzer's: an entry whose size field was grown) loaded."""
 

@@ -8,9 +8,10 @@ logged (a callback that failed) is a crash. "Rejected" is a frame that is not th
 (docs/can_arm_profile.md: its COB-ID, an 11-bit ID, not remote or FD, its length; a heartbeat
 carries an NMT state). Oracle: such a frame changes nothing the driver holds of a drive (state,
 position, velocity, inputs, heartbeat, faults, the RPDO it sends); a profile frame updates exactly
-what it carries. Every `check_every` inputs and at the end the driver must still work: a write/read
-cycle, or a clean DriverError and then `recover()`, `enable()` and cycles that work. Last, a bus-off
-error frame must end in DeviceDisconnected.
+what it carries (read from the driver's per-drive records, its private `_drives`: no public API
+shows them between periods). Every `check_every` inputs and at the end the driver must still work: a
+write/read cycle, or a clean DriverError and then `recover()`, `enable()` and cycles that work.
+Last, a bus-off error frame must end in DeviceDisconnected.
 """
 
 from __future__ import annotations

@@ -2,14 +2,15 @@
 RPDO, the SDO server, heartbeats) fed one frame at a time in memory.
 
 Six drives on a started `CanDriveBus` (a virtual channel, with a second bus object on it that hears
-what they send); each input is handed to the bus's frame handler in this thread, under its lock, as
-its own thread does (which would count an exception as an internal error and log it; here it is a
-crash). Inputs: random frames (can_frames.py), plausible ones (NMT commands, SYNC, RPDO1 with real
-controlwords, expedited SDO reads and writes of the drive's own objects) and those with bits
-flipped or their DLC changed. "Rejected" is a frame a counter says was ignored (not ours, a wrong
-length, a state that forbids it, an SDO abort). Oracle: a frame that is not ours (remote, error,
-29-bit, FD, no drive's COB-ID) changes no drive; every frame a drive sends is a classic frame of at
-most 8 bytes, its TPDOs as long as their mapping, and the 402 state stays one of the profile's.
+what they send); each input is handed to the bus's frame handler (`CanDriveBus._dispatch`) in this
+thread, under its lock, as its own thread does (which would count an exception as an internal error
+and log it; here it is a crash). Inputs: random frames (can_frames.py), plausible ones (NMT
+commands, SYNC, RPDO1 with real controlwords, expedited SDO reads and writes of the drive's own
+objects) and those with bits flipped or their DLC changed. "Rejected" is a frame a counter says was
+ignored (not ours, a wrong length, a state that forbids it, an SDO abort). Oracle: a frame that is
+not ours (remote, error, 29-bit, FD, no drive's COB-ID) changes no drive; every frame a drive sends
+is a classic frame of at most 8 bytes, its TPDOs as long as their mapping, and the 402 state stays
+one of the profile's.
 """
 
 from __future__ import annotations

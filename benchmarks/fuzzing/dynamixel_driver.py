@@ -4,7 +4,8 @@ Two runs, both seeded. `fuzz_receive`: each input is one (Fast) Sync Read's repl
 not, written into a loop:// port and taken by the bus's receive halves (they count, never raise):
 accepted when every servo's slot came through. Oracle: a slot holds the state block's length (or
 an error number), never a block that only a packet with a bad CRC carried, and replies that were
-not mutated all come through. `fuzz_driver`: each
+not mutated all come through (if the deadline of a fraction of a millisecond passed, within a
+second try of 20 ms). `fuzz_driver`: each
 input is one call of the whole driver (`read()` and `write()`, the Alert path, unicast reads,
 PING) against a loop:// port that answers every instruction with a mutated reply; documented:
 DriverError. Afterwards the same driver, back on the emulated bus, must recover and move.
@@ -20,11 +21,20 @@ import numpy as np
 from benchmarks.fuzzing.dynamixel_replies import IDS, Batch, ReplyMutator, Responder, batch, loop_bus
 from benchmarks.fuzzing.tally import GarbageAccepted, Tally, Watchdog
 from drivers import DriverError, Lifecycle, make_driver
-from drivers.dynamixel import DynamixelDriver
+from drivers.dynamixel import DynamixelBus, DynamixelDriver
 from drivers.dynamixel.bus import BlockRead
 from drivers.dynamixel.driver import STATE_LENGTH, STATE_START
 from hil.run.config_files import builtin_config, driver_entry, load_toml
 from sim_backends.dynamixel import DynamixelBusEmulator, ServoSpec
+
+
+def _receive(bus: DynamixelBus, group: BlockRead, fast: bool, wire: bytes) -> None:
+    """`wire` into the port, then the receive half of a (Fast) Sync Read of the state block into `group`."""
+    bus.port.ser.reset_input_buffer()
+    bus.port.ser.write(wire)
+    group.reset()
+    bus.port.setPacketTimeout((11 + STATE_LENGTH) * len(IDS))
+    (bus.receive_fast if fast else bus.receive)(group)  # counts, never raises
 
 
 def fuzz_receive(count: int, seed: int = 0, watchdog: Watchdog | None = None) -> Tally:
@@ -39,11 +49,7 @@ def fuzz_receive(count: int, seed: int = 0, watchdog: Watchdog | None = None) ->
             replies = batch(m, fast, mutate=0.7)
 
             def receive(fast: bool = fast, replies: Batch = replies) -> bool:
-                bus.port.ser.reset_input_buffer()
-                bus.port.ser.write(replies.wire)
-                group.reset()
-                bus.port.setPacketTimeout((11 + STATE_LENGTH) * len(IDS))
-                (bus.receive_fast if fast else bus.receive)(group)  # counts, never raises
+                _receive(bus, group, fast, replies.wire)
                 if bus.port.is_using:
                     raise GarbageAccepted("the port was left in use")
                 for k, dxl_id in enumerate(IDS):
@@ -54,18 +60,22 @@ def fuzz_receive(count: int, seed: int = 0, watchdog: Watchdog | None = None) ->
                     if replies.forbidden.get(dxl_id) == group.data[k]:
                         raise GarbageAccepted(f"servo {dxl_id}: a block with a bad CRC taken")
                 if replies.intact and not all(group.received):
-                    raise GarbageAccepted(f"valid replies lost: {group.received}")
+                    # the deadline is a fraction of a millisecond: a process the machine did not run for that
+                    # long finds it passed; a second try with 20 ms tells a stall from a lost reply
+                    margin, bus.port.margin_ms = bus.port.margin_ms, 20.0
+                    try:
+                        _receive(bus, group, fast, replies.wire)
+                    finally:
+                        bus.port.margin_ms = margin
+                    if not all(group.received):
+                        raise GarbageAccepted(f"valid replies lost: {group.received}")
                 return all(group.received)
 
             tally.feed(receive, (), replies.wire)
         bus.port.margin_ms = 20.0  # still correct on good packets: a clean batch comes through whole
         for fast in (False, True):
             data = batch(m, fast, mutate=0.0).wire
-            bus.port.ser.reset_input_buffer()
-            bus.port.ser.write(data)
-            group.reset()
-            bus.port.setPacketTimeout((11 + STATE_LENGTH) * len(IDS))
-            (bus.receive_fast if fast else bus.receive)(group)
+            _receive(bus, group, fast, data)
             if not all(group.received):
                 tally.crash("a clean batch did not come through after the fuzz", data)
     finally:

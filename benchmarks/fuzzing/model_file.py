@@ -24,14 +24,15 @@ import numpy as np
 
 from benchmarks.fuzzing.mutate import Mutator
 from benchmarks.fuzzing.tally import GarbageAccepted, Tally, Watchdog
-from benchmarks.fuzzing.toml_mutate import TomlMutator, _get, _paths
+from benchmarks.fuzzing.toml_mutate import TomlMutator, at_path, value_paths
 from control.learning import Cmac, FcmacTs, InputLayout, ModelFileError, load_model, save_model
 
 LAYOUT = InputLayout(("e_u", "e_v"), -320.0, 320.0, element_width=40.0, layers=4, block_elements=4)
 OUTPUTS = ("j1", "j2", "j3")
 
 
-def _trained(kind: type[FcmacTs] | type[Cmac]) -> FcmacTs | Cmac:
+def trained_model(kind: type[FcmacTs] | type[Cmac]) -> FcmacTs | Cmac:
+    """A small model of `kind` (2 inputs, 3 outputs, 4 layers of 32 rows) fitted for one epoch."""
     model = kind(LAYOUT, OUTPUTS, memory=32, seed=3)
     rng = np.random.default_rng(0)
     errors = rng.uniform(-300, 300, (40, 2))
@@ -39,14 +40,15 @@ def _trained(kind: type[FcmacTs] | type[Cmac]) -> FcmacTs | Cmac:
     return model
 
 
-def _npz(header: Any, parameters: Any) -> bytes:
+def npz_bytes(header: Any, parameters: Any) -> bytes:
+    """An .npz of a header (JSON of it, or the bytes given) and parameters, as save_model lays it out."""
     text = json.dumps(header).encode() if not isinstance(header, bytes) else header
     out = io.BytesIO()
     np.savez(out, header=np.frombuffer(text, dtype=np.uint8), parameters=parameters)
     return out.getvalue()
 
 
-class _Source:
+class SavedModel:
     """A saved model: its file's bytes, header and parameters."""
 
     def __init__(self, model: FcmacTs | Cmac, path: Path) -> None:
@@ -58,13 +60,13 @@ class _Source:
         self.kind = model.kind
 
 
-def _rewrite(rng: random.Random, values: TomlMutator, source: _Source) -> bytes:
+def _rewrite(rng: random.Random, values: TomlMutator, source: SavedModel) -> bytes:
     header, parameters = copy.deepcopy(source.header), source.parameters
     roll = rng.random()
     if roll < 0.6:
-        paths = _paths(header)
+        paths = value_paths(header)
         path = rng.choice(paths)
-        parent, key = _get(header, path[:-1]), path[-1]
+        parent, key = at_path(header, path[:-1]), path[-1]
         if rng.random() < 0.2:
             del parent[key]
         else:
@@ -75,10 +77,10 @@ def _rewrite(rng: random.Random, values: TomlMutator, source: _Source) -> bytes:
                                  parameters.astype(complex), np.array(3.0)))
     else:
         header = rng.choice((b"not json", b"[1, 2]", b"\xff\xfe", b'{"format": 1}', json.dumps(header).encode()[:-3]))
-    return _npz(header, parameters)
+    return npz_bytes(header, parameters)
 
 
-def _check(model: FcmacTs | Cmac, sources: list[_Source], byte_level: bool) -> None:
+def _check(model: FcmacTs | Cmac, sources: list[SavedModel], byte_level: bool) -> None:
     if byte_level and not any(np.array_equal(model.parameters, s.parameters) and model.kind == s.kind
                               and model.memory == s.header["memory"] and model.layout == LAYOUT for s in sources):
         raise GarbageAccepted("a byte-mutated model file loaded as a model that was not saved")
@@ -95,7 +97,7 @@ def fuzz(count: int, seed: int = 0, watchdog: Watchdog | None = None) -> Tally:
     tally = Tally("model_file", watchdog)
     shm = Path("/dev/shm")
     with tempfile.TemporaryDirectory(prefix="fuzz-model-", dir=shm if shm.is_dir() else None) as tmp:
-        sources = [_Source(_trained(kind), Path(tmp) / f"{kind.kind}.npz") for kind in (FcmacTs, Cmac)]
+        sources = [SavedModel(trained_model(kind), Path(tmp) / f"{kind.kind}.npz") for kind in (FcmacTs, Cmac)]
         path = Path(tmp) / "input.npz"
         for _ in range(count):
             source = rng.choice(sources)

@@ -1,14 +1,15 @@
 """Fuzz target: the socketcand server's command parser (sim_backends/socketcand_server.py), fed client bytes in memory.
 
 One client of a `SocketcandServer` (not listening: its socket is a stand-in that keeps what the
-server writes) gets each input appended to its buffer, and every element found is executed, as the
-server's reader thread does (which drops the client on any other exception; here that is a crash).
-The client persists across inputs, so its mode wanders (no bus, BCM, RAW, CONTROL); one that the
-server closed is replaced. Inputs: sequences of valid commands, with bytes mutated, tokens replaced
-(huge or non-ASCII numbers, too many hex digits, missing or extra brackets, an element over
-socketcand's MAXLEN) or random bytes. "Rejected": no element of the input ran as a command. Oracle:
-every frame the server puts on the bus (a second bus object hears them) is a valid CAN or CAN FD
-frame, and everything it writes back is whole `< ... >` ASCII elements.
+server writes) gets each input appended to its buffer, and every element found is executed (the
+server's `_elements` and `_command`), as its reader thread does (which drops the client on any other
+exception; here that is a crash). The client persists across inputs, so its mode wanders (no bus,
+BCM, RAW, CONTROL); one that the server closed is replaced. Inputs: sequences of valid commands,
+with bytes mutated, tokens replaced (huge or non-ASCII numbers, too many hex digits, missing or
+extra brackets, an element over socketcand's MAXLEN) or random bytes. "Rejected": no element of the
+input ran as a command. Oracle: every frame the server puts on the bus (a second bus object hears
+them) is a valid CAN or CAN FD frame, and everything it writes back is whole `< ... >` ASCII
+elements.
 """
 
 from __future__ import annotations

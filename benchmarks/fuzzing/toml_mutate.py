@@ -70,18 +70,20 @@ def dumps(table: dict[str, Any]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _paths(node: Any, prefix: tuple[Any, ...] = ()) -> list[tuple[Any, ...]]:
+def value_paths(node: Any, prefix: tuple[Any, ...] = ()) -> list[tuple[Any, ...]]:
+    """The path (keys and indices) of every value in nested tables and arrays, tables and arrays too."""
     out = [prefix] if prefix else []
     if isinstance(node, dict):
         for key, value in node.items():
-            out += _paths(value, (*prefix, key))
+            out += value_paths(value, (*prefix, key))
     elif isinstance(node, list):
         for i, value in enumerate(node):
-            out += _paths(value, (*prefix, i))
+            out += value_paths(value, (*prefix, i))
     return out
 
 
-def _get(node: Any, path: tuple[Any, ...]) -> Any:
+def at_path(node: Any, path: tuple[Any, ...]) -> Any:
+    """The value at `path` (see value_paths)."""
     for key in path:
         node = node[key]
     return node
@@ -109,11 +111,11 @@ class TomlMutator:
     def _tree(self, table: dict[str, Any]) -> bytes | None:
         """A value-level mutation written back; None when the table has nothing to mutate."""
         doc = copy.deepcopy(table)
-        paths = _paths(doc)
+        paths = value_paths(doc)
         if not paths:
             return None
         path = self.rng.choice(paths)
-        parent, key = _get(doc, path[:-1]), path[-1]
+        parent, key = at_path(doc, path[:-1]), path[-1]
         old = parent[key]
         roll = self.rng.random()
         if roll < 0.25:
