@@ -57,9 +57,14 @@ HARD_LIMIT_S = 120.0
 
 
 def fuzz_one(name: str, count: int, seed: int) -> Tally:
-    """One parser's run under a watchdog (what a worker process runs)."""
+    """One parser's run under a watchdog (what a worker process runs). A run that fails outside its inputs
+    (its set-up) is reported as one crash of that parser, so that the other parsers' figures still come."""
     with Watchdog(HARD_LIMIT_S) as watchdog:
-        tally = TARGETS[name](count, seed, watchdog)
+        try:
+            tally = TARGETS[name](count, seed, watchdog)
+        except Exception as exc:
+            tally = Tally(name)
+            tally.crash(f"the fuzz run itself failed: {type(exc).__name__}: {exc}", None)
     tally.watchdog = None
     return tally
 

@@ -32,12 +32,14 @@ from benchmarks.fuzzing import (
     pulse_card_emulator,
     socketcand,
 )
+from benchmarks.fuzzing.bring_up import ATTEMPTS, brought_up
 from benchmarks.fuzzing.can_drives import Drives
 from benchmarks.fuzzing.protocol_fuzz import register, unregister
 from benchmarks.fuzzing.recording_sample import sample_recording
 from benchmarks.fuzzing.socketcand import ParserClient
 from benchmarks.fuzzing.tally import HANG_S, GarbageAccepted, Tally
 from control.learning import ModelFileError, load_model
+from drivers import DeviceTimeout
 from hil.run.config import load_bench, load_scenario
 from hil.run.config_files import BenchConfigError
 from recordings import RecordingError, read_recording
@@ -98,6 +100,24 @@ def test_an_oracle_that_fires_is_a_crash_and_a_documented_error_a_rejection() ->
     tally.feed(lambda: 1 / 0 > 0, (KeyError,), b"\x04")
     assert (tally.inputs, tally.crashes, tally.rejected, tally.accepted) == (4, 2, 1, 1)
     assert tally.reasons == {"KeyError": 1} and "GarbageAccepted: taken <- 01" in tally.examples[0]
+
+
+def test_a_bring_up_that_times_out_is_tried_again() -> None:
+    tries: list[int] = []
+
+    @contextlib.contextmanager
+    def flaky(fails: int) -> Iterator[int]:
+        tries.append(1)
+        if len(tries) <= fails:
+            raise DeviceTimeout("emulated", "no TPDO within 50 ms")
+        yield len(tries)
+
+    with brought_up(lambda: flaky(2)) as value:
+        assert value == 3
+    tries.clear()
+    with pytest.raises(DeviceTimeout), brought_up(lambda: flaky(ATTEMPTS)):
+        pass
+    assert len(tries) == ATTEMPTS
 
 
 def test_register_serves_a_fuzz_device() -> None:

@@ -24,6 +24,7 @@ import can
 import numpy as np
 from canopen.nmt import NMT_STATES
 
+from benchmarks.fuzzing.bring_up import brought_up
 from benchmarks.fuzzing.can_frames import BUS_OFF, KINDS, frame
 from benchmarks.fuzzing.tally import GarbageAccepted, Tally, Watchdog
 from drivers import DeviceDisconnected, DriverError, Lifecycle
@@ -117,7 +118,7 @@ def fuzz(count: int, seed: int = 0, watchdog: Watchdog | None = None, check_ever
     """`count` random frames into the enabled driver's listeners; see the module docstring."""
     rng = random.Random(seed)
     tally = Tally("can_driver", watchdog)
-    with emulated_arm(default_driver_entry("can_5dof.toml")) as (_arm, driver):
+    with brought_up(lambda: emulated_arm(default_driver_entry("can_5dof.toml"))) as (_arm, driver):
         assert isinstance(driver, CanArmDriver)
         ids = [d.id for d in driver._drives]
         nodes = set(ids)

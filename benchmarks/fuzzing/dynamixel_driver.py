@@ -13,11 +13,15 @@ DriverError. Afterwards the same driver, back on the emulated bus, must recover 
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import random
+from collections.abc import Iterator
+from typing import Any
 
 import numpy as np
 
+from benchmarks.fuzzing.bring_up import brought_up
 from benchmarks.fuzzing.dynamixel_replies import IDS, Batch, ReplyMutator, Responder, batch, loop_bus
 from benchmarks.fuzzing.tally import GarbageAccepted, Tally, Watchdog
 from drivers import DriverError, Lifecycle, make_driver
@@ -100,16 +104,26 @@ def _call(driver: DynamixelDriver, k: int) -> bool:
     return True
 
 
+@contextlib.contextmanager
+def _enabled(entry: dict[str, Any]) -> Iterator[DynamixelDriver]:
+    """The driver of `entry`, configured and enabled on an emulated bus of IDS; closed, then the bus."""
+    with DynamixelBusEmulator([ServoSpec(i) for i in IDS], mode="lockstep", seed=5) as emu:
+        driver = make_driver(entry, emu.device_path)
+        assert isinstance(driver, DynamixelDriver)
+        try:
+            driver.configure()
+            driver.enable()
+            yield driver
+        finally:
+            driver.close()
+
+
 def fuzz_driver(count: int, seed: int = 0, watchdog: Watchdog | None = None) -> Tally:
     """`count` driver calls with every reply mutated at random; see the module docstring."""
     tally = Tally("dynamixel_driver", watchdog)
     path = builtin_config("dynamixel_5dof.toml")
     entry = copy.deepcopy(driver_entry(load_toml(path), path))
-    with DynamixelBusEmulator([ServoSpec(i) for i in IDS], mode="lockstep", seed=5) as emu:
-        driver = make_driver(entry, emu.device_path)
-        assert isinstance(driver, DynamixelDriver)
-        driver.configure()
-        driver.enable()
+    with brought_up(lambda: _enabled(entry)) as driver:
         port = driver.bus.port
         timing = port.latency_timer_ms, port.margin_ms, port.tx_time_per_byte
         responder = Responder(ReplyMutator(random.Random(seed)))
@@ -135,6 +149,4 @@ def fuzz_driver(count: int, seed: int = 0, watchdog: Watchdog | None = None) -> 
                 tally.crash(f"after the fuzz the arm did not reach its target: {state}", target)
         except DriverError as exc:
             tally.crash(f"no recovery on the healthy bus: {type(exc).__name__}: {exc}", None)
-        finally:
-            driver.close()
     return tally
