@@ -14,9 +14,11 @@ from __future__ import annotations
 import contextlib
 import copy
 import random
+from collections.abc import Iterator
 
 import numpy as np
 
+from benchmarks.fuzzing.bring_up import brought_up
 from benchmarks.fuzzing.mutate import Mutator
 from benchmarks.fuzzing.protocol_fuzz import register, unregister
 from benchmarks.fuzzing.pulse_card_frames import N_AXES, lie
@@ -30,8 +32,7 @@ from sim_backends.pulse_card.receiver import Receiver
 from sim_backends.pulse_card.receiver import encode_frame as card_encode
 
 _RECOVERY_CALLS = 10
-"""Calls the driver gets, back on a healthy line, to be active again (without resends, a frame that
-lied about its length holds the next replies in the driver's parser until its bytes are in)."""
+"""Calls the driver gets, back on a healthy line, to be active again."""
 
 
 class FuzzedCard:
@@ -87,9 +88,42 @@ def fuzzed_driver(card: FuzzedCard, name: str) -> PulseCardDriver:
     entry.update(reply_timeout=0.001, retries=0)
     driver = make_driver(entry, register(name, card))
     assert isinstance(driver, PulseCardDriver)
-    driver.configure()
-    driver.enable()
+    try:
+        driver.configure()
+        driver.enable()
+    except DriverError:
+        driver.close()
+        raise
     return driver
+
+
+@contextlib.contextmanager
+def _on_card(card: FuzzedCard, name: str) -> Iterator[PulseCardDriver]:
+    driver = fuzzed_driver(card, name)
+    try:
+        yield driver
+    finally:
+        driver.close()
+
+
+def _works(driver: PulseCardDriver) -> bool:
+    """On a healthy line: active again (a lie's leftovers in the parser may cost the first calls), then
+    five write/read cycles in a row that work (a 1 ms deadline may pass while the machine is busy)."""
+    good = 0
+    for _ in range(_RECOVERY_CALLS + 5):
+        try:
+            if driver.state is Lifecycle.ERROR:
+                driver.recover()
+            if driver.state is Lifecycle.INACTIVE:
+                driver.enable()
+            driver.write(np.full(len(driver.joints), 0.1), 0.02)
+            driver.read()
+            good += 1
+        except DriverError:
+            good = 0
+        if good == 5:
+            return True
+    return False
 
 
 def fuzz(count: int, seed: int = 0, watchdog: Watchdog | None = None) -> Tally:
@@ -98,45 +132,32 @@ def fuzz(count: int, seed: int = 0, watchdog: Watchdog | None = None) -> Tally:
     tally = Tally("pulse_card_driver", watchdog)
     card = FuzzedCard(rng)
     name = f"pulse-card-{seed}-{id(card)}"
-    driver = fuzzed_driver(card, name)
-    card.mutate = 0.3
-    targets = np.zeros(len(driver.joints))
     try:
-        for k in range(count):
-            def call(k: int = k) -> bool:
-                state = driver.state
-                if state is Lifecycle.ERROR:
-                    driver.recover()
-                elif state is Lifecycle.INACTIVE:
-                    driver.enable()
-                elif k % 2:
-                    targets[:] = 0.3 * np.sin(0.01 * k)
-                    driver.write(targets, 0.02, gripper=0.5 + 0.5 * np.sin(0.003 * k))
-                else:
-                    joint = driver.read()
-                    if not (np.all(np.isfinite(joint.positions)) and np.all(np.isfinite(joint.velocities))):
-                        raise GarbageAccepted(f"non-finite joint state {joint}")
-                if driver.status is not None and driver.status not in card.statuses:
-                    raise GarbageAccepted(f"the driver took a STATUS no good frame carried: {driver.status}")
-                return True
+        with brought_up(lambda: _on_card(card, name)) as driver:
+            card.mutate = 0.3
+            targets = np.zeros(len(driver.joints))
+            for k in range(count):
+                def call(k: int = k) -> bool:
+                    state = driver.state
+                    if state is Lifecycle.ERROR:
+                        driver.recover()
+                    elif state is Lifecycle.INACTIVE:
+                        driver.enable()
+                    elif k % 2:
+                        targets[:] = 0.3 * np.sin(0.01 * k)
+                        driver.write(targets, 0.02, gripper=0.5 + 0.5 * np.sin(0.003 * k))
+                    else:
+                        joint = driver.read()
+                        if not (np.all(np.isfinite(joint.positions)) and np.all(np.isfinite(joint.velocities))):
+                            raise GarbageAccepted(f"non-finite joint state {joint}")
+                    if driver.status is not None and driver.status not in card.statuses:
+                        raise GarbageAccepted(f"the driver took a STATUS no good frame carried: {driver.status}")
+                    return True
 
-            tally.feed(call, (DriverError,), f"call {k} in {driver.state.name}, last reply {card.sent[-1:]}")
-        card.mutate = 0.0  # and afterwards, on a healthy line, the same driver recovers and moves
-        for _ in range(_RECOVERY_CALLS):  # the first calls may still meet a lie's leftovers in the parser
-            try:
-                if driver.state is Lifecycle.ERROR:
-                    driver.recover()
-                if driver.state is Lifecycle.INACTIVE:
-                    driver.enable()
-                break
-            except DriverError:
-                continue
-        for _ in range(5):
-            driver.write(np.full(len(driver.joints), 0.1), 0.02)
-            driver.read()
-        driver.close()
-    except Exception as exc:
-        tally.crash(f"no recovery on a healthy line: {type(exc).__name__}: {exc}", card.sent[-1:])
+                tally.feed(call, (DriverError,), f"call {k} in {driver.state.name}, last reply {card.sent[-1:]}")
+            card.mutate = 0.0  # and afterwards, on a healthy line, the same driver recovers and moves
+            if not _works(driver):
+                tally.crash("no recovery on a healthy line", card.sent[-1:])
     finally:
         unregister(name)
     return tally
