@@ -236,6 +236,7 @@ class PulseCardDriver(ArmDriver):
             if reply is not None:
                 break
         if reply is None:
+            self._parser.reset()  # a damaged LEN must not hold the next request's reply in a partial frame
             if deadline is not None:
                 self._unanswered = (seq, cmd)
                 return None
