@@ -174,12 +174,13 @@ class PulseCardDriver(ArmDriver):
         assert self._port is not None
         while True:
             remaining = deadline - time.monotonic()
-            if remaining <= 0:
-                return None
             try:
-                if abs(self._port.timeout - remaining) > _READ_POLL_S:
+                waiting = self._port.in_waiting
+                if remaining <= 0 and not waiting:
+                    return None  # a reply already in (a thread held up past the deadline) is still taken
+                if remaining > 0 and abs(self._port.timeout - remaining) > _READ_POLL_S:
                     self._port.timeout = remaining  # a read ends on the try's deadline, not on reply_timeout
-                chunk = self._port.read(max(1, self._port.in_waiting))
+                chunk = self._port.read(waiting if remaining <= 0 else max(1, waiting))
             except (serial.SerialException, OSError) as exc:
                 raise DeviceDisconnected(self.device, f"pulse card unplugged or port closed ({exc})") from exc
             if not chunk:
