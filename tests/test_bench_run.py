@@ -34,20 +34,17 @@ def _measured(path: Path) -> list[tuple[float, ...]]:
 
 
 @pytest.mark.timeout(240)
-def test_a_sphere_and_a_cube_are_placed_and_the_run_is_deterministic(tmp_path: Path) -> None:
-    """The fewest objects that visit every state (a sphere skips ALIGN_WITH_HOLE, a cube does not), twice,
-    on seed 1. The default scenario's 8 objects over 20 seeds are the `bench_run` benchmark (and `make demo`)."""
+def test_a_sphere_and_a_cube_are_placed_visiting_every_state(tmp_path: Path) -> None:
+    """The fewest objects that visit every state (a sphere skips ALIGN_WITH_HOLE, a cube does not), on seed 1.
+    That a lockstep run is the same run every time is tests/test_lockstep_golden.py's (bit for bit, against
+    a recorded one); the default scenario's 8 objects over 20 seeds are the `bench_run` benchmark."""
     scenario = _scenario(tmp_path, ["green_sphere", "yellow_cube"])
-    a = _run(tmp_path, "a", scenario, seed=1)
-    b = _run(tmp_path, "b", scenario, seed=1)
-    sa, sb = a.summary(), b.summary()
+    sa = _run(tmp_path, "a", scenario, seed=1).summary()
     assert sa["objects_total"] == 2 and sa["objects_placed"] == 2 and not sa["faults"], sa
     assert all(p["correct"] and p["hole"].startswith(p["object"].split("_")[0]) for p in sa["placements"])
     assert sa["sim_time_s"] / sa["wall_time_s"] > 1.0  # faster than real time
-    for key in ("wall_time_s", "recording", "speed_vs_real_time", "link"):  # link: retries follow host load
-        sa.pop(key), sb.pop(key)
-    assert sa == sb
-    assert _measured(tmp_path / "a.mcap") == _measured(tmp_path / "b.mcap")
+    states = [m.message.message for m in read_recording(tmp_path / "a.mcap").messages["/events"]]
+    assert any("ALIGN_WITH_HOLE ->" in e for e in states) and any("ALIGN_WITH_HOLE skipped" in e for e in states)
 
 
 def _task_internals(path: Path) -> list[tuple[float, ...]]:
