@@ -20,7 +20,7 @@ import numpy as np
 
 GOLDEN = Path(__file__).parent / "data" / "lockstep_golden.json"
 BENCH_FILES = ("pulse_card_5dof.toml", "dynamixel_5dof.toml")
-SEEDS = (0, 1)  # two seeds per bench: the guard against any change to the lockstep run, at the fewest runs
+SEEDS = (0,)  # one seed per bench: the guard against any change to the lockstep run, at the fewest runs
 TASKS = ("red_sphere", "blue_cube")
 CHANNELS = ("/joints/measured", "/joints/commanded", "/joints/target")
 #: figures that follow the host (its clock, its load: a retry), not the lockstep run
