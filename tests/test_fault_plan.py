@@ -126,3 +126,21 @@ def test_camera_faults_frozen_black_lost_late_and_their_length() -> None:
             cam.read()
     cam.clear()
     assert cam.read().stamp == 10.0
+
+
+def test_a_physical_bench_refuses_a_fault_plan_before_it_touches_anything(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from hil.run.config_files import builtin_config, set_toml_values
+
+    bench = tmp_path / "physical.toml"
+    bench.write_text(set_toml_values(builtin_config("pulse_card_5dof.toml").read_text(), {
+        "bench": {"kind": "physical", "clock": "realtime", "device": "/dev/does-not-exist"},
+        "bench.cameras.overhead": {"source": "/dev/video-none"},
+        "bench.cameras.gripper": {"source": "/dev/video-none"}}))
+    (tmp_path / "one.toml").write_text(ONE)
+    (tmp_path / "plan.toml").write_text('[faults]\ndrop = 0.01\n')
+    code = main(["run", str(tmp_path / "one.toml"), "--bench", str(bench), "--faults", str(tmp_path / "plan.toml"),
+                 "--out", str(tmp_path / "p.mcap")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and err[-1].endswith(f"physical.toml: a physical bench takes no fault plan ({tmp_path}/plan.toml)")
+    assert not (tmp_path / "p.mcap").exists()  # nothing was started, not even the recording

@@ -33,6 +33,7 @@ class EmulatedPlant(Plant):
 
     trains_missing_model = True
     ground_truth = True
+    takes_fault_plans = True
 
     def __init__(self, bench: BenchConfig, cell: WorkCell, stack: contextlib.ExitStack, *, seed: int = 0,
                  now: Callable[[], float] = time.monotonic) -> None:

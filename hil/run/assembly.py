@@ -57,6 +57,8 @@ def run_bench(bench: BenchConfig, scenario: ScenarioConfig, out: Path, *, seed: 
     if plan is not None and faults is None:
         faults = plan.wire(seed)
     plant_cls = plant_class(bench.kind)
+    if plan is not None and not plant_cls.takes_fault_plans:
+        raise RunError(f"{bench.path}: a {bench.kind} bench takes no fault plan ({plan.source})")
     use_realtime = (bench.clock == "realtime" if realtime is None else realtime) or plant_cls.wall_clock_only
     cell = make_workcell(scenario, seed)
     job = job_class(scenario.job)(bench, scenario, cell, controller_cls, plant_cls, progress)
@@ -73,8 +75,6 @@ def run_bench(bench: BenchConfig, scenario: ScenarioConfig, out: Path, *, seed: 
         wall0 = time.perf_counter()
         recorder = Recorder(out, run_info=run_info, attachments=attachments)
         stack.callback(lambda: recorder.close(result.summary()))
-        if plan is not None and plant_cls.fault_names is Plant.fault_names:
-            raise RunError(f"{bench.path}: a {bench.kind} bench takes no fault plan")
         try:
             driver = plant.connect(realtime=use_realtime, faults=faults)
         except BenchFault as exc:
@@ -101,9 +101,7 @@ def run_bench(bench: BenchConfig, scenario: ScenarioConfig, out: Path, *, seed: 
             detector=getattr(job, "detector", None), mount=job.mount, gripper_matrix=bench.gripper.matrix,
             gripper_dist=bench.gripper.dist_coeffs, tool_from_camera=hand_eye)
         if plan is not None:
-            names = plant.fault_names()
-            assert names is not None
-            plan.check(names, driver.joint_names)
+            plan.check(plant.fault_names(), driver.joint_names)
         loop = BenchLoop(parts, period_s=bench.period_s, max_periods=scenario.max_periods,
                          inject=_injector(plan, inject, parts.telemetry, bench.period_s), progress=show)
         try:

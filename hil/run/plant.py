@@ -58,13 +58,15 @@ class Plant(ABC):
     the constructor opens the cameras, `connect` the arm (closed by the same exit stack).
     `overhead_pose` is the overhead camera's pose when the plant knows it (None: the table
     calibration solves it). Class attributes: `wall_clock_only` (the plant runs in real time, never
-    lockstep), `trains_missing_model` (a missing shape model may be trained on the spot) and
-    `ground_truth` (`true_joints` and the world are the truth, not a measurement).
+    lockstep), `trains_missing_model` (a missing shape model may be trained on the spot),
+    `ground_truth` (`true_joints` and the world are the truth, not a measurement) and
+    `takes_fault_plans` (its arm and cameras produce a fault plan's faults: hil/run/fault_plan.py).
     """
 
     wall_clock_only: ClassVar[bool] = False
     trains_missing_model: ClassVar[bool] = False
     ground_truth: ClassVar[bool] = False
+    takes_fault_plans: ClassVar[bool] = False
     overhead: Camera
     gripper: Camera
     overhead_pose: np.ndarray | None = None
@@ -111,9 +113,9 @@ class Plant(ABC):
         """Inject a device fault by name (a test and fault-campaign hook); refused by a plant without."""
         raise ValueError(f"{self.device}: a {self.bench.kind} arm takes no injected faults (asked for {fault!r})")
 
-    def fault_names(self) -> tuple[str, ...] | None:
-        """The device faults `inject` can produce (None: this plant takes no fault plan)."""
-        return None
+    def fault_names(self) -> tuple[str, ...]:
+        """The device faults `inject` can produce (`takes_fault_plans` plants only)."""
+        return ()
 
     def unplug(self) -> None:
         """Pull the arm's cable (a fault plan's `unplug`)."""
