@@ -219,8 +219,8 @@ def table(rows: Sequence[Row]) -> str:
 
 def markdown(rows: Sequence[Row]) -> str:
     """The Markdown report: the table and the totals."""
-    head = ("bench", "fault", "detected", "periods to detection", "periods to safe state", "stop", "exit code",
-            "recording opens", "fault in /events", "task completed", "pass", "cause")
+    head = ("bench", "fault", "detected", "periods from injection to detection", "periods from detection to safe state",
+            "stop", "exit code", "recording opens", "fault in /events", "task completed", "pass", "cause")
     out = ["# Fault campaign", "", f"{sum(r.passed for r in rows)} of {len(rows)} fault classes pass; "
            f"{sum(r.detected for r in rows)} of {len(rows)} detected; injected at period {INJECT_PERIOD} "
            f"(the link faults: the whole run); safe within {SAFE_WITHIN_PERIODS} periods of detection.", "",
