@@ -28,12 +28,13 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 from pydantic import Field, ValidationError, model_validator
 
 from drivers.config_schema import Schema, bad_value, error_line
 from hil.run.config_files import BenchConfigError, load_toml
+from sim_backends.emulated_arm import WIRE_FAULTS as ARM_WIRE_FAULTS
+from sim_backends.emulated_arm import WireFaults
 
 UNPLUG = "unplug"
 """The wire fault at a period that is not the arm's own: the cable pulled (`EmulatedArm.unplug`)."""
@@ -44,8 +45,8 @@ error), and a frame one period older than it should be (`hil.emulated.camera_fau
 
 CAMERAS = ("gripper", "overhead")
 
-WIRE_FAULTS = ("drop_rx", "drop_tx", "corrupt_rx", "corrupt_tx")
-"""Wire faults at a period, `count` frames each (`sim_backends.emulated_arm.WIRE_FAULTS`)."""
+WIRE_FAULTS = ARM_WIRE_FAULTS
+"""Wire faults at a period, `count` frames each: every emulated arm's (`EmulatedArm.wire_fault`)."""
 
 
 class FaultAt(Schema):
@@ -111,10 +112,8 @@ class FaultPlan:
         """Whether any random wire fault is asked for."""
         return bool(self.corrupt or self.drop or (self.delay and self.delay_s))
 
-    def wire(self, run_seed: int) -> Any:
+    def wire(self, run_seed: int) -> WireFaults | None:
         """The arm's `WireFaults` (None without random wire faults), seeded by the plan or the run."""
-        from sim_backends.emulated_arm import WireFaults
-
         if not self.has_wire_faults:
             return None
         seed = run_seed if self.seed is None else self.seed
