@@ -42,6 +42,17 @@ class Camera(Protocol):
         """The next frame; raises when the camera cannot deliver one."""
         ...
 
+
+class GrabbedCamera(Camera, Protocol):
+    """A camera a grabber thread reads (`LatestFrameCamera`): it has a source name and is released."""
+
+    source: int | str
+
+    def release(self) -> None:
+        """Close the device."""
+        ...
+
+
 class CameraError(BenchFault):
     """A camera could not be opened or read: `camera <source>: <cause>`.
 
@@ -117,10 +128,11 @@ class LatestFrameCamera:
     continuously and keeps only the latest frame; how old that frame is stays visible in its
     stamp (the bench's stale-camera check uses it). A video file stands in for a camera: it is
     played at its own frame rate (`CAP_PROP_FPS`, else `fps`), not as fast as it decodes. When the
-    grabber fails (device lost, end of the file) `read()` raises that `CameraError`.
+    grabber fails (device lost, end of the file) `read()` raises that `CameraError`. An emulated
+    camera on the wall clock is read the same way (its renderer in the grabber thread, `pace_fps`).
     """
 
-    def __init__(self, camera: VideoCaptureCamera, *, first_frame_timeout_s: float = 5.0,
+    def __init__(self, camera: GrabbedCamera, *, first_frame_timeout_s: float = 5.0,
                  pace_fps: float | None = None) -> None:
         self.camera = camera
         self.source = camera.source

@@ -8,7 +8,9 @@ to do with the bytes one read brought, possibly none) and may extend `_close()`.
 
 from __future__ import annotations
 
+import contextlib
 import logging
+import os
 import threading
 from abc import ABC, abstractmethod
 from typing import ClassVar, Generic, Self, TypeVar
@@ -23,6 +25,19 @@ Plan = TypeVar("Plan", bound=LinkFaults)
 READ_CHUNK = 4096
 READ_TIMEOUT_S = 0.001
 """How long one read waits for the host's bytes [s]: the server's latency floor."""
+DEVICE_PRIORITY = 15
+"""The server thread's `SCHED_FIFO` priority when its process runs on the real-time scheduler (a real-time
+run, hil/run/realtime_priority.py): an emulated device stands for hardware that answers in microseconds,
+so it preempts the run's camera, vision and recorder threads; the control thread is higher still."""
+
+
+def _device_thread_priority() -> None:
+    """Raise the calling server thread to `DEVICE_PRIORITY` if the process is on `SCHED_FIFO`."""
+    if not hasattr(os, "sched_getscheduler"):
+        return
+    with contextlib.suppress(OSError):
+        if os.sched_getscheduler(0) == os.SCHED_FIFO:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(DEVICE_PRIORITY))
 
 
 class PtyServer(ABC, Generic[Plan]):
@@ -42,6 +57,10 @@ class PtyServer(ABC, Generic[Plan]):
         self._done = threading.Event()
         self.error: BaseException | None = None
         """The exception that ended the server thread, if one did (it is also logged)."""
+        self.idle_poll_s = READ_TIMEOUT_S
+        """How long one read waits for bytes before `_serve_bytes(b"")` [s]: a device whose state runs
+        on the wall clock between requests polls at `READ_TIMEOUT_S`; one that only moves when the
+        host writes (lockstep) may wait longer and leave the interpreter to the host."""
 
     @property
     def device_path(self) -> str:
@@ -107,9 +126,10 @@ class PtyServer(ABC, Generic[Plan]):
         self._done.set()
 
     def _serve(self) -> None:
+        _device_thread_priority()
         try:
             while not self._stop.is_set() and not self._unplug.is_set():
-                self._serve_bytes(self._port.read(READ_CHUNK, READ_TIMEOUT_S))
+                self._serve_bytes(self._port.read(READ_CHUNK, self.idle_poll_s))
         except Exception as exc:  # a bug in the device must not vanish with its thread
             self.error = exc
             _log.exception("%s on %s stopped", self.thread_name, self._device_path)

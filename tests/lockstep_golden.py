@@ -24,7 +24,7 @@ SEEDS = (0,)  # one seed per bench: the guard against any change to the lockstep
 TASKS = ("red_sphere", "blue_cube")
 CHANNELS = ("/joints/measured", "/joints/commanded", "/joints/target")
 #: figures that follow the host (its clock, its load: a retry), not the lockstep run
-_WALL_CLOCK_KEYS = ("wall_time_s", "speed_vs_real_time", "recording", "clock_stats", "link")
+_WALL_CLOCK_KEYS = ("wall_time_s", "speed_vs_real_time", "recording", "clock_stats", "link", "stage_seconds")
 
 
 def fingerprint(bench_file: str, seed: int, workdir: Path) -> dict[str, Any]:

@@ -744,3 +744,58 @@ def test_bad_mode_raises() -> None:
         PulseCardEmulator(mode="fast")
     with pytest.raises(ValueError, match="realtime"):
         PulseCard(mode="")
+
+
+def _byte_at_a_time(data: bytes) -> tuple[list[bytes], tuple[int, int, int, int]]:
+    """The frames and counters of the byte machine alone (one byte per feed: no whole-frame fast path)."""
+    rx = Receiver()
+    out = [f for b in data for f in rx.feed(bytes([b]), 0.0)] + rx.poll(10.0)
+    return [f.raw for f in out], (rx.frames, rx.crc_errors, rx.framing_errors, rx.short_len)
+
+
+@settings(max_examples=200, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.too_slow])  # fmt: skip
+@given(
+    parts=st.lists(st.tuples(_noise.map(bytes), _frames), min_size=1, max_size=6),
+    damage=st.lists(st.tuples(st.integers(0, 2000), st.integers(1, 255)), max_size=3),
+    cuts=st.lists(st.integers(0, 2000), max_size=15),
+)
+def test_whole_frame_fast_path_is_the_byte_machine(parts: list, damage: list, cuts: list) -> None:
+    """Frames taken whole (the fast path of `Receiver.feed`) are exactly what feeding the same bytes one at a
+    time finds: the same frames, CRC errors, framing errors and short LENs, on good, damaged and noisy input
+    cut into chunks anywhere."""
+    stream = bytearray(b"".join(g + f for g, f in parts))
+    for at, flip in damage:
+        stream[at % len(stream)] ^= flip
+    data = bytes(stream)
+    rx, out, start = Receiver(), [], 0
+    for cut in [*sorted(c % (len(data) + 1) for c in cuts), len(data)]:
+        out += rx.feed(data[start:cut], 0.0)
+        start = max(start, cut)
+    out += rx.poll(10.0)
+    want, counters = _byte_at_a_time(data)
+    assert [f.raw for f in out] == want
+    assert (rx.frames, rx.crc_errors, rx.framing_errors, rx.short_len) == counters
+
+
+def test_pulses_due_is_the_exact_rational_formula() -> None:
+    """`_pulses_due` in integers equals the spec's rational formula (pulse k at T (k + 0.5) / count)."""
+    import math
+    import random
+    from fractions import Fraction
+
+    from sim_backends.pulse_card.card import _pulses_due
+
+    def spec(count: int, period_us: int, t_us: Fraction | int, strict: bool) -> int:
+        if count <= 0:
+            return 0
+        x = (Fraction(t_us) * 2 * count - period_us) / (2 * period_us)
+        return max(0, min(count, math.ceil(x) if strict else math.floor(x) + 1))
+
+    rng = random.Random(7)
+    for _ in range(20000):
+        count, period = rng.randint(-3, 4000), rng.randint(1, 200_000)
+        t = rng.randint(-5, period + 5) if rng.random() < 0.5 else Fraction(rng.randint(-5, 3 * period),
+                                                                                rng.randint(1, 9))
+        strict = rng.random() < 0.5
+        assert _pulses_due(count, period, t, strict=strict) == spec(count, period, t, strict), (count, period, t)

@@ -17,6 +17,7 @@ import numpy as np
 
 from control.kinematics import yaw_of
 from drivers import ArmDriver, JointState
+from drivers.cameras import LatestFrameCamera
 from hil.emulated.arm import emulated_arm
 from hil.emulated.camera_faults import FaultyCamera
 from hil.emulated.synthetic_camera import SyntheticCamera
@@ -26,6 +27,9 @@ from hil.run.plant import Judgement, Plant
 from sim_backends.emulated_arm import EmulatedArm
 from sim_backends.workcell import WorkCell
 from sim_backends.workcell.render import overhead_camera_pose
+
+REALTIME_FPS = 30.0
+"""The frame rate of an emulated camera on the wall clock (a physical camera's, and the twin's)."""
 
 
 class EmulatedPlant(Plant):
@@ -45,20 +49,28 @@ class EmulatedPlant(Plant):
         self.faulty = {
             "overhead": FaultyCamera(SyntheticCamera.of_workcell(self.scene, lambda: pose, now,
                                                                  pinhole_model(bench.overhead), seed=seed,
-                                                                 source="overhead"), "overhead", now),
+                                                                 source="overhead", scene_key=self._objects_key),
+                                     "overhead", now),
             "gripper": FaultyCamera(SyntheticCamera.of_workcell(self.scene, lambda: self._gripper_pose(), now,
                                                                 pinhole_model(bench.gripper), seed=seed + 1,
-                                                                source="gripper"), "gripper", now)}
+                                                                source="gripper", scene_key=self._gripper_key),
+                                    "gripper", now)}
         self.overhead, self.gripper = self.faulty["overhead"], self.faulty["gripper"]
         self.arm: EmulatedArm | None = None
         self._judged = 0
 
     def connect(self, *, realtime: bool, faults: Any = None) -> ArmDriver:
-        """Start the emulated arm behind its transport (lockstep or real time) and open its driver."""
+        """Start the emulated arm behind its transport (lockstep or real time) and open its driver. On the
+        wall clock each camera then renders in its own thread at `REALTIME_FPS` (the newest frame is
+        read, as from a physical camera's grabber), so that rendering never delays a control period;
+        lockstep renders in the period, when a frame is read."""
         self.arm, driver = self.stack.enter_context(emulated_arm(
             self.bench.driver, mode="realtime" if realtime else "lockstep", period_s=self.bench.period_s,
             faults=faults))
         self.driver = driver
+        if realtime:
+            for faulty in self.faulty.values():
+                faulty.camera = self.stack.enter_context(LatestFrameCamera(faulty.camera, pace_fps=REALTIME_FPS))
         return driver
 
     @property
@@ -69,6 +81,14 @@ class EmulatedPlant(Plant):
     def scene(self) -> WorkCell:
         """The work cell with the objects where the world has them now."""
         return self.cell.with_point_world(self.world)
+
+    def _objects_key(self) -> tuple[bytes, ...]:
+        """What the overhead camera's frame depends on: where every object is (its pose never changes)."""
+        return tuple(o.position.tobytes() + np.float64(o.yaw).tobytes() for o in self.world.objects)
+
+    def _gripper_key(self) -> tuple[bytes, ...]:
+        """What the gripper camera's frame depends on: its pose and where every object is."""
+        return (np.asarray(self._gripper_pose()).tobytes(), *self._objects_key())
 
     def set_gripper_camera_pose(self, pose: Callable[[], np.ndarray]) -> None:
         """The gripper camera renders from `pose()` (the loop's FK of the true joints and the mount)."""

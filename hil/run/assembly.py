@@ -11,7 +11,9 @@ recording; the fault is in `RunResult.faults`.
 from __future__ import annotations
 
 import contextlib
+import sys
 import time
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any, TextIO
 
@@ -22,14 +24,17 @@ from drivers import ArmDriver
 from drivers.errors import BenchFault
 from hil.run.clocks import LockstepClock, RealtimeClock
 from hil.run.config import BenchConfig, ScenarioConfig
+from hil.run.detector import target_detector
 from hil.run.fault_plan import CAMERA_FAULTS, UNPLUG, WIRE_FAULTS, FaultAt, FaultPlan
 from hil.run.jobs import job_class
 from hil.run.loop import BenchLoop, BenchParts, Injector
 from hil.run.plant import Plant, plant_class
+from hil.run.realtime_priority import raise_control_thread, realtime_priority
 from hil.run.result import Fault, RunResult
 from hil.run.supervisor import Supervisor
 from hil.run.tasks import RunError, make_workcell
 from hil.run.telemetry import Telemetry
+from hil.run.vision_worker import VisionWorker
 from recordings import Recorder
 
 
@@ -68,6 +73,10 @@ def run_bench(bench: BenchConfig, scenario: ScenarioConfig, out: Path, *, seed: 
     job.count_into(result)
     attachments = {"bench.toml": bench.path.read_text(), "scenario.toml": scenario.path.read_text()}
     with contextlib.ExitStack() as stack:
+        scheduling = ""
+        if use_realtime:  # before any thread starts: they all inherit it
+            scheduling = f" ({stack.enter_context(realtime_priority())})"
+            stack.enter_context(_switch_interval(REALTIME_SWITCH_INTERVAL_S))
         plant = plant_cls(bench, cell, stack, seed=seed, now=clock.now)  # opens the cameras, not the arm
         run_info = {"clock": clock.name, "seed": seed, "driver": bench.driver.get("driver", ""),
                     "device": plant.device, "bench_kind": bench.kind, "scenario": str(scenario.path),
@@ -95,18 +104,27 @@ def run_bench(bench: BenchConfig, scenario: ScenarioConfig, out: Path, *, seed: 
             controller = controller_cls(_controller_setup(bench, scenario, driver, hand_eye))
         except ValueError as exc:  # e.g. a model file that does not fit this arm: before the arm moves
             raise RunError(f"{scenario.path}: [controller]: {exc}") from None
+        detector = getattr(job, "detector", None)
+        tracked = None if detector is None else target_detector(detector)
+        vision = None
+        if use_realtime and tracked is not None:
+            # a detection never delays a period on the wall clock; lockstep keeps it in the period
+            vision = stack.enter_context(contextlib.closing(VisionWorker(plant.gripper, tracked).start()))
         parts = BenchParts(
             plant=plant, driver=driver, controller=controller, arm=bench.arm, supervisor=_supervisor(bench, driver),
             telemetry=Telemetry(recorder, clock, driver.joint_names, bench.record_every), clock=clock,
-            detector=getattr(job, "detector", None), mount=job.mount, gripper_matrix=bench.gripper.matrix,
-            gripper_dist=bench.gripper.dist_coeffs, tool_from_camera=hand_eye)
+            detector=detector, mount=job.mount, gripper_matrix=bench.gripper.matrix,
+            gripper_dist=bench.gripper.dist_coeffs, tool_from_camera=hand_eye, target_detector=tracked,
+            vision=vision)
         if plan is not None:
             plan.check(plant.fault_names(), driver.joint_names)
         loop = BenchLoop(parts, period_s=bench.period_s, max_periods=scenario.max_periods,
                          inject=_injector(plan, inject, parts.telemetry, bench.period_s), progress=show)
         try:
             loop.log("INFO", "bench", f"run start: {job.start_line()}, controller {scenario.controller}, "
-                     f"clock {clock.name}, seed {seed}, {bench.kind} bench on {plant.device}")
+                     f"clock {clock.name}{scheduling}, seed {seed}, {bench.kind} bench on {plant.device}")
+            if use_realtime:
+                raise_control_thread()
             clock.start()
             job.run(loop, result, show)
             driver.stop()
@@ -130,9 +148,27 @@ def run_bench(bench: BenchConfig, scenario: ScenarioConfig, out: Path, *, seed: 
                          f"link: {result.link['retries']} retries, {result.link['late_periods']} late periods "
                          f"(longest streak {result.link['longest_late_streak']})")
             result.wall_time_s = time.perf_counter() - wall0
+            result.stage_seconds = loop.stages.summary(result.wall_time_s)
             if progress is not None:
                 print(file=progress)
     return result
+
+
+REALTIME_SWITCH_INTERVAL_S = 0.0002
+"""The interpreter's thread switch interval [s] during a real-time run: how long the control thread, woken at
+its period boundary, may wait for the interpreter while a camera, vision or device thread holds it (Python's
+default, 5 ms, is half a 100 Hz period)."""
+
+
+@contextlib.contextmanager
+def _switch_interval(seconds: float) -> Iterator[None]:
+    """`sys.setswitchinterval(seconds)` for the block, the old value after it."""
+    old = sys.getswitchinterval()
+    sys.setswitchinterval(seconds)
+    try:
+        yield
+    finally:
+        sys.setswitchinterval(old)
 
 
 def _injector(plan: FaultPlan | None, inject: Injector | None, telemetry: Telemetry,

@@ -10,6 +10,7 @@ from control.controllers import Controller
 from control.vision.classifier import ModelError, ShapeClassifier
 from control.vision.pipeline import ShapeDetector
 from hil.run.config import BenchConfig
+from hil.run.vision_worker import FilteredDetector, TargetDetector
 
 
 def load_detector(bench: BenchConfig, controller: type[Controller], err: TextIO, may_train: bool) -> ShapeDetector:
@@ -38,3 +39,8 @@ def load_shape_model(bench: BenchConfig, labels: str, err: TextIO, may_train: bo
                 raise
         model = ShapeClassifier.load(path, labels)
     return model
+
+
+def target_detector(detector: ShapeDetector) -> TargetDetector:
+    """The gripper camera's detector of one object at a time, on `detector`'s model and parameters."""
+    return FilteredDetector(detector)

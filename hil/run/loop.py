@@ -12,6 +12,7 @@ from __future__ import annotations
 import bisect
 import collections
 import dataclasses
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -26,9 +27,11 @@ from drivers import ArmDriver, JointState
 from hil.run.arm_model import ArmModel
 from hil.run.clocks import LockstepClock
 from hil.run.plant import Judgement, Plant
+from hil.run.stage_times import StageTimes
 from hil.run.supervisor import SafetyStop, Supervisor
 from hil.run.telemetry import Telemetry
 from hil.run.trajectory import min_jerk
+from hil.run.vision_worker import FilteredDetector, TargetDetector, VisionWorker
 from sim_backends.pinhole import GripperCameraMount
 from sim_backends.workcell.layout import SceneObject
 
@@ -59,6 +62,10 @@ class BenchParts:
     gripper_matrix: np.ndarray
     gripper_dist: np.ndarray
     tool_from_camera: np.ndarray
+    target_detector: TargetDetector | None = None
+    """The gripper camera's detector of one object (tracked); None: the full-frame `detector`, filtered."""
+    vision: VisionWorker | None = None
+    """On the real-time clock: the detector in its own thread (hil/run/vision_worker.py); lockstep: None."""
 
 
 class BenchLoop:
@@ -72,6 +79,10 @@ class BenchLoop:
             parts.mount
         self.period_s, self.max_periods, self.inject, self.progress = period_s, max_periods, inject, progress
         self.cameras = {"overhead": self.plant.overhead, "gripper": self.plant.gripper}
+        self.stages = StageTimes()
+        self.vision = parts.vision
+        self.target_detector: TargetDetector | None = parts.target_detector or (
+            FilteredDetector(parts.detector) if parts.detector is not None else None)
         # known when the plant places the camera itself; else solved by the table calibration
         self.overhead_pose: np.ndarray | None = self.plant.overhead_pose
         self.plant.set_gripper_camera_pose(self.gripper_pose)
@@ -92,15 +103,29 @@ class BenchLoop:
 
     # --- one period ----------------------------------------------------------------------------
     def act(self, q_target: np.ndarray, gripper: GripperCommand = "hold") -> None:
-        """Supervise, write (joints and gripper), read, advance the world, record, tick the clock."""
+        """Record the period's camera images (the scene the controller saw), supervise, write (joints and
+        gripper), read, advance the world, record, tick the clock."""
+        stages, now = self.stages, time.perf_counter
         if self.inject is not None:
             self.inject(self.clock.periods, self.plant)
+        for camera in self.telemetry.images_due():
+            t0 = now()
+            image = self.cameras[camera].read().image
+            t1 = now()
+            self.telemetry.image(camera, image)
+            stages.add("render", t1 - t0)
+            stages.add("recording", now() - t1)
+        t0 = now()
         q_cmd, _limited = self.supervisor.joints(q_target, self.state.planned)
         self.q_cmd = q_cmd
         closure = gripper_closure(gripper)
+        t1 = now()
         self.driver.write(q_cmd, self.period_s, gripper=closure)
         self.jaw_target = self.jaw_target if closure is None else closure
         self.state = self.driver.read()
+        t2 = now()
+        stages.add("control", t1 - t0)
+        stages.add("driver", t2 - t1)
         for line in self.driver.take_link_events():
             self.log("WARNING", self.driver.device, line)
         if self.state.faults and self.driver.last_error is not None:
@@ -108,10 +133,13 @@ class BenchLoop:
             raise self.driver.last_error
         true = forward(self.arm.dh, self.plant.true_joints(self.state))
         self.plant.advance(true)
+        t3 = now()
         frames = [("world", "tool", true), ("world", "camera_gripper", self.mount.camera_pose(true))]
         if self.overhead_pose is not None:
             frames.append(("world", "camera_overhead", self.overhead_pose))
-        self.telemetry.period(q_target, q_cmd, self.state, self.jaw_target, frames, self.cameras)
+        self.telemetry.period(q_target, q_cmd, self.state, self.jaw_target, frames)
+        stages.add("plant", t3 - t2)
+        stages.add("recording", now() - t3)
         self.clock.tick()
         # when the measured state held, on the camera clock (lockstep: the period it is used in)
         self.joint_history.append((self.plant.state_time(self.state), self.state.positions.copy()))
@@ -144,12 +172,26 @@ class BenchLoop:
     # --- sensing -------------------------------------------------------------------------------
     def observe(self, obj: SceneObject) -> tuple[Detection, ...]:
         """The gripper camera's detections of `obj` (same colour and label), each re-expressed at the
-        pose the next command starts from (control/vision/latency.py)."""
-        frame = self.plant.gripper.read()
-        now = self.plant.camera_now()
-        self.supervisor.camera("gripper", frame.stamp, now, frame.image)
-        assert self.parts.detector is not None, "a pick-and-place bench has a shape detector"
-        dets = [d for d in self.parts.detector(frame.image) if d.colour == obj.colour and d.label == obj.kind]
+        pose the next command starts from (control/vision/latency.py). In the period (lockstep), or the
+        newest measurement of the vision worker (real time: nothing before its first)."""
+        if self.vision is not None:
+            self.vision.want((obj.colour, obj.kind))
+            measured = self.vision.latest()
+            if measured is None:
+                return ()
+            frame, dets = measured.frame, list(measured.detections)
+            now = self.plant.camera_now()
+            self.supervisor.camera("gripper", frame.stamp, now, frame.image)
+        else:
+            t0 = time.perf_counter()
+            frame = self.plant.gripper.read()
+            t1 = time.perf_counter()
+            now = self.plant.camera_now()
+            self.supervisor.camera("gripper", frame.stamp, now, frame.image)
+            assert self.target_detector is not None, "a pick-and-place bench has a shape detector"
+            dets = self.target_detector.detect(frame.image, obj.colour, obj.kind)
+            self.stages.add("render", t1 - t0)
+            self.stages.add("vision", time.perf_counter() - t1)
         if not dets:
             return ()
         moved = [self._reexpress(d, frame.stamp, obj.position[2] + obj.visible_height) for d in dets]
@@ -191,17 +233,28 @@ class BenchLoop:
         """One object, one task of the controller, to its end (done or failed); the last output."""
         name = obj.name
         self.controller.begin(task)
+        if self.vision is not None:
+            self.vision.want(None)  # a new object: the worker drops its track when it is next asked
+        elif self.target_detector is not None:
+            self.target_detector.reset()  # a new object: no track yet
         self.log("INFO", "task", f"{name}: start ({task.kind} at ({task.object_xy[0]:.3f}, {task.object_xy[1]:.3f}) m "
                  f"to the hole at ({task.hole_xy[0]:.3f}, {task.hole_xy[1]:.3f}) m)")
         while True:
             st = self.state
-            detections = self.observe(obj) if self.controller.wants_view() else None
+            wants_view = self.controller.wants_view()
+            detections = self.observe(obj) if wants_view else None
+            if not wants_view and self.vision is not None:
+                self.vision.want(None)
+            t0 = time.perf_counter()
             out = self.controller.step(ControllerInput(self.clock.periods, self.clock.now(), self.period_s,
                                                        st.positions, st.velocities, st.planned, st.gripper,
                                                        detections))
+            self.stages.add("control", time.perf_counter() - t0)
             for event in out.events:
                 self.log(event.level, "task", f"{name}: {event.message}")
+            t0 = time.perf_counter()
             self.telemetry.internals(out.internals)
+            self.stages.add("recording", time.perf_counter() - t0)
             if out.status != "running":
                 return out
             if out.joints is not None:
@@ -209,7 +262,9 @@ class BenchLoop:
                 continue
             pose = out.pose
             assert pose is not None
+            t0 = time.perf_counter()
             ik = self.arm.solve(pose, self.state.positions)
+            self.stages.add("control", time.perf_counter() - t0)
             if not ik.ok or ik.q is None:
                 raise SafetyStop("controller", f"{name} in {out.state}: desired pose ({pose.x:.3f}, "
                                  f"{pose.y:.3f}, {pose.z:.3f}) m unreachable: {ik.reason}")

@@ -62,6 +62,7 @@ class RunResult:
     starts_total: int = 0
     step_times_s: list[float] = field(default_factory=list)
     link: dict[str, int] = field(default_factory=dict)
+    stage_seconds: dict[str, float] = field(default_factory=dict)
 
     @property
     def converged(self) -> bool:
@@ -86,7 +87,9 @@ class RunResult:
         """The summary JSON (keys objects_total ... recording are a contract; a servo job's keys are
         sim_time_s, wall_time_s, periods, faults, recording, success, final_error_px, converged, steps
         and step_time_ms {median, p99}; both: clock_stats on the wall clock, and link {retries,
-        late_periods, longest_late_streak}: the driver's per-period exchange, drivers/link_health.py)."""
+        late_periods, longest_late_streak}: the driver's per-period exchange, drivers/link_health.py; and
+        stage_seconds {render, vision, driver, control, plant, recording, other}: where the wall time went,
+        hil/run/stage_times.py)."""
         common = {"sim_time_s": round(self.sim_time_s, 6), "wall_time_s": round(self.wall_time_s, 3),
                   "periods": self.periods,
                   "faults": [{"device": f.device, "cause": f.cause, "period": f.period} for f in self.faults],
@@ -97,7 +100,8 @@ class RunResult:
             "objects_total": self.objects_total, "objects_placed": self.objects_placed, "placements": self.placements,
             "object_states": self.object_states}
         return {**job, **common, **({"clock_stats": self.clock_stats} if self.clock_stats else {}),
-                **({"link": self.link} if self.link else {})}
+                **({"link": self.link} if self.link else {}),
+                **({"stage_seconds": self.stage_seconds} if self.stage_seconds else {})}
 
     def _servo_summary(self) -> dict[str, Any]:
         """A servo job's own keys."""

@@ -9,7 +9,6 @@ import numpy as np
 
 from control.controllers import Internal
 from drivers import JointState
-from drivers.cameras import Camera
 from hil.run.clocks import LockstepClock
 from recordings import CONTROLLER_GROUPS, Recorder
 
@@ -40,10 +39,17 @@ class Telemetry:
         """A camera image."""
         self.recorder.image(camera, self.clock.periods, self.clock.now(), image)
 
+    def images_due(self) -> tuple[str, ...]:
+        """The cameras whose image is recorded this period: the gripper camera's every `record_every`
+        periods, the overhead one's ten times rarer."""
+        period = self.clock.periods
+        if period % self.record_every:
+            return ()
+        return ("gripper", "overhead") if period % (self.record_every * 10) == 0 else ("gripper",)
+
     def period(self, q_target: np.ndarray, q_cmd: np.ndarray, state: JointState, jaw_target: float,
-               frames: list[tuple[str, str, np.ndarray]], cameras: dict[str, Camera]) -> None:
-        """One period's joints (target, commanded, measured), gripper, frames and (every
-        `record_every` periods) the gripper camera's image, the overhead one's ten times rarer."""
+               frames: list[tuple[str, str, np.ndarray]]) -> None:
+        """One period's joints (target, commanded, measured), gripper and frames."""
         rec, period, t = self.recorder, self.clock.periods, self.clock.now()
         rec.joint_state("commanded", period, t, self.names, q_cmd)
         rec.joint_state("target", period, t, self.names, q_target)
@@ -51,7 +57,3 @@ class Telemetry:
         rec.internals("gripper", period, t, list(CONTROLLER_GROUPS["gripper"] or ()),
                       [jaw_target, math.nan if state.gripper is None else state.gripper])
         rec.transforms(period, t, frames)
-        if period % self.record_every == 0:
-            rec.image("gripper", period, t, cameras["gripper"].read().image)
-            if period % (self.record_every * 10) == 0:
-                rec.image("overhead", period, t, cameras["overhead"].read().image)

@@ -84,8 +84,10 @@ def _pulses_due(count: int, period_us: int, t_us: Fraction | int, *, strict: boo
     """
     if count <= 0:
         return 0
-    x = (Fraction(t_us) * 2 * count - period_us) / (2 * period_us)
-    due = math.ceil(x) if strict else math.floor(x) + 1
+    t_num, t_den = (t_us, 1) if isinstance(t_us, int) else (t_us.numerator, t_us.denominator)
+    num = 2 * count * t_num - period_us * t_den  # x = num / den, in exact integers
+    den = 2 * period_us * t_den
+    due = -(-num // den) if strict else num // den + 1
     return max(0, min(count, due))
 
 

@@ -44,6 +44,9 @@ class EmulatorStats:
 STARVED_S = 0.05
 """A gap between two reads of the server thread longer than this [s] (it reads every millisecond) means
 the thread was not scheduled: see `_serve_bytes`."""
+LOCKSTEP_IDLE_POLL_S = 0.01
+"""How long a lockstep card's read waits for the host [s]: nothing runs between its requests but the
+watchdog (checked again on each request's arrival), so it need not wake every millisecond."""
 
 
 class PulseCardEmulator(PtyServer[FaultPlan]):
@@ -79,6 +82,10 @@ class PulseCardEmulator(PtyServer[FaultPlan]):
         self._extra_framing = 0
         self._ignored_silent = 0
         self._last_serve = time.monotonic()
+        if self.card.lockstep:
+            # a lockstep card moves only on MOVEs: between requests there is only the watchdog, which
+            # `_process` checks against each request's arrival time before handling it
+            self.idle_poll_s = LOCKSTEP_IDLE_POLL_S
 
     # ----------------------------------------------------------------- fault injection
 
@@ -159,6 +166,8 @@ class PulseCardEmulator(PtyServer[FaultPlan]):
         """Feed received bytes to the card; return the reply frames to send."""
         replies: list[bytes] = []
         with self._lock:
+            if data and self.card.lockstep:
+                self.card.advance(now)  # a watchdog that ran out before these bytes came latches first
             rx = self._receiver
             errors_before = rx.crc_errors + rx.framing_errors
             frames = rx.feed(data, now) if data else rx.poll(now)

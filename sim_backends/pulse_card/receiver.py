@@ -90,10 +90,31 @@ class Receiver:
         """Feed bytes that arrived at ``now`` (seconds); return the frames they complete."""
         out: list[Frame] = []
         self._expire(now, out)
-        for byte in data:
+        start = self._whole_frames(data, now, out)
+        for byte in data[start:] if start else data:
             self._replay.append(byte)
             self._drain(now, out)
         return out
+
+    def _whole_frames(self, data: bytes, now: float, out: list[Frame]) -> int:
+        """The fast path: complete frames with a good CRC at the start of `data`, taken whole while the
+        receiver is hunting with nothing buffered (exactly what the byte machine would make of them: it
+        accepts the same bytes as the same frame); how many bytes they took. Anything else (a damaged
+        frame, a partial one, noise) is left to the byte machine."""
+        at = 0
+        while self._state is _State.HUNT and not self._replay and len(data) - at >= 1 + 1 + MIN_LEN + 2:
+            length = data[at + 1]
+            end = at + 2 + length + 2
+            if data[at] != SOF or length < MIN_LEN or end > len(data):
+                break
+            body = data[at + 1:end - 2]
+            if crc16(body) != int.from_bytes(data[end - 2:end], "big"):
+                break
+            out.append(Frame(seq=body[1], cmd=body[2], payload=bytes(body[3:]), raw=bytes(data[at:end])))
+            self.frames += 1
+            self._last_t = now
+            at = end
+        return at
 
     def poll(self, now: float) -> list[Frame]:
         """Apply the inter-byte timeout with no new byte; return frames found on re-scan."""

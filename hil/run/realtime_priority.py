@@ -1,0 +1,58 @@
+"""A real-time run's threads on the operating system's real-time scheduler, where it lets us.
+
+On a loaded machine a control thread that sleeps to its period boundary wakes when the scheduler gets
+round to it: milliseconds late, several times a second. Like ros2_control's real-time threads, a
+real-time run asks Linux for `SCHED_FIFO` (a woken thread preempts every ordinary process) for the
+whole process before its threads start, so the device, camera, vision and recorder threads that the
+control thread waits on for the interpreter lock run on it too (one ordinary thread holding that lock
+while preempted would stall the control thread behind it). The kernel's real-time throttling (by
+default 95 % of each second) keeps a runaway loop from locking the machine. Without the permission
+(no root, no CAP_SYS_NICE) or off Linux the run goes on at normal priority; the run's start line
+says which it got.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+from collections.abc import Iterator
+
+RT_PRIORITY = 5
+"""The `SCHED_FIFO` priority (1-99) of a real-time run's threads (camera, vision, recorder): above every
+ordinary process, below an emulated device's server thread (sim_backends/pty_server.py, 15), the control
+thread (20) and the kernel's own real-time threads (interrupt threads run at 50)."""
+CONTROL_PRIORITY = 20
+"""The control thread's, above its own workers': `SCHED_FIFO` threads of one priority do not preempt each
+other, and a detection or a render takes milliseconds."""
+
+
+@contextlib.contextmanager
+def realtime_priority(priority: int = RT_PRIORITY) -> Iterator[str]:
+    """Run the block (and every thread it starts) under `SCHED_FIFO` `priority` when allowed; yields what the
+    process got ("SCHED_FIFO 10", or "normal priority (<why>)"), and restores the old policy after."""
+    if not hasattr(os, "sched_setscheduler"):
+        yield "normal priority (no real-time scheduler on this OS)"
+        return
+    try:
+        old_policy, old_param = os.sched_getscheduler(0), os.sched_getparam(0)
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except OSError as exc:
+        yield f"normal priority (SCHED_FIFO refused: {exc.strerror or exc}; run as root or grant CAP_SYS_NICE)"
+        return
+    try:
+        yield f"SCHED_FIFO {priority}"
+    finally:
+        with contextlib.suppress(OSError):
+            os.sched_setscheduler(0, old_policy, old_param)
+
+
+def raise_control_thread(priority: int = CONTROL_PRIORITY) -> bool:
+    """Put the calling (control) thread above the run's other real-time threads; False when not allowed
+    (the process is not on `SCHED_FIFO`, or the OS refuses)."""
+    if not hasattr(os, "sched_setscheduler") or os.sched_getscheduler(0) != os.SCHED_FIFO:
+        return False
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except OSError:
+        return False
+    return True
