@@ -2,8 +2,10 @@
 
 Lockstep: the default scenario (8 objects into the 4 boxes, rendered cameras, detector, the bench
 file's emulated arm behind its pty, recording on to a temporary directory) for seeds 0..N-1;
-reports how many seeds placed all 8 objects in their own holes and the median speed as a
-multiple of real time (simulated time / wall time, recording included).
+reports how many seeds placed all 8 objects in their own holes, the median speed as a multiple of
+real time (simulated time / wall time, recording included), and where the wall time went: each stage's
+share of it and its mean cost per period over all seeds (`share_<stage>`, `us_per_period_<stage>`: render,
+vision, driver round trip, control, plant, recording, other; hil/run/stage_times.py).
 
 Real time: the same bench on the wall clock at 100 Hz (period 10 ms) for `realtime_seconds`:
 the move to the ready pose (a minimum-jerk servo through supervisor, driver, card, world,
@@ -38,6 +40,16 @@ def run_realtime(seconds: float, directory: Path) -> RunResult:
     return run_bench(bench, scenario, directory / "realtime.mcap", realtime=True)
 
 
+def _stage_figures(stages: dict[str, float], periods: int) -> dict[str, float]:
+    """Each stage's share of the wall time and its mean cost per period [us]."""
+    total = sum(stages.values())
+    figures: dict[str, float] = {}
+    for stage, seconds in stages.items():
+        figures[f"share_{stage}"] = seconds / total if total > 0 else 0.0
+        figures[f"us_per_period_{stage}"] = seconds / periods * 1e6 if periods else 0.0
+    return figures
+
+
 def run(seeds: int = 20, realtime_seconds: float = 2.0, verbose: bool = True,
         bench: Path | None = None) -> dict[str, float]:
     """Seeds that placed all 8 correctly, median speed vs real time; real-time jitter and overruns
@@ -48,6 +60,8 @@ def run(seeds: int = 20, realtime_seconds: float = 2.0, verbose: bool = True,
     """
     ok = 0
     speeds: list[float] = []
+    stages: dict[str, float] = {}
+    periods = 0
     with tempfile.TemporaryDirectory(prefix="hil-bench-run-") as tmp:
         directory = Path(tmp)
         for seed in range(seeds):
@@ -56,6 +70,9 @@ def run(seeds: int = 20, realtime_seconds: float = 2.0, verbose: bool = True,
                             and all(p["correct"] for p in result.placements) and not result.faults)
             ok += placed_right
             speeds.append(result.sim_time_s / result.wall_time_s if result.wall_time_s > 0 else 0.0)
+            periods += result.periods
+            for stage, seconds in result.stage_seconds.items():
+                stages[stage] = stages.get(stage, 0.0) + seconds
             if verbose and not placed_right:
                 wrong = [p for p in result.placements if not p["correct"]]
                 print(f"bench_run: seed {seed}: {result.objects_placed}/8 placed, states {result.object_states}, "
@@ -66,6 +83,7 @@ def run(seeds: int = 20, realtime_seconds: float = 2.0, verbose: bool = True,
             "seeds_total": float(seeds),
             "speed_vs_real_time_median": statistics.median(speeds) if speeds else 0.0,
             "speed_vs_real_time_min": min(speeds) if speeds else 0.0,
+            **_stage_figures(stages, periods),
         }
         if realtime_seconds <= 0:
             return figures

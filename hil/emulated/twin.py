@@ -12,7 +12,9 @@ object really went (`placements`).
 
 from __future__ import annotations
 
+import contextlib
 import json
+import sys
 import threading
 from collections.abc import Callable
 from pathlib import Path
@@ -29,6 +31,7 @@ from hil.run.cameras import DEFAULT_OBJECT_TOP, gripper_mount, pinhole_model
 from hil.run.config import BenchConfig, ScenarioConfig
 from hil.run.config_files import BenchConfigError, set_toml_values
 from hil.run.fault_plan import CAMERA_FAULTS, UNPLUG, WIRE_FAULTS, FaultPlan
+from hil.run.realtime_priority import realtime_priority
 from hil.run.tasks import make_workcell
 from sim_backends.emulated_arm import EmulatedArmError, EmulatorOptions, WireFaults, make_emulated_arm
 from sim_backends.mjpeg_camera import MjpegCameraServer
@@ -173,7 +176,15 @@ def serve_bench(bench: BenchConfig, scenario: ScenarioConfig, *, seed: int | Non
     faults = WireFaults(corrupt=max(corrupt, wire.corrupt if wire else 0.0), drop=max(drop, wire.drop if wire else 0.0),
                         seed=wire.seed if wire else seed or 0, delay=wire.delay if wire else 0.0,
                         delay_s=wire.delay_s if wire else 0.0)
-    twin = BenchTwin(bench, scenario, seed=seed, fps=fps, faults=faults, plan=plan)
+    with contextlib.ExitStack() as stack:
+        # the stand-in for hardware answers like hardware: on the real-time scheduler where allowed
+        print(f"emulated bench: {stack.enter_context(realtime_priority())}", file=sys.stderr, flush=True)
+        twin = BenchTwin(bench, scenario, seed=seed, fps=fps, faults=faults, plan=plan)
+        return _serve(twin, fps, write_bench, placements)
+
+
+def _serve(twin: BenchTwin, fps: float, write_bench: Path | None, placements: Path | None) -> int:
+    """Serve `twin` until SIGINT/SIGTERM; print its placements (and write them to `placements`)."""
     with twin, until_signal() as stopped:
         # The first line is the same contract as `hil emulate pulse-card`: "device: PATH".
         print(f"device: {twin.device_path}")
