@@ -11,11 +11,13 @@ binary moments m10/m00, m01/m00 of the filled region (pixel centres at integer (
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 
 import cv2
 import numpy as np
+
+from control.vision.segmentation import MaskWindow
 
 
 @dataclass(frozen=True, eq=False)
@@ -59,15 +61,21 @@ def touches_border(bbox: tuple[int, int, int, int], shape: tuple[int, ...]) -> b
 
 
 def find_blobs(mask: np.ndarray, colour: str, min_area: float = 60.0, max_area: float = math.inf,
-               holes: bool = True, drop_border: bool = False) -> list[Blob]:
+               holes: bool = True, drop_border: bool = False, origin: tuple[int, int] = (0, 0),
+               image_shape: tuple[int, int] | None = None) -> list[Blob]:
     """Blobs of one binary mask whose pixel area is in [min_area, max_area] [px^2].
 
     Outer regions include their holes; a hole blob is the background pixels inside an inner
-    border. `drop_border` discards blobs touching the image edge (cut-off objects).
+    border. `drop_border` discards blobs touching the image edge (cut-off objects). The mask may
+    be a window of the image whose pixel [0, 0] is image pixel `origin` (x, y), in an image of
+    `image_shape` (H, W; default the mask's own): the blobs are then in image pixels, exactly as
+    `find_blobs` of the image-sized mask gives them when the image is 0 around the window.
     """
     binary = (mask > 0).astype(np.uint8)
+    shape = binary.shape if image_shape is None else image_shape
+    ox, oy = origin
     mode = cv2.RETR_CCOMP if holes else cv2.RETR_EXTERNAL
-    contours, hierarchy = cv2.findContours(binary, mode, cv2.CHAIN_APPROX_NONE)
+    contours, hierarchy = cv2.findContours(binary, mode, cv2.CHAIN_APPROX_NONE, offset=(ox, oy))
     if hierarchy is None:
         return []
     blobs: list[Blob] = []
@@ -77,15 +85,15 @@ def find_blobs(mask: np.ndarray, colour: str, min_area: float = 60.0, max_area: 
         x, y, w, h = bbox
         if w * h < min_area:
             continue
-        if drop_border and touches_border(bbox, binary.shape):  # type: ignore[arg-type]
+        if drop_border and touches_border(bbox, shape):  # type: ignore[arg-type]
             continue
-        region = fill_contour(contour, bbox)
+        region = fill_contour(contour, bbox)  # type: ignore[arg-type]
         if is_hole:  # the inner border runs on the mask's pixels: keep only the hole's own
-            region &= binary[y:y + h, x:x + w] == 0
+            region &= binary[y - oy:y - oy + h, x - ox:x - ox + w] == 0
         area = float(np.count_nonzero(region))
         if not min_area <= area <= max_area:
             continue
-        centroid = region_centroid(region, bbox)
+        centroid = region_centroid(region, bbox)  # type: ignore[arg-type]
         if centroid is None:
             continue
         blobs.append(Blob(colour, contour, area, centroid, bbox, region, is_hole))  # type: ignore[arg-type]
@@ -97,6 +105,13 @@ def blobs_from_masks(masks: Mapping[str, np.ndarray], min_area: float = 60.0, ma
     """`find_blobs` over every colour's mask, in the masks' order."""
     return [b for name, mask in masks.items()
             for b in find_blobs(mask, name, min_area, max_area, holes, drop_border)]
+
+
+def blobs_from_windows(windows: Iterable[MaskWindow], min_area: float = 60.0, max_area: float = math.inf,
+                       holes: bool = True, drop_border: bool = False) -> list[Blob]:
+    """`find_blobs` over every colour's mask window (`segment_windows`), in image pixels, in the windows' order."""
+    return [b for w in windows
+            for b in find_blobs(w.mask, w.colour, min_area, max_area, holes, drop_border, w.origin, w.image_shape)]
 
 
 def soft_region(image_bgr: np.ndarray, blob: Blob, pad: int = 4) -> tuple[np.ndarray, tuple[int, int]]:

@@ -19,10 +19,11 @@ import cv2
 import numpy as np
 
 from control.vision.classifier import ShapeClassifier
-from control.vision.contours import Blob, blobs_from_masks, region_centroid, soft_region
+from control.vision.contours import Blob, blobs_from_windows, region_centroid, soft_region
 from control.vision.features import FEATURE_NAMES, shape_features
 from control.vision.orientation import estimate_orientation_projection
-from control.vision.segmentation import DEFAULT_COLOURS, ColourClass, MorphologyParams, segment_hsv, to_hsv
+from control.vision.scratch import FrameScratch
+from control.vision.segmentation import DEFAULT_COLOURS, ColourClass, MorphologyParams, segment_windows, to_hsv
 
 #: (blob, predicted label, the BGR frame) -> orientation [rad] in the image, or None when undefined (a sphere)
 OrientationFn = Callable[[Blob, str, np.ndarray], float | None]
@@ -83,11 +84,12 @@ def _darkening(hole: Blob, hsv: np.ndarray) -> float:
     return float(value[ring].mean() - value[inside].mean()) / 255.0
 
 
-def candidate_blobs(image_bgr: np.ndarray, params: DetectorParams = DetectorParams()) -> tuple[list[Blob], np.ndarray]:
-    """The blobs the detector classifies (carriers removed), and the frame's HSV image."""
-    hsv = to_hsv(image_bgr)
-    masks = segment_hsv(hsv, params.colours, params.morphology)
-    blobs = blobs_from_masks(masks, params.min_area, params.max_area, params.holes, params.drop_border)
+def candidate_blobs(image_bgr: np.ndarray, params: DetectorParams = DetectorParams(),
+                    scratch: FrameScratch | None = None) -> tuple[list[Blob], np.ndarray]:
+    """The blobs the detector classifies (carriers removed), and the frame's HSV image (in `scratch` if given)."""
+    hsv = to_hsv(image_bgr, scratch)
+    windows = segment_windows(hsv, params.colours, params.morphology, scratch=scratch)
+    blobs = blobs_from_windows(windows, params.min_area, params.max_area, params.holes, params.drop_border)
     holes = [b for b in blobs if b.hole and _darkening(b, hsv) >= params.hole_min_darkening]
     blobs = [b for b in blobs if not b.hole or b in holes]
     carriers = {id(o) for o in blobs if not o.hole for h in holes
@@ -133,9 +135,9 @@ def feature_matrix(blobs: list[Blob], hsv: np.ndarray) -> np.ndarray:
 
 
 def detect(image_bgr: np.ndarray, classifier: ShapeClassifier, params: DetectorParams = DetectorParams(),
-           orientation: OrientationFn | None = None) -> list[Detection]:
-    """Detections of one BGR frame, in the order of the colour classes."""
-    blobs, hsv = candidate_blobs(image_bgr, params)
+           orientation: OrientationFn | None = None, scratch: FrameScratch | None = None) -> list[Detection]:
+    """Detections of one BGR frame, in the order of the colour classes (`scratch`: reusable work buffers)."""
+    blobs, hsv = candidate_blobs(image_bgr, params, scratch or FrameScratch())
     labels = classifier.predict(feature_matrix(blobs, hsv))
     out = []
     for blob, label in zip(blobs, labels, strict=True):
@@ -178,7 +180,9 @@ class ShapeDetector:
     classifier: ShapeClassifier
     params: DetectorParams = field(default_factory=DetectorParams)
     orientation: OrientationFn | None = None
+    #: work buffers reused from frame to frame (so one detector serves one frame at a time)
+    scratch: FrameScratch = field(default_factory=FrameScratch, repr=False, compare=False)
 
     def __call__(self, image_bgr: np.ndarray) -> list[Detection]:
         """Detections of one BGR frame."""
-        return detect(image_bgr, self.classifier, self.params, self.orientation)
+        return detect(image_bgr, self.classifier, self.params, self.orientation, self.scratch)

@@ -3,15 +3,23 @@
 Hue is OpenCV's 0-179 scale, saturation and value 0-255. Red straddles hue 0, so its class
 has two ranges whose masks are OR-ed. Each mask is cleaned by a morphological opening
 (removes specks) then a closing (fills pinholes); kernel sizes are in pixels.
+
+`segment_windows` does it with few full-frame passes: one look-up per HSV channel marks, in one
+bit per range, which ranges each pixel falls in (all ranges at once), and each colour's mask is
+cut from that to the bounding region of its pixels, grown by the morphology's reach, where it is
+cleaned. The result is pixel for pixel the full-frame `colour_mask` (outside the region both are 0).
 """
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 import cv2
 import numpy as np
+
+from control.vision.scratch import FrameScratch
 
 HSV = tuple[int, int, int]
 
@@ -62,9 +70,12 @@ def check_bgr(image_bgr: np.ndarray) -> np.ndarray:
     return arr
 
 
-def to_hsv(image_bgr: np.ndarray) -> np.ndarray:
-    """BGR uint8 image -> HSV uint8 (OpenCV scales: H 0-179, S and V 0-255)."""
-    return cv2.cvtColor(check_bgr(image_bgr), cv2.COLOR_BGR2HSV)
+def to_hsv(image_bgr: np.ndarray, scratch: FrameScratch | None = None) -> np.ndarray:
+    """BGR uint8 image -> HSV uint8 (OpenCV scales: H 0-179, S and V 0-255); in `scratch` memory if given."""
+    image = check_bgr(image_bgr)
+    if scratch is None:
+        return cv2.cvtColor(image, cv2.COLOR_BGR2HSV)
+    return cv2.cvtColor(image, cv2.COLOR_BGR2HSV, dst=scratch.array("hsv", image.shape))
 
 
 def colour_mask(hsv: np.ndarray, colour: ColourClass, morphology: MorphologyParams = MorphologyParams()) -> np.ndarray:
@@ -72,19 +83,135 @@ def colour_mask(hsv: np.ndarray, colour: ColourClass, morphology: MorphologyPara
     mask = np.zeros(hsv.shape[:2], dtype=np.uint8)
     for lo, hi in colour.ranges:
         mask |= cv2.inRange(hsv, np.array(lo, dtype=np.uint8), np.array(hi, dtype=np.uint8))
+    return clean_mask(mask, morphology)
+
+
+def morphology_reach(morphology: MorphologyParams) -> int:
+    """How far [px] the opening and closing can move a mask's edge or feel an image edge (an upper bound)."""
+    return sum(2 * (k // 2) for k in (morphology.open_px, morphology.close_px) if k > 1)
+
+
+def clean_mask(mask: np.ndarray, morphology: MorphologyParams = MorphologyParams()) -> np.ndarray:
+    """The opening then the closing of a binary mask (uint8 0/255)."""
     if morphology.open_px > 1:
-        kernel = np.ones((morphology.open_px, morphology.open_px), np.uint8)
-        mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, kernel)
+        mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, np.ones((morphology.open_px, morphology.open_px), np.uint8))
     if morphology.close_px > 1:
-        kernel = np.ones((morphology.close_px, morphology.close_px), np.uint8)
-        mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, kernel)
+        mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, np.ones((morphology.close_px, morphology.close_px), np.uint8))
     return mask
+
+
+@dataclass(frozen=True, eq=False)
+class MaskWindow:
+    """One colour's cleaned mask (uint8 0/255) over part of the image: `mask[0, 0]` is image pixel `origin` (x, y).
+
+    The image is 0 for that colour outside the window. `image_shape` (H, W) is the whole image's.
+    """
+
+    colour: str
+    mask: np.ndarray
+    origin: tuple[int, int]
+    image_shape: tuple[int, int]
+
+
+@dataclass(frozen=True)
+class _RangeTable:
+    """Per-channel look-up tables marking, in bit r of one byte, the pixels inside range r of a group of <= 8."""
+
+    luts: tuple[tuple[np.ndarray, np.ndarray, np.ndarray], ...]
+    #: per colour class, per group: the bits of its ranges
+    bits: tuple[tuple[int, ...], ...]
+    #: per colour class, per group: a look-up table from a pixel's bits to 255 (in one of its ranges) or 0
+    masks: tuple[tuple[np.ndarray, ...], ...]
+
+
+@functools.lru_cache(maxsize=32)
+def _range_table(classes: tuple[ColourClass, ...]) -> _RangeTable:
+    ranges = [(ci, lo, hi) for ci, c in enumerate(classes) for lo, hi in c.ranges]
+    groups = [ranges[i:i + 8] for i in range(0, len(ranges), 8)]
+    luts = []
+    bits = [[0] * len(groups) for _ in classes]
+    for g, group in enumerate(groups):
+        tables = [np.zeros(256, np.uint8) for _ in range(3)]
+        for r, (ci, lo, hi) in enumerate(group):
+            bits[ci][g] |= 1 << r
+            for ch in range(3):
+                tables[ch][max(lo[ch], 0):max(hi[ch] + 1, 0)] |= np.uint8(1 << r)
+        luts.append((tables[0], tables[1], tables[2]))
+    values = np.arange(256)
+    masks = tuple(tuple(np.where(values & b, 255, 0).astype(np.uint8) for b in per_group) for per_group in bits)
+    return _RangeTable(tuple(luts), tuple(tuple(b) for b in bits), masks)
+
+
+def _range_bits(hsv: np.ndarray, luts: tuple[np.ndarray, np.ndarray, np.ndarray], scratch: FrameScratch,
+                group: int) -> np.ndarray:
+    """Bit r set where a pixel of `hsv` is inside range r of one group of ranges (in `scratch` memory)."""
+    shape = hsv.shape[:2]
+    planes = [scratch.array(f"plane{group}.{ch}", shape) for ch in range(3)]
+    cv2.split(hsv, planes)
+    for plane, lut in zip(planes, luts, strict=True):
+        cv2.LUT(plane, lut, dst=plane)
+    cv2.bitwise_and(planes[0], planes[1], dst=planes[0])
+    cv2.bitwise_and(planes[0], planes[2], dst=planes[0])
+    return planes[0]
+
+
+def _span(bits_along: np.ndarray, wanted: int) -> tuple[int, int] | None:
+    """[first, last + 1) of the indices whose bits meet `wanted`, or None."""
+    hit = np.flatnonzero(bits_along & wanted)
+    return (int(hit[0]), int(hit[-1]) + 1) if hit.size else None
+
+
+def segment_windows(hsv: np.ndarray, classes: Sequence[ColourClass] = DEFAULT_COLOURS,
+                    morphology: MorphologyParams = MorphologyParams(), origin: tuple[int, int] = (0, 0),
+                    image_shape: tuple[int, int] | None = None,
+                    scratch: FrameScratch | None = None) -> list[MaskWindow]:
+    """Each colour's cleaned mask over the bounding region of its pixels, in the classes' order (none: no window).
+
+    `hsv` is the image's HSV, or a window of it whose pixel [0, 0] is image pixel `origin` (then
+    `image_shape` is the whole image's (H, W)); the masks are then those of that window alone.
+    `scratch` holds the image-sized temporaries (see control/vision/scratch.py).
+    """
+    height, width = hsv.shape[:2]
+    shape = (height, width) if image_shape is None else image_shape
+    classes = tuple(classes)
+    table = _range_table(classes)
+    scratch = scratch or FrameScratch()
+    groups = [_range_bits(hsv, luts, scratch, g) for g, luts in enumerate(table.luts)]
+    columns = [np.bitwise_or.reduce(g, axis=0) for g in groups]
+    rows = [np.bitwise_or.reduce(g, axis=1) for g in groups]
+    reach = morphology.open_px + 2 * morphology.close_px  # zero margin the cleaning needs (>= its reach)
+    out = []
+    for colour, wanted, luts in zip(classes, table.bits, table.masks, strict=True):
+        xs = [s for col, w in zip(columns, wanted, strict=True) if w and (s := _span(col, w))]
+        ys = [s for row, w in zip(rows, wanted, strict=True) if w and (s := _span(row, w))]
+        if not xs:
+            continue
+        x0, x1 = max(min(s[0] for s in xs) - reach, 0), min(max(s[1] for s in xs) + reach, width)
+        y0, y1 = max(min(s[0] for s in ys) - reach, 0), min(max(s[1] for s in ys) + reach, height)
+        mask = None
+        for g, w, lut in zip(groups, wanted, luts, strict=True):
+            if w:
+                hit = cv2.LUT(g[y0:y1, x0:x1], lut)
+                mask = hit if mask is None else cv2.bitwise_or(mask, hit, dst=mask)
+        assert mask is not None
+        out.append(MaskWindow(colour.name, clean_mask(mask, morphology), (origin[0] + x0, origin[1] + y0), shape))
+    return out
+
+
+def full_mask(window: MaskWindow) -> np.ndarray:
+    """A window's mask pasted into an image-sized mask (uint8 0/255)."""
+    out = np.zeros(window.image_shape, np.uint8)
+    (x, y), (h, w) = window.origin, window.mask.shape
+    out[y:y + h, x:x + w] = window.mask
+    return out
 
 
 def segment_hsv(hsv: np.ndarray, classes: Sequence[ColourClass] = DEFAULT_COLOURS,
                 morphology: MorphologyParams = MorphologyParams()) -> dict[str, np.ndarray]:
     """Per-colour binary masks (uint8 0/255, image-sized) of an HSV image (from `to_hsv`), keyed by class name."""
-    return {c.name: colour_mask(hsv, c, morphology) for c in classes}
+    windows = {w.colour: w for w in segment_windows(hsv, classes, morphology)}
+    empty = hsv.shape[:2]
+    return {c.name: full_mask(windows[c.name]) if c.name in windows else np.zeros(empty, np.uint8) for c in classes}
 
 
 def segment(image_bgr: np.ndarray, classes: Sequence[ColourClass] = DEFAULT_COLOURS,
