@@ -110,9 +110,25 @@ class ShapeClassifier:
         return x[:, self._columns]
 
     def predict(self, features: np.ndarray) -> list[str]:
-        """Labels of an (n, len(FEATURE_NAMES)) array (an empty list for n = 0)."""
+        """Labels of an (n, len(FEATURE_NAMES)) array (an empty list for n = 0).
+
+        The same labels as `self.pipeline.predict`, which spends most of a call on scikit-learn's
+        per-call input checks: the scaling step's arithmetic is done here (`_scaled`) and the SVC's
+        own `predict` is called once on all rows.
+        """
         x = self._inputs(features)
-        return [] if x is None else [str(v) for v in self.pipeline.predict(x)]
+        return [] if x is None else [str(v) for v in self.pipeline.named_steps["svm"].predict(self._scaled(x))]
+
+    def _scaled(self, x: np.ndarray) -> np.ndarray:
+        """The scaling step's output on the SVM's columns: `StandardScaler.transform`'s arithmetic on a
+        float64 copy (subtract the mean, then divide by the scale), without its validation."""
+        scaler = self.pipeline.named_steps["scale"]
+        out = np.array(x, dtype=np.float64)
+        if scaler.with_mean:
+            out -= scaler.mean_
+        if scaler.with_std:
+            out /= scaler.scale_
+        return out
 
     def predict_scored(self, features: np.ndarray) -> list[tuple[str, float]]:
         """(label, score) per row; the score is the winning class's one-vs-rest decision value."""

@@ -19,6 +19,8 @@ import numpy as np
 
 from control.vision.segmentation import MaskWindow
 
+_SQUARE5 = np.ones((5, 5), np.uint8)
+
 
 @dataclass(frozen=True, eq=False)
 class Blob:
@@ -114,6 +116,16 @@ def blobs_from_windows(windows: Iterable[MaskWindow], min_area: float = 60.0, ma
             for b in find_blobs(w.mask, w.colour, min_area, max_area, holes, drop_border, w.origin, w.image_shape)]
 
 
+def _mean_colour(pixels: np.ndarray, where: np.ndarray) -> np.ndarray:
+    """Mean colour (float64, per channel) of the uint8 pixels where the uint8 mask `where` is non-zero.
+
+    The exact integer sum divided by the count: what numpy's float64 mean of the same pixels gives
+    (a float64 sum of integers is exact in any order), at a fraction of its cost on 3-channel rows.
+    """
+    sums = cv2.sumElems(cv2.bitwise_and(pixels, pixels, mask=where))
+    return np.array(sums[:pixels.shape[2]], np.float64) / float(cv2.countNonZero(where))
+
+
 def soft_region(image_bgr: np.ndarray, blob: Blob, pad: int = 4) -> tuple[np.ndarray, tuple[int, int]]:
     """The blob as a soft (anti-aliased) mask in [0, 1] from the image's colours, and its (x, y) offset.
 
@@ -130,18 +142,20 @@ def soft_region(image_bgr: np.ndarray, blob: Blob, pad: int = 4) -> tuple[np.nda
     x0, y0, x1, y1 = max(x - pad, 0), max(y - pad, 0), min(x + w + pad, width), min(y + h + pad, height)
     inside = np.zeros((y1 - y0, x1 - x0), np.uint8)
     inside[y - y0:y - y0 + h, x - x0:x - x0 + w] = blob.region
-    near = cv2.dilate(inside, np.ones((5, 5), np.uint8)) > 0
-    core = cv2.erode(inside, np.ones((5, 5), np.uint8)) > 0
-    ring = (cv2.dilate(inside, np.ones((2 * pad + 1, 2 * pad + 1), np.uint8)) > 0) & ~near
+    near = cv2.dilate(inside, _SQUARE5)
+    core = cv2.erode(inside, _SQUARE5)
+    ring = cv2.subtract(cv2.dilate(inside, np.ones((2 * pad + 1, 2 * pad + 1), np.uint8)), near)
     hard = inside.astype(np.float64)
-    if not core.any() or not ring.any():
+    if not cv2.countNonZero(core) or not cv2.countNonZero(ring):
         return hard, (x0, y0)
-    pixels = image_bgr[y0:y1, x0:x1].astype(np.float64)
-    fg, bg = pixels[core].mean(axis=0), pixels[ring].mean(axis=0)
+    crop = image_bgr[y0:y1, x0:x1]
+    fg, bg = _mean_colour(crop, core), _mean_colour(crop, ring)
     direction = fg - bg
     norm2 = float(direction @ direction)
     if norm2 < 10.0 ** 2:  # under ~10 grey levels apart: no usable edge contrast
         return hard, (x0, y0)
-    alpha = np.clip(((pixels - bg) @ direction) / norm2, 0.0, 1.0)
-    alpha[~near] = 0.0
+    # pixel - bg per channel (IEEE subtraction, as numpy's broadcast gives it, without its 3-wide inner loop)
+    offset = cv2.subtract(crop.astype(np.float64), (float(bg[0]), float(bg[1]), float(bg[2]), 0.0))
+    alpha = np.clip((offset @ direction) / norm2, 0.0, 1.0)
+    alpha[near == 0] = 0.0
     return alpha, (x0, y0)

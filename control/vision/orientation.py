@@ -106,7 +106,9 @@ def boundary_points(mask: np.ndarray, level: float = 0.5, smooth_sigma: float = 
     if not smooth_sigma >= 0.0:
         raise ValueError(f"smooth_sigma must be >= 0, got {smooth_sigma}")
     pad = 1 + math.ceil(3.0 * smooth_sigma)
-    img = np.pad(_unit_image(mask), pad)
+    unit = _unit_image(mask)
+    img = np.zeros((unit.shape[0] + 2 * pad, unit.shape[1] + 2 * pad))
+    img[pad:-pad, pad:-pad] = unit
     if smooth_sigma > 0.0:
         img = cv2.GaussianBlur(img, (0, 0), smooth_sigma)
     h = img.shape[0] - 2 * pad
