@@ -76,17 +76,29 @@ def geometric_features(contour: np.ndarray) -> np.ndarray:
     ])
 
 
-def appearance_features(contour: np.ndarray, hsv: np.ndarray, inner: bool = False) -> np.ndarray:
-    """The 4 appearance features (FEATURE_NAMES[10:]) of the contour's region in an HSV image."""
+def appearance_ring(width: int, height: int) -> int:
+    """Width [px] of the ring around a region of that bounding box that `appearance_features` reads."""
+    return max(3, round(0.15 * math.sqrt(max(width * height, 1))))
+
+
+def appearance_features(contour: np.ndarray, hsv: np.ndarray, inner: bool = False,
+                        origin: tuple[int, int] = (0, 0)) -> np.ndarray:
+    """The 4 appearance features (FEATURE_NAMES[10:]) of the contour's region in an HSV image.
+
+    `hsv` may be a window of the image whose pixel [0, 0] is image pixel `origin` (x, y); the
+    contour is in image pixels. The window must hold the region and its ring (`appearance_ring`)
+    wherever the image does, for the features to be the whole image's.
+    """
+    ox, oy = origin
     height, width = hsv.shape[:2]
     x, y, w, h = cv2.boundingRect(contour)
-    ring = max(3, round(0.15 * math.sqrt(max(w * h, 1))))
-    x0, y0 = max(x - ring, 0), max(y - ring, 0)
-    x1, y1 = min(x + w + ring, width), min(y + h + ring, height)
+    ring = appearance_ring(w, h)
+    x0, y0 = max(x - ring, ox), max(y - ring, oy)
+    x1, y1 = min(x + w + ring, ox + width), min(y + h + ring, oy + height)
     inside = fill_contour(contour, (x0, y0, x1 - x0, y1 - y0))
     kernel = np.ones((2 * ring + 1, 2 * ring + 1), np.uint8)
     around = cv2.dilate(inside.astype(np.uint8), kernel).astype(bool) & ~inside
-    roi = hsv[y0:y1, x0:x1]
+    roi = hsv[y0 - oy:y1 - oy, x0 - ox:x1 - ox]
     if not inside.any():
         return np.array([0.0, 0.0, 0.0, float(inner)])
     value_in = float(roi[..., 2][inside].mean()) / 255.0
@@ -95,6 +107,8 @@ def appearance_features(contour: np.ndarray, hsv: np.ndarray, inner: bool = Fals
     return np.array([value_in, sat_in, value_in - value_out, float(inner)])
 
 
-def shape_features(contour: np.ndarray, hsv: np.ndarray, inner: bool = False) -> np.ndarray:
-    """The full feature vector (len(FEATURE_NAMES)) of a contour in an HSV image."""
-    return np.concatenate([geometric_features(contour), appearance_features(contour, hsv, inner)])
+def shape_features(contour: np.ndarray, hsv: np.ndarray, inner: bool = False,
+                   origin: tuple[int, int] = (0, 0)) -> np.ndarray:
+    """The full feature vector (len(FEATURE_NAMES)) of a contour in an HSV image (or window, see
+    `appearance_features`)."""
+    return np.concatenate([geometric_features(contour), appearance_features(contour, hsv, inner, origin)])

@@ -69,42 +69,67 @@ def _inside(point: tuple[float, float], blob: Blob) -> bool:
     return 0 <= u < w and 0 <= v < h and bool(blob.region[v, u])
 
 
-def _darkening(hole: Blob, hsv: np.ndarray) -> float:
-    """How much darker (V, 0-1) a hole's pixels are than the mask pixels just around it."""
+#: the ring [px] around a hole whose value `_darkening` compares the hole's with
+HOLE_RING_PX = 3
+
+
+def _darkening(hole: Blob, hsv: np.ndarray, origin: tuple[int, int] = (0, 0)) -> float:
+    """How much darker (V, 0-1) a hole's pixels are than the mask pixels just around it
+    (`hsv` may be a window of the frame whose pixel [0, 0] is image pixel `origin`)."""
     x, y, w, h = hole.bbox
-    pad = 3
-    x0, y0 = max(x - pad, 0), max(y - pad, 0)
-    x1, y1 = min(x + w + pad, hsv.shape[1]), min(y + h + pad, hsv.shape[0])
+    ox, oy = origin
+    pad = HOLE_RING_PX
+    x0, y0 = max(x - pad, ox), max(y - pad, oy)
+    x1, y1 = min(x + w + pad, ox + hsv.shape[1]), min(y + h + pad, oy + hsv.shape[0])
     inside = np.zeros((y1 - y0, x1 - x0), bool)
     inside[y - y0:y - y0 + h, x - x0:x - x0 + w] = hole.region
     ring = cv2.dilate(inside.astype(np.uint8), np.ones((2 * pad + 1, 2 * pad + 1), np.uint8)).astype(bool) & ~inside
-    value = hsv[y0:y1, x0:x1, 2]
+    value = hsv[y0 - oy:y1 - oy, x0 - ox:x1 - ox, 2]
     if not ring.any():
         return 0.0
     return float(value[ring].mean() - value[inside].mean()) / 255.0
+
+
+def mask_blobs(hsv: np.ndarray, params: DetectorParams = DetectorParams(),
+               colours: tuple[ColourClass, ...] | None = None, origin: tuple[int, int] = (0, 0),
+               image_shape: tuple[int, int] | None = None, scratch: FrameScratch | None = None) -> list[Blob]:
+    """Every blob of the colours' masks (default `params.colours`), before the hole and carrier rules.
+
+    `hsv` is the frame's, or a window of it whose pixel [0, 0] is image pixel `origin` in a frame
+    of `image_shape` (H, W); the blobs are in image pixels.
+    """
+    windows = segment_windows(hsv, params.colours if colours is None else colours, params.morphology, origin,
+                              image_shape, scratch)
+    return blobs_from_windows(windows, params.min_area, params.max_area, params.holes, params.drop_border)
+
+
+def select_candidates(blobs: list[Blob], hsv: np.ndarray, params: DetectorParams = DetectorParams(),
+                      origin: tuple[int, int] = (0, 0)) -> list[Blob]:
+    """The blobs the detector classifies: holes darker than their rim, and regions that carry no hole
+    of their own colour (`hsv` and `origin` as for `mask_blobs`)."""
+    holes = [b for b in blobs if b.hole and _darkening(b, hsv, origin) >= params.hole_min_darkening]
+    blobs = [b for b in blobs if not b.hole or b in holes]
+    carriers = {id(o) for o in blobs if not o.hole for h in holes
+                if h.colour == o.colour and h.area >= params.carrier_hole_fraction * o.area and _inside(h.centroid, o)}
+    return [b for b in blobs if id(b) not in carriers]
 
 
 def candidate_blobs(image_bgr: np.ndarray, params: DetectorParams = DetectorParams(),
                     scratch: FrameScratch | None = None) -> tuple[list[Blob], np.ndarray]:
     """The blobs the detector classifies (carriers removed), and the frame's HSV image (in `scratch` if given)."""
     hsv = to_hsv(image_bgr, scratch)
-    windows = segment_windows(hsv, params.colours, params.morphology, scratch=scratch)
-    blobs = blobs_from_windows(windows, params.min_area, params.max_area, params.holes, params.drop_border)
-    holes = [b for b in blobs if b.hole and _darkening(b, hsv) >= params.hole_min_darkening]
-    blobs = [b for b in blobs if not b.hole or b in holes]
-    carriers = {id(o) for o in blobs if not o.hole for h in holes
-                if h.colour == o.colour and h.area >= params.carrier_hole_fraction * o.area and _inside(h.centroid, o)}
-    return [b for b in blobs if id(b) not in carriers], hsv
+    return select_candidates(mask_blobs(hsv, params, scratch=scratch), hsv, params), hsv
 
 
-def top_face(blob: Blob, hsv: np.ndarray, contrast: float = 0.15) -> Blob | None:
+def top_face(blob: Blob, hsv: np.ndarray, contrast: float = 0.15, origin: tuple[int, int] = (0, 0)) -> Blob | None:
     """The blob cut down to its brightest face, or None when it shows a single face.
 
     The region's value (V) is split by Otsu's threshold (the midpoint of a blurred edge between
-    a lit face and a shaded one); the face is the largest connected part above it.
+    a lit face and a shaded one); the face is the largest connected part above it. `hsv` may be
+    a window of the frame whose pixel [0, 0] is image pixel `origin` (holding the blob).
     """
     x, y, w, h = blob.bbox
-    value = hsv[y:y + h, x:x + w, 2]
+    value = hsv[y - origin[1]:y - origin[1] + h, x - origin[0]:x - origin[0] + w, 2]
     inside = value[blob.region]
     if inside.size < 16:
         return None
@@ -127,27 +152,43 @@ def top_face(blob: Blob, hsv: np.ndarray, contrast: float = 0.15) -> Blob | None
                 (fx + x, fy + y, fw, fh), region, blob.hole)
 
 
-def feature_matrix(blobs: list[Blob], hsv: np.ndarray) -> np.ndarray:
-    """(len(blobs), len(FEATURE_NAMES)) features of the blobs in an HSV frame."""
+def feature_matrix(blobs: list[Blob], hsv: np.ndarray, origin: tuple[int, int] = (0, 0)) -> np.ndarray:
+    """(len(blobs), len(FEATURE_NAMES)) features of the blobs in an HSV frame (or window at `origin`)."""
     if not blobs:
         return np.zeros((0, len(FEATURE_NAMES)))
-    return np.array([shape_features(b.contour, hsv, b.hole) for b in blobs])
+    return np.array([shape_features(b.contour, hsv, b.hole, origin) for b in blobs])
+
+
+def describe(blobs: list[Blob], hsv: np.ndarray, image_bgr: np.ndarray, classifier: ShapeClassifier,
+             params: DetectorParams = DetectorParams(), orientation: OrientationFn | None = None,
+             origin: tuple[int, int] = (0, 0),
+             wanted: Callable[[Blob, str], bool] | None = None) -> list[tuple[Blob, Detection]]:
+    """Classify candidate blobs (one SVM call for all), cut cubes to their top face and orient them.
+
+    Returns (candidate blob, detection) pairs in the blobs' order; with `wanted`, only the pairs of
+    the (blob, label)s it accepts are refined, oriented and returned. `image_bgr` is the whole
+    frame (the orientation hook's), `hsv` the frame's HSV or a window of it at `origin`.
+    """
+    labels = classifier.predict(feature_matrix(blobs, hsv, origin))
+    out = []
+    for blob, label in zip(blobs, labels, strict=True):
+        if wanted is not None and not wanted(blob, label):
+            continue
+        face = blob
+        if label in params.top_face_labels:
+            face = top_face(blob, hsv, params.top_face_contrast, origin) or blob
+        angle = orientation(face, label, image_bgr) if orientation is not None else None
+        if angle is not None and not math.isfinite(angle):
+            angle = None
+        out.append((blob, Detection(label, face.colour, face.centroid, face.contour, face.area, angle)))
+    return out
 
 
 def detect(image_bgr: np.ndarray, classifier: ShapeClassifier, params: DetectorParams = DetectorParams(),
            orientation: OrientationFn | None = None, scratch: FrameScratch | None = None) -> list[Detection]:
     """Detections of one BGR frame, in the order of the colour classes (`scratch`: reusable work buffers)."""
     blobs, hsv = candidate_blobs(image_bgr, params, scratch or FrameScratch())
-    labels = classifier.predict(feature_matrix(blobs, hsv))
-    out = []
-    for blob, label in zip(blobs, labels, strict=True):
-        if label in params.top_face_labels:
-            blob = top_face(blob, hsv, params.top_face_contrast) or blob
-        angle = orientation(blob, label, image_bgr) if orientation is not None else None
-        if angle is not None and not math.isfinite(angle):
-            angle = None
-        out.append(Detection(label, blob.colour, blob.centroid, blob.contour, blob.area, angle))
-    return out
+    return [d for _blob, d in describe(blobs, hsv, image_bgr, classifier, params, orientation)]
 
 
 #: the labels `projection_orientation` orients: square outlines, reported in [-45, 45] deg by eq. 5
