@@ -16,6 +16,7 @@ from control.vision.orientation import (
 from control.vision.pipeline import Detection, DetectorParams, ShapeDetector, detect
 from control.vision.segmentation import ColourClass, segment
 from control.vision.sfra import SfraDetection, SfraParams, sfra, svm_fra
+from control.vision.tracking import TrackedDetector
 
 __all__ = [
     "FEATURE_NAMES",
@@ -31,6 +32,7 @@ __all__ = [
     "SfraParams",
     "ShapeClassifier",
     "ShapeDetector",
+    "TrackedDetector",
     "blobs_from_masks",
     "boundary_points",
     "detect",
