@@ -11,11 +11,15 @@ binary moments m10/m00, m01/m00 of the filled region (pixel centres at integer (
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 
 import cv2
 import numpy as np
+
+from control.vision.segmentation import MaskWindow
+
+_SQUARE5 = np.ones((5, 5), np.uint8)
 
 
 @dataclass(frozen=True, eq=False)
@@ -59,15 +63,21 @@ def touches_border(bbox: tuple[int, int, int, int], shape: tuple[int, ...]) -> b
 
 
 def find_blobs(mask: np.ndarray, colour: str, min_area: float = 60.0, max_area: float = math.inf,
-               holes: bool = True, drop_border: bool = False) -> list[Blob]:
+               holes: bool = True, drop_border: bool = False, origin: tuple[int, int] = (0, 0),
+               image_shape: tuple[int, int] | None = None) -> list[Blob]:
     """Blobs of one binary mask whose pixel area is in [min_area, max_area] [px^2].
 
     Outer regions include their holes; a hole blob is the background pixels inside an inner
-    border. `drop_border` discards blobs touching the image edge (cut-off objects).
+    border. `drop_border` discards blobs touching the image edge (cut-off objects). The mask may
+    be a window of the image whose pixel [0, 0] is image pixel `origin` (x, y), in an image of
+    `image_shape` (H, W; default the mask's own): the blobs are then in image pixels, exactly as
+    `find_blobs` of the image-sized mask gives them when the image is 0 around the window.
     """
     binary = (mask > 0).astype(np.uint8)
+    shape = binary.shape if image_shape is None else image_shape
+    ox, oy = origin
     mode = cv2.RETR_CCOMP if holes else cv2.RETR_EXTERNAL
-    contours, hierarchy = cv2.findContours(binary, mode, cv2.CHAIN_APPROX_NONE)
+    contours, hierarchy = cv2.findContours(binary, mode, cv2.CHAIN_APPROX_NONE, offset=(ox, oy))
     if hierarchy is None:
         return []
     blobs: list[Blob] = []
@@ -77,15 +87,15 @@ def find_blobs(mask: np.ndarray, colour: str, min_area: float = 60.0, max_area: 
         x, y, w, h = bbox
         if w * h < min_area:
             continue
-        if drop_border and touches_border(bbox, binary.shape):  # type: ignore[arg-type]
+        if drop_border and touches_border(bbox, shape):  # type: ignore[arg-type]
             continue
-        region = fill_contour(contour, bbox)
+        region = fill_contour(contour, bbox)  # type: ignore[arg-type]
         if is_hole:  # the inner border runs on the mask's pixels: keep only the hole's own
-            region &= binary[y:y + h, x:x + w] == 0
+            region &= binary[y - oy:y - oy + h, x - ox:x - ox + w] == 0
         area = float(np.count_nonzero(region))
         if not min_area <= area <= max_area:
             continue
-        centroid = region_centroid(region, bbox)
+        centroid = region_centroid(region, bbox)  # type: ignore[arg-type]
         if centroid is None:
             continue
         blobs.append(Blob(colour, contour, area, centroid, bbox, region, is_hole))  # type: ignore[arg-type]
@@ -97,6 +107,23 @@ def blobs_from_masks(masks: Mapping[str, np.ndarray], min_area: float = 60.0, ma
     """`find_blobs` over every colour's mask, in the masks' order."""
     return [b for name, mask in masks.items()
             for b in find_blobs(mask, name, min_area, max_area, holes, drop_border)]
+
+
+def blobs_from_windows(windows: Iterable[MaskWindow], min_area: float = 60.0, max_area: float = math.inf,
+                       holes: bool = True, drop_border: bool = False) -> list[Blob]:
+    """`find_blobs` over every colour's mask window (`segment_windows`), in image pixels, in the windows' order."""
+    return [b for w in windows
+            for b in find_blobs(w.mask, w.colour, min_area, max_area, holes, drop_border, w.origin, w.image_shape)]
+
+
+def _mean_colour(pixels: np.ndarray, where: np.ndarray) -> np.ndarray:
+    """Mean colour (float64, per channel) of the uint8 pixels where the uint8 mask `where` is non-zero.
+
+    The exact integer sum divided by the count: what numpy's float64 mean of the same pixels gives
+    (a float64 sum of integers is exact in any order), at a fraction of its cost on 3-channel rows.
+    """
+    sums = cv2.sumElems(cv2.bitwise_and(pixels, pixels, mask=where))
+    return np.array(sums[:pixels.shape[2]], np.float64) / float(cv2.countNonZero(where))
 
 
 def soft_region(image_bgr: np.ndarray, blob: Blob, pad: int = 4) -> tuple[np.ndarray, tuple[int, int]]:
@@ -115,18 +142,20 @@ def soft_region(image_bgr: np.ndarray, blob: Blob, pad: int = 4) -> tuple[np.nda
     x0, y0, x1, y1 = max(x - pad, 0), max(y - pad, 0), min(x + w + pad, width), min(y + h + pad, height)
     inside = np.zeros((y1 - y0, x1 - x0), np.uint8)
     inside[y - y0:y - y0 + h, x - x0:x - x0 + w] = blob.region
-    near = cv2.dilate(inside, np.ones((5, 5), np.uint8)) > 0
-    core = cv2.erode(inside, np.ones((5, 5), np.uint8)) > 0
-    ring = (cv2.dilate(inside, np.ones((2 * pad + 1, 2 * pad + 1), np.uint8)) > 0) & ~near
+    near = cv2.dilate(inside, _SQUARE5)
+    core = cv2.erode(inside, _SQUARE5)
+    ring = cv2.subtract(cv2.dilate(inside, np.ones((2 * pad + 1, 2 * pad + 1), np.uint8)), near)
     hard = inside.astype(np.float64)
-    if not core.any() or not ring.any():
+    if not cv2.countNonZero(core) or not cv2.countNonZero(ring):
         return hard, (x0, y0)
-    pixels = image_bgr[y0:y1, x0:x1].astype(np.float64)
-    fg, bg = pixels[core].mean(axis=0), pixels[ring].mean(axis=0)
+    crop = image_bgr[y0:y1, x0:x1]
+    fg, bg = _mean_colour(crop, core), _mean_colour(crop, ring)
     direction = fg - bg
     norm2 = float(direction @ direction)
     if norm2 < 10.0 ** 2:  # under ~10 grey levels apart: no usable edge contrast
         return hard, (x0, y0)
-    alpha = np.clip(((pixels - bg) @ direction) / norm2, 0.0, 1.0)
-    alpha[~near] = 0.0
+    # pixel - bg per channel (IEEE subtraction, as numpy's broadcast gives it, without its 3-wide inner loop)
+    offset = cv2.subtract(crop.astype(np.float64), (float(bg[0]), float(bg[1]), float(bg[2]), 0.0))
+    alpha = np.clip((offset @ direction) / norm2, 0.0, 1.0)
+    alpha[near == 0] = 0.0
     return alpha, (x0, y0)
