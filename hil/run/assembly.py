@@ -105,7 +105,7 @@ def run_bench(bench: BenchConfig, scenario: ScenarioConfig, out: Path, *, seed: 
         except ValueError as exc:  # e.g. a model file that does not fit this arm: before the arm moves
             raise RunError(f"{scenario.path}: [controller]: {exc}") from None
         detector = getattr(job, "detector", None)
-        tracked = None if detector is None else target_detector(detector)
+        tracked = None if detector is None else target_detector(detector, bench.reference_pixel)
         vision = None
         if use_realtime and tracked is not None:
             # a detection never delays a period on the wall clock; lockstep keeps it in the period

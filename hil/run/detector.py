@@ -9,8 +9,9 @@ from typing import TextIO
 from control.controllers import Controller
 from control.vision.classifier import ModelError, ShapeClassifier
 from control.vision.pipeline import ShapeDetector
+from control.vision.tracking import TrackedDetector
 from hil.run.config import BenchConfig
-from hil.run.vision_worker import FilteredDetector, TargetDetector
+from hil.run.vision_worker import TargetDetector
 
 
 def load_detector(bench: BenchConfig, controller: type[Controller], err: TextIO, may_train: bool) -> ShapeDetector:
@@ -41,6 +42,8 @@ def load_shape_model(bench: BenchConfig, labels: str, err: TextIO, may_train: bo
     return model
 
 
-def target_detector(detector: ShapeDetector) -> TargetDetector:
-    """The gripper camera's detector of one object at a time, on `detector`'s model and parameters."""
-    return FilteredDetector(detector)
+def target_detector(detector: ShapeDetector, anchor: tuple[float, float] | None = None) -> TargetDetector:
+    """The gripper camera's detector of one object at a time, on `detector`'s model and parameters: tracked in
+    a window around where it was last seen, the whole frame when it is lost (control/vision/tracking.py,
+    exactly the full frame's detections); `anchor` (the controller's reference pixel) picks the first."""
+    return TrackedDetector(detector, anchor=anchor)
