@@ -43,6 +43,10 @@ def test_a_sphere_and_a_cube_are_placed_visiting_every_state(tmp_path: Path) -> 
     assert sa["objects_total"] == 2 and sa["objects_placed"] == 2 and not sa["faults"], sa
     assert all(p["correct"] and p["hole"].startswith(p["object"].split("_")[0]) for p in sa["placements"])
     assert sa["sim_time_s"] / sa["wall_time_s"] > 1.0  # faster than real time
+    stages = sa["stage_seconds"]  # where the wall time went (hil/run/stage_times.py)
+    assert set(stages) == {"render", "vision", "driver", "control", "plant", "recording", "other"}
+    assert all(stages[k] > 0 for k in ("render", "vision", "driver", "control", "recording")), stages
+    assert sum(stages.values()) == pytest.approx(sa["wall_time_s"], abs=0.01 + 0.01 * sa["wall_time_s"])
     states = [m.message.message for m in read_recording(tmp_path / "a.mcap").messages["/events"]]
     assert any("ALIGN_WITH_HOLE ->" in e for e in states) and any("ALIGN_WITH_HOLE skipped" in e for e in states)
 

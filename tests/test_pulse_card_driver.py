@@ -225,22 +225,37 @@ def test_random_corruption_at_a_realistic_rate_is_absorbed(arm_entry: dict[str, 
         driver.close()
 
 
-def test_watchdog_latches_and_clear_fault_recovers(arm_entry: dict[str, Any], emulator: PulseCardEmulator) -> None:
+def test_watchdog_latches_and_clear_fault_recovers(arm_entry: dict[str, Any]) -> None:
+    with PulseCardEmulator(n_axes=AXES, mode="realtime") as emulator:
+        driver = _driver(arm_entry, emulator.device_path, watchdog=0.1)
+        driver.configure()
+        driver.enable()
+        driver.write(np.full(5, 0.01), TS)
+        time.sleep(0.35)
+        with pytest.raises(DeviceFault, match="watchdog") as info:
+            driver.write(np.full(5, 0.02), TS)
+        assert "watchdog" in info.value.faults
+        assert driver.state is Lifecycle.ERROR
+        assert driver.read().faults == ("watchdog",)
+        driver.recover()
+        assert driver.state is Lifecycle.INACTIVE
+        driver.enable()
+        driver.write(np.full(5, 0.02), TS)
+        assert driver.read().faults == ()
+        driver.close()
+
+
+def test_a_lockstep_card_is_enabled_without_its_watchdog(arm_entry: dict[str, Any], emulator: PulseCardEmulator) -> None:
+    """Between a lockstep card's requests nothing moves: a host slower than the watchdog (a loaded machine)
+    is no hazard, and the driver enables it with the watchdog off."""
     driver = _driver(arm_entry, emulator.device_path, watchdog=0.1)
     driver.configure()
     driver.enable()
+    assert emulator.card.watchdog_ms == 0
     driver.write(np.full(5, 0.01), TS)
-    time.sleep(0.35)
-    with pytest.raises(DeviceFault, match="watchdog") as info:
-        driver.write(np.full(5, 0.02), TS)
-    assert "watchdog" in info.value.faults
-    assert driver.state is Lifecycle.ERROR
-    assert driver.read().faults == ("watchdog",)
-    driver.recover()
-    assert driver.state is Lifecycle.INACTIVE
-    driver.enable()
+    time.sleep(0.3)  # three watchdogs of host silence
     driver.write(np.full(5, 0.02), TS)
-    assert driver.read().faults == ()
+    assert driver.read().faults == () and driver.state is Lifecycle.ACTIVE
     driver.close()
 
 

@@ -348,7 +348,11 @@ class PulseCardDriver(ArmDriver):
         self._poll_status()
 
     def _on_enable(self) -> None:
-        watchdog_ms = min(65535, round(self.config.watchdog * 1000))
+        # A lockstep card (an emulated bench's) runs each segment to its end as it is queued: between two
+        # requests nothing moves, so host silence is no hazard there, only the host's speed (a loaded
+        # machine, a first model load), and its wall-clock watchdog would stop a healthy run. Off.
+        lockstep = self.identity is not None and self.identity.lockstep
+        watchdog_ms = 0 if lockstep else min(65535, round(self.config.watchdog * 1000))
         self._request(Command.ENABLE, encode_enable(True, watchdog_ms))
         status = self._poll_status()
         self._check_faults(status)
