@@ -13,7 +13,7 @@ from hil.run.config_files import BenchConfigError
 
 #: sub-command modules, in the order `hil --help` lists them
 COMMANDS = ("demo", "run", "devices", "emulate", "benchmarks", "conformance", "shapes", "train", "recordings",
-            "experiment", "faults")
+            "experiment", "faults", "campaign")
 
 
 def _version() -> str:
