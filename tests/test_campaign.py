@@ -156,6 +156,29 @@ def test_a_failed_run_is_a_row_with_its_fault_and_the_aggregate_lists_every_fail
     assert "seed 4 fault none: failed (pulse_card: joint 2 stalled (period 300)): hil replay " in lines
 
 
+def test_each_fault_plan_runs_every_seed_and_has_its_own_rows(tmp_path: Path,
+                                                               capsys: pytest.CaptureFixture[str]) -> None:
+    plans = []
+    for name, fault in (("stall", "stall"), ("pulled", "unplug")):
+        plans.append(tmp_path / f"{name}.toml")
+        plans[-1].write_text(f'[faults]\n[[faults.at]]\nperiod = 20\nfault = "{fault}"\n'
+                             + ('joint = "elbow"\n' if fault == "stall" else ""))
+    out = tmp_path / "campaign"
+    args = ["campaign", str(_scenario(tmp_path)), "--seeds", "0-1", "--faults", str(plans[0]), "--faults",
+            str(plans[1]), "--out", str(out), "--runner", "campaign_runners:fake"]
+    assert main(args) == 0
+    text = capsys.readouterr().out
+    rows = read_csv(out / "campaign.csv")
+    assert [(r.fault, r.seed) for r in rows] == [("stall", 0), ("stall", 1), ("pulled", 0), ("pulled", 1)]
+    assert all((out / "runs" / r.fault / f"seed-{r.seed:04d}.json").is_file() for r in rows)
+    assert "  fault stall: 2/2 ok" in text and "  fault pulled: 2/2 ok" in text
+    manifest = json.loads((out / "campaign.json").read_text())
+    assert [f["name"] for f in manifest["faults"]] == ["stall", "pulled"] and manifest["seeds"] == "0-1"
+    twice = ["campaign", str(_scenario(tmp_path)), "--seeds", "0", "--faults", str(plans[0]), "--faults",
+             str(plans[0]), "--out", str(tmp_path / "c2")]
+    assert main(twice) == 2 and "two fault plans named 'stall'" in capsys.readouterr().err
+
+
 # --- resume --------------------------------------------------------------------------------------------
 def _log(out: Path) -> list[str]:
     path = out / "starts.log"
@@ -297,6 +320,17 @@ def test_resuming_into_a_directory_of_another_campaign_is_refused(tmp_path: Path
     (tmp_path / "stray" / "campaign.json").write_text("{}")
     assert main(["campaign", str(_scenario(tmp_path)), *base[:2], "--out", str(tmp_path / "stray")]) == 2
     assert "campaign.json is not a campaign manifest" in capsys.readouterr().err
+
+
+def test_a_fault_plan_the_bench_cannot_produce_is_refused_before_any_run(tmp_path: Path,
+                                                                         capsys: pytest.CaptureFixture[str]) -> None:
+    plan = tmp_path / "melt.toml"
+    plan.write_text('[faults]\n[[faults.at]]\nperiod = 20\nfault = "melt"\njoint = "elbow"\n')
+    code = main(["campaign", str(_scenario(tmp_path)), "--seeds", "0-9", "--faults", str(plan), "--out",
+                 str(tmp_path / "c"), "--runner", "campaign_runners:fake"])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1 and "cannot produce 'melt'" in err
+    assert not (tmp_path / "c").exists()
 
 
 def test_a_missing_ray_is_one_line_saying_what_to_install(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,

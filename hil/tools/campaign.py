@@ -15,6 +15,15 @@ of the seeds asked for this time, all read from the recorded rows.
 
 A run that raises, or whose process dies, is a crashed row; one that gives no result within
 `spec.timeout_s` (default: `default_timeout`) is killed and is a hung row; the campaign goes on.
+
+Where runs execute, and why: each in a child process, so that a segfault or a hang is killed and
+recorded instead of taking the campaign with it. A fresh interpreter importing the bench takes
+2.6-4.3 s here (median 3.5 s, `benchmarks/campaign.py: import_overhead_s`) against about 5 s for a
+one-object run and 70 s for the 8-object one, so the workers are persistent: each imports once and
+runs many seeds, and the parent kills and replaces a worker whose run passes its deadline (details:
+campaign_pool.py). On Ray each run is one task and the driver writes what the task returns, so DIR
+need not be shared with the cluster (campaign_ray.py). Runs are lockstep whatever the bench file's
+clock, on emulated benches only (a physical arm cannot be run many times at once).
 """
 
 from __future__ import annotations
@@ -132,17 +141,20 @@ def fault_names(plans: Sequence[Path]) -> list[tuple[str, Path | None]]:
 
 
 def check_inputs(spec: CampaignSpec) -> float:
-    """Load the scenario, bench and fault plans as `hil run` would (BenchConfigError, one line, if any is bad),
-    refuse a physical bench; the per-run limit [s]."""
+    """Load the scenario, bench and fault plans as `hil run` would, and check each plan against the bench's
+    emulated arm (BenchConfigError, one line, if any is bad: before any run, not in every run); refuse a
+    physical bench; the per-run limit [s]."""
     from hil.run.config import load_bench, load_scenario
     from hil.run.fault_plan import load_fault_plan
+    from sim_backends.emulated_arm import make_emulated_arm
 
     load_scenario(spec.scenario)
     bench = load_bench(spec.bench)
     if not bench.emulated:
         raise CampaignError(f"--bench {bench.path}: a {bench.kind} bench; a campaign runs emulated benches only")
+    arm = make_emulated_arm(bench.driver)  # built, never started: only its faults and joints are read
     for plan in spec.faults:
-        load_fault_plan(plan)
+        load_fault_plan(plan).check(arm.FAULTS, list(arm.joint_names))
     if not spec.seeds:
         raise CampaignError("no seeds to run")
     if any(s < 0 for s in spec.seeds):
