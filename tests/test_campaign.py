@@ -333,6 +333,16 @@ def test_a_fault_plan_the_bench_cannot_produce_is_refused_before_any_run(tmp_pat
     assert not (tmp_path / "c").exists()
 
 
+def test_ray_taking_the_scenario_as_its_address_is_one_line(tmp_path: Path,
+                                                             capsys: pytest.CaptureFixture[str]) -> None:
+    """`--ray` takes an optional ADDRESS, so a SCENARIO after it is taken for one: argparse's one line."""
+    with pytest.raises(SystemExit) as exc:
+        main(["campaign", "--seeds", "0", "--out", str(tmp_path / "c"), "--ray", str(_scenario(tmp_path))])
+    assert exc.value.code == 2
+    assert capsys.readouterr().err == ("hil campaign: error: the following arguments are required: SCENARIO "
+                                       "(see 'hil campaign --help')\n")
+
+
 def test_a_missing_ray_is_one_line_saying_what_to_install(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
                                                           capsys: pytest.CaptureFixture[str]) -> None:
     monkeypatch.setitem(sys.modules, "ray", None)  # import ray raises ImportError
@@ -340,6 +350,7 @@ def test_a_missing_ray_is_one_line_saying_what_to_install(tmp_path: Path, monkey
                  "--runner", "campaign_runners:fake"])
     assert code == 2
     assert capsys.readouterr().err == "hil campaign: Ray is not installed: pip install 'visual-servo-hil[ray]'\n"
+    assert not (tmp_path / "c").exists()
 
 
 def test_without_matplotlib_the_plot_is_skipped_in_one_line(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,

@@ -197,6 +197,10 @@ def run_campaign(spec: CampaignSpec, out_dir: Path, workers: int | None = None, 
     if workers is not None and workers < 1:
         raise CampaignError(f"--workers {workers}: must be >= 1")
     resolve_runner(runner)  # a runner that cannot be loaded is refused here, not in every worker
+    if ray_address is not None:
+        from hil.tools.campaign_ray import import_ray
+
+        import_ray()  # without Ray: one line, before the directory is made
     store = CampaignStore(Path(out_dir))
     bench_file = Path(spec.bench) if spec.bench is not None else _default_bench()
     identity = Identity(Path(spec.scenario), bench_file, tuple(fault_names(spec.faults)), runner_name(runner))

@@ -157,7 +157,12 @@ def execute_pool(runs: Sequence[Run], runner_ref: RunnerRef, workers: int, timeo
         while pending or any(w.run is not None for w in pool):
             for w in pool:
                 if w.ready and w.run is None and pending:
-                    w.send(pending.popleft())
+                    run = pending.popleft()
+                    try:
+                        w.send(run)
+                    except OSError:  # it died idle: the run goes back, the worker is replaced below
+                        w.run = None
+                        pending.appendleft(run)
             now = time.monotonic()
             deadlines = [w.started + timeout_s if w.run is not None else w.spawned + STARTUP_TIMEOUT_S
                          for w in pool if w.run is not None or not w.ready]
