@@ -343,6 +343,20 @@ def test_ray_taking_the_scenario_as_its_address_is_one_line(tmp_path: Path,
                                        "(see 'hil campaign --help')\n")
 
 
+def test_a_ray_address_nobody_listens_on_is_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    pytest.importorskip("ray")
+    import socket
+
+    with socket.socket() as free:  # a port nothing listens on
+        free.bind(("127.0.0.1", 0))
+        port = free.getsockname()[1]
+    code = main(["campaign", str(_scenario(tmp_path)), "--seeds", "0", "--ray", f"127.0.0.1:{port}", "--out",
+                 str(tmp_path / "c"), "--runner", "campaign_runners:fake"])
+    err = capsys.readouterr().err
+    assert code == 2 and err == f"hil campaign: --ray 127.0.0.1:{port}: cannot connect (Connection refused)\n"
+    assert not (tmp_path / "c").exists()
+
+
 def test_a_missing_ray_is_one_line_saying_what_to_install(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
                                                           capsys: pytest.CaptureFixture[str]) -> None:
     monkeypatch.setitem(sys.modules, "ray", None)  # import ray raises ImportError

@@ -197,10 +197,13 @@ def run_campaign(spec: CampaignSpec, out_dir: Path, workers: int | None = None, 
     if workers is not None and workers < 1:
         raise CampaignError(f"--workers {workers}: must be >= 1")
     resolve_runner(runner)  # a runner that cannot be loaded is refused here, not in every worker
-    if ray_address is not None:
-        from hil.tools.campaign_ray import import_ray
+    if ray_address is not None:  # without Ray, or with a cluster nobody answers for: one line, before DIR is made
+        from hil.tools.campaign_ray import LOCAL, import_ray, unreachable
 
-        import_ray()  # without Ray: one line, before the directory is made
+        import_ray()
+        why = "" if ray_address == LOCAL else unreachable(ray_address)
+        if why:
+            raise CampaignError(f"--ray {ray_address}: cannot connect ({why})")
     store = CampaignStore(Path(out_dir))
     bench_file = Path(spec.bench) if spec.bench is not None else _default_bench()
     identity = Identity(Path(spec.scenario), bench_file, tuple(fault_names(spec.faults)), runner_name(runner))

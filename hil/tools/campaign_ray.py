@@ -21,6 +21,7 @@ Ray is imported here only, when asked for: without it, `CampaignError` says what
 from __future__ import annotations
 
 import os
+import socket
 import sys
 import tempfile
 import time
@@ -34,6 +35,7 @@ from hil.tools.campaign_run import CampaignError, Outcome, Run, RunnerRef, error
 LOCAL = "local"
 """`ray_address` for a local Ray started (and shut down) by the campaign: `ray.init(num_cpus=workers)`."""
 MISSING = "Ray is not installed: pip install 'visual-servo-hil[ray]'"
+CONNECT_TIMEOUT_S = 5.0
 START_LIMIT_S = 300.0
 """A task that has not started this long after its submission is cancelled (a hung row)."""
 
@@ -76,11 +78,27 @@ def connect(ray: Any, address: str, workers: int | None) -> bool:
         ray.init(num_cpus=workers or os.cpu_count() or 1, include_dashboard=False, log_to_driver=False,
                  runtime_env={"env_vars": {"PYTHONPATH": path}})
         return True
+    why = unreachable(address)
+    if why:
+        raise CampaignError(f"--ray {address}: cannot connect ({why})")
     try:
         ray.init(address=address, log_to_driver=False)
     except (ConnectionError, ValueError, RuntimeError) as exc:
         raise CampaignError(f"--ray {address}: cannot connect ({exc})") from None
     return False
+
+
+def unreachable(address: str, timeout_s: float = CONNECT_TIMEOUT_S) -> str:
+    """Why a "host:port" (or "ray://host:port") address takes no TCP connection within `timeout_s`; "" when it
+    does, or for another form ("auto"). `ray.init` would otherwise retry an unreachable one for minutes."""
+    host, sep, port = address.removeprefix("ray://").rpartition(":")
+    if not sep or not host or not port.isdigit():
+        return ""
+    try:
+        with socket.create_connection((host.strip("[]"), int(port)), timeout=timeout_s):
+            return ""
+    except OSError as exc:
+        return exc.strerror or type(exc).__name__
 
 
 def execute_ray(runs: Sequence[Run], runner_ref: RunnerRef, workers: int | None, timeout_s: float,
