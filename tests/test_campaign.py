@@ -39,17 +39,16 @@ def _scenario(directory: Path, text: str = ONE_OBJECT, name: str = "one_object.t
 
 
 def _tolerant_bench(directory: Path) -> Path:
-    """The built-in pulse-card bench, its card's watchdog 5 s instead of 0.5 s and each reply try 0.5 s instead
-    of 0.05 s: both run on the wall clock even in lockstep, and two concurrent runs on a loaded two-core
-    machine (Ray's own processes beside them) can stall a run's loop that long: a watchdog trip or a lost
-    reply is then the bench's behaviour under load, not the campaign's, and would make these tests flaky."""
+    """The built-in pulse-card bench, each reply try 0.5 s instead of 0.05 s: a try runs on the wall clock even
+    in lockstep, and two concurrent runs on a loaded two-core machine (Ray's own processes beside them) can
+    stall a run's loop that long: a lost reply is then the bench's behaviour under load, not the campaign's,
+    and would make these tests flaky. (The card's watchdog is off in lockstep.)"""
     from hil.run.config_files import builtin_config
 
     text = builtin_config("pulse_card_5dof.toml").read_text()
-    assert "watchdog = 0.5 " in text and "reply_timeout = 0.05 " in text
+    assert "reply_timeout = 0.05 " in text
     path = directory / "tolerant_bench.toml"
-    path.write_text(text.replace("watchdog = 0.5 ", "watchdog = 5.0 ").replace("reply_timeout = 0.05 ",
-                                                                               "reply_timeout = 0.5 "))
+    path.write_text(text.replace("reply_timeout = 0.05 ", "reply_timeout = 0.5 "))
     return path
 
 

@@ -245,7 +245,8 @@ def test_watchdog_latches_and_clear_fault_recovers(arm_entry: dict[str, Any]) ->
         driver.close()
 
 
-def test_a_lockstep_card_is_enabled_without_its_watchdog(arm_entry: dict[str, Any], emulator: PulseCardEmulator) -> None:
+def test_a_lockstep_card_is_enabled_without_its_watchdog(arm_entry: dict[str, Any],
+                                                         emulator: PulseCardEmulator) -> None:
     """Between a lockstep card's requests nothing moves: a host slower than the watchdog (a loaded machine)
     is no hazard, and the driver enables it with the watchdog off."""
     driver = _driver(arm_entry, emulator.device_path, watchdog=0.1)

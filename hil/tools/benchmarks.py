@@ -10,6 +10,7 @@ from typing import TextIO
 
 from benchmarks import (
     bench_run,
+    campaign,
     can_bus,
     controller_step,
     cube_angle,
@@ -105,6 +106,11 @@ BENCHMARKS: dict[str, tuple[Callable[[bool], dict[str, float]], str]] = {
                                     bench=builtin_config("can_5dof.toml")),
         "`hil run --bench hil/configs/can_5dof.toml`: the default scenario over seeds on the emulated CiA 402 "
         "drives (all 8 placed, speed vs real time, lockstep, recording on)",
+    ),
+    "campaign": (
+        lambda quick: campaign.throughput((1, 2), seeds=2 if quick else 4, objects=1 if quick else None),
+        "`hil campaign` throughput: runs per hour with 1 and 2 worker processes (default scenario, 8 objects; "
+        "--quick: 2 seeds of its first object), and a fresh interpreter's import time",
     ),
     "fuzz_parsers": (
         lambda quick: fuzz_parsers.run(count=2000 if quick else 100_000,
