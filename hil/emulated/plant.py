@@ -71,6 +71,7 @@ class EmulatedPlant(Plant):
         if realtime:
             for faulty in self.faulty.values():
                 faulty.camera = self.stack.enter_context(LatestFrameCamera(faulty.camera, pace_fps=REALTIME_FPS))
+                faulty.camera.read()  # its first frame before the loop starts, as a physical camera's
         return driver
 
     @property

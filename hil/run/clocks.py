@@ -13,6 +13,8 @@ class LockstepClock:
     """Simulated time: each period advances it by Ts; nothing waits."""
 
     name = "lockstep"
+    wall_clock = False
+    """True when periods are paced by the wall clock (work outside a period delays the next one)."""
 
     def __init__(self, ts: float) -> None:
         self.ts = ts
@@ -44,6 +46,7 @@ class RealtimeClock(LockstepClock):
     """
 
     name = "realtime"
+    wall_clock = True
 
     def __init__(self, ts: float) -> None:
         super().__init__(ts)

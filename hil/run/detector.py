@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 from pathlib import Path
 from typing import TextIO
 
 from control.controllers import Controller
 from control.vision.classifier import ModelError, ShapeClassifier
 from control.vision.pipeline import ShapeDetector
+from control.vision.scratch import FrameScratch
 from control.vision.tracking import TrackedDetector
 from hil.run.config import BenchConfig
 from hil.run.vision_worker import TargetDetector
@@ -46,4 +48,5 @@ def target_detector(detector: ShapeDetector, anchor: tuple[float, float] | None 
     """The gripper camera's detector of one object at a time, on `detector`'s model and parameters: tracked in
     a window around where it was last seen, the whole frame when it is lost (control/vision/tracking.py,
     exactly the full frame's detections); `anchor` (the controller's reference pixel) picks the first."""
-    return TrackedDetector(detector, anchor=anchor)
+    # its own work buffers: on the wall clock it runs in the vision thread while `detector` may serve another
+    return TrackedDetector(dataclasses.replace(detector, scratch=FrameScratch()), anchor=anchor)

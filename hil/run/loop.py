@@ -12,9 +12,11 @@ from __future__ import annotations
 import bisect
 import collections
 import dataclasses
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TypeVar
 
 import numpy as np
 
@@ -34,6 +36,8 @@ from hil.run.trajectory import min_jerk
 from hil.run.vision_worker import FilteredDetector, TargetDetector, VisionWorker
 from sim_backends.pinhole import GripperCameraMount
 from sim_backends.workcell.layout import SceneObject
+
+T = TypeVar("T")
 
 #: a test and fault hook: called at the start of every period with (period, the plant)
 Injector = Callable[[int, Plant], None]
@@ -168,6 +172,31 @@ class BenchLoop:
         off = float(np.max(np.abs(self.state.positions - ik.q)))
         raise SafetyStop("controller", f"ready pose not reached: a joint {np.degrees(off):.2f} deg off "
                          f"{ARRIVE_TIMEOUT_S:.0f} s after the move ended")
+
+    def hold_while(self, work: Callable[[], T]) -> T:
+        """`work()` (a table calibration, a task plan: tens of ms of vision) while the arm holds where it was
+        sent. On the wall clock it runs in a thread and the loop keeps commanding the hold every period, so
+        that it never delays one; lockstep runs it between two periods, as before (the same run)."""
+        if not self.clock.wall_clock:
+            return work()
+        done: list[T] = []
+        failed: list[BaseException] = []
+
+        def run() -> None:
+            try:
+                done.append(work())
+            except BaseException as exc:  # handed to the loop's thread
+                failed.append(exc)
+
+        worker = threading.Thread(target=run, name="hold-while", daemon=True)
+        worker.start()
+        hold = self.q_cmd.copy()
+        while worker.is_alive():
+            self.act(hold)
+        worker.join()
+        if failed:
+            raise failed[0]
+        return done[0]
 
     # --- sensing -------------------------------------------------------------------------------
     def observe(self, obj: SceneObject) -> tuple[Detection, ...]:

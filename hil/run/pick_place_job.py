@@ -57,15 +57,16 @@ class PickPlaceJob:
         image = plant.overhead.read().image
         loop.telemetry.image("overhead", image)
         try:
-            calib = calibrate_table(image, self.cell.marker_corners(), bench.overhead.matrix,
-                                    bench.overhead.dist_coeffs)
+            calib = loop.hold_while(lambda: calibrate_table(image, self.cell.marker_corners(), bench.overhead.matrix,
+                                                            bench.overhead.dist_coeffs))
         except CalibrationError as exc:
             raise RunError(f"overhead camera: table calibration failed: {exc}") from None
         if loop.overhead_pose is None:
             loop.overhead_pose = calib.world_from_camera
         loop.log("INFO", "calibration", f"overhead camera: {len(calib.marker_ids)} markers, rms {calib.rms_px:.2f} px")
         objects = {o.name: o for o in self.cell.objects}
-        for name, task in plan_tasks(self.cell, self.names, self.detector(image), calib):
+        plans = loop.hold_while(lambda: plan_tasks(self.cell, self.names, self.detector(image), calib))
+        for name, task in plans:
             end = loop.pick_and_place(objects[name], task)
             result.object_states[name] = end.state
             result.placements += [j.summary() for j in loop.judge(name, end)]
