@@ -166,3 +166,28 @@ def test_the_emulated_gripper_camera_renders_again_when_an_object_or_the_pose_mo
         plant.overhead.read()
         plant.overhead.read()
         assert camera.rendered == 3 and plant.faulty["overhead"].camera.rendered == 1
+
+
+class _Holding:
+    """What `BenchLoop.hold_while` uses of the loop: its clock, the command it holds, `act`."""
+
+    def __init__(self, clock: object) -> None:
+        self.clock, self.q_cmd, self.held = clock, np.array([0.1, 0.2]), []
+
+    def act(self, q: np.ndarray) -> None:
+        self.held.append(q.copy())
+        self.clock.tick()  # type: ignore[attr-defined]
+
+
+def test_hold_while_keeps_the_wall_clock_loop_commanding_and_lockstep_runs_between_periods() -> None:
+    from hil.run.clocks import LockstepClock, RealtimeClock
+    from hil.run.loop import BenchLoop
+
+    realtime = _Holding(RealtimeClock(0.01))
+    realtime.clock.start()  # type: ignore[attr-defined]
+    assert BenchLoop.hold_while(realtime, lambda: time.sleep(0.1) or "plan") == "plan"  # type: ignore[arg-type]
+    assert len(realtime.held) >= 5 and all(np.array_equal(q, [0.1, 0.2]) for q in realtime.held)
+    with pytest.raises(ValueError, match="no markers"):
+        BenchLoop.hold_while(realtime, lambda: (_ for _ in ()).throw(ValueError("no markers")))  # type: ignore[arg-type]
+    lockstep = _Holding(LockstepClock(0.02))
+    assert BenchLoop.hold_while(lockstep, lambda: 7) == 7 and lockstep.held == []  # type: ignore[arg-type]
