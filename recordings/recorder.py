@@ -1,10 +1,11 @@
 """`Recorder`: one bench run to one MCAP file, encoded and written off the control thread.
 
-The control thread only validates its arguments and enqueues references on a bounded queue
-(small arrays are copied, camera images are not: do not write into an image after passing it).
-One writer thread encodes (JPEG/PNG, protobuf, CDR) and writes. If the queue is full the
-message is dropped and counted per topic in `Recorder.lost`; the losses are written into the
-summary metadata and as a final WARNING on /events.
+The control thread only validates its arguments and hands them to the writer thread on a
+bounded queue (`recordings.handoff`): joint and internals values as raw float64 bytes (a copy),
+4x4 frames as copied arrays, camera images by reference (do not write into an image after
+passing it). One writer thread encodes (JPEG/PNG, protobuf, CDR: `recordings.encoding`) and
+writes. If the queue is full the message is dropped and counted per topic in `Recorder.lost`;
+the losses are written into the summary metadata and as a final WARNING on /events.
 
 Crash safety: a chunk holds at most `chunk_seconds` of log time (and at most `chunk_bytes`),
 and is written and flushed to the OS as it closes (fsync too with `fsync=True`), so a killed
@@ -26,10 +27,10 @@ import math
 import operator
 import os
 import platform
-import queue
 import subprocess
 import sys
 import threading
+import time
 import weakref
 from collections.abc import Mapping, Sequence
 from datetime import UTC, datetime
@@ -40,23 +41,17 @@ from typing import Any, Final
 
 import cv2
 import numpy as np
-from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
-from foxglove_schemas_protobuf.FrameTransform_pb2 import FrameTransform
-from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
-from foxglove_schemas_protobuf.Log_pb2 import Log
-from google.protobuf.timestamp_pb2 import Timestamp
 from mcap.writer import CompressionType
 from mcap.writer import Writer as McapWriter
 
+from recordings.encoding import MessageEncoder
 from recordings.errors import RecordingError
+from recordings.handoff import Handoff
 from recordings.schemas import (
     EVENTS_TOPIC,
-    FLOAT64_MULTI_ARRAY,
-    JOINT_STATE,
     LOG_LEVELS,
     TF_TOPIC,
     ChannelRegistry,
-    camera_frame,
     camera_topic,
     controller_topic,
     joint_topic,
@@ -69,6 +64,13 @@ _JOINTS: Final = 4
 _INTERNALS: Final = 5
 _PAUSE: Final = 6
 _CLOSE: Final = 7
+
+#: the writer thread wakes this often to drain the queue (and sooner past the queue's high-water mark)
+_POLL_S: Final = 0.01
+#: the writer thread gives up the GIL after this much work for _YIELD_S, so a control thread
+#: waiting for it is not held up for a whole switch interval (5 ms) by a backlog
+_SLICE_S: Final = 0.0005
+_YIELD_S: Final = 0.0001
 
 CLOCKS = ("lockstep", "realtime")
 LIBRARY = "visual-servo-hil recordings"
@@ -156,38 +158,24 @@ def _close_open_recorders() -> None:
             print(f"recorder: {exc}", file=sys.stderr)
 
 
-def _timestamp(t_ns: int) -> Timestamp:
-    return Timestamp(seconds=t_ns // 1_000_000_000, nanos=t_ns % 1_000_000_000)
 
-
-def _quaternion(rotation: np.ndarray) -> tuple[float, float, float, float]:
-    """(x, y, z, w) of a rotation matrix (Shepperd's method, w >= 0)."""
-    m = rotation
-    trace = m[0, 0] + m[1, 1] + m[2, 2]
-    if trace > 0.0:
-        s = 2.0 * math.sqrt(1.0 + trace)
-        q = ((m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s, 0.25 * s)
-    elif m[0, 0] > m[1, 1] and m[0, 0] > m[2, 2]:
-        s = 2.0 * math.sqrt(max(1.0 + m[0, 0] - m[1, 1] - m[2, 2], 1e-300))
-        q = (0.25 * s, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s, (m[2, 1] - m[1, 2]) / s)
-    elif m[1, 1] > m[2, 2]:
-        s = 2.0 * math.sqrt(max(1.0 + m[1, 1] - m[0, 0] - m[2, 2], 1e-300))
-        q = ((m[0, 1] + m[1, 0]) / s, 0.25 * s, (m[1, 2] + m[2, 1]) / s, (m[0, 2] - m[2, 0]) / s)
-    else:
-        s = 2.0 * math.sqrt(max(1.0 + m[2, 2] - m[0, 0] - m[1, 1], 1e-300))
-        q = ((m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, 0.25 * s, (m[1, 0] - m[0, 1]) / s)
-    norm = math.sqrt(sum(c * c for c in q))
-    sign = -1.0 if q[3] < 0.0 else 1.0
-    return (sign * q[0] / norm, sign * q[1] / norm, sign * q[2] / norm, sign * q[3] / norm)
-
-
-def _vector(values: Sequence[float] | np.ndarray | None, n: int, what: str) -> np.ndarray:
-    if values is None:
-        return np.empty(0)
-    array = np.array(values, dtype=np.float64).reshape(-1)
-    if array.size != n:
+def _float64_bytes(values: Sequence[float] | np.ndarray, n: int | None, what: str) -> bytes:
+    """Little-endian float64 bytes of `values` (a copy), checked to hold `n` numbers (any count if None)."""
+    try:
+        array = np.asarray(values, dtype="<f8")
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{what}: not numbers ({exc})") from None
+    if n is not None and array.size != n:
         raise ValueError(f"{what}: {array.size} values for {n} names")
-    return array
+    return array.tobytes()
+
+
+def _str_tuple(names: Sequence[str], known: tuple[str, ...] | None) -> tuple[str, ...]:
+    """`names` as a tuple of str; `known` itself when equal (the common case: the same names every period)."""
+    names_t = names if type(names) is tuple else tuple(names)
+    if names_t == known:
+        return known
+    return tuple(str(n) for n in names_t)
 
 
 class Recorder:
@@ -213,11 +201,13 @@ class Recorder:
         self._chunk_ns = round(chunk_seconds * 1e9)
         self._chunk_seconds = float(chunk_seconds)
         self._fsync = fsync
-        self._jpeg_params = [cv2.IMWRITE_JPEG_QUALITY, int(jpeg_quality)]
-        self._queue: queue.Queue[tuple[Any, ...]] = queue.Queue(maxsize=queue_size)
+        self._queue = Handoff(queue_size, _POLL_S)
         self._lost: dict[str, int] = {}
         self._lost_lock = threading.Lock()
-        self._groups: dict[str, tuple[str, ...] | None] = {}
+        # control-thread caches: what a name resolves to, checked once
+        self._topics: dict[tuple[int, str], str] = {}  # (kind, camera/role/topic) -> topic
+        self._joint_names: dict[str, tuple[str, ...]] = {}  # topic -> its last names
+        self._groups: dict[str, tuple[str, tuple[str, ...] | None, str | None]] = {}  # group -> topic, names, label
         self._closed = False
         self._close_lock = threading.Lock()
         self._summary: dict[str, str] | None = None
@@ -235,7 +225,7 @@ class Recorder:
             raise RecordingError(f"{self.path}: cannot create the recording: {exc.strerror or exc}") from exc
         self._writer = McapWriter(self._file, chunk_size=chunk_bytes, compression=CompressionType.ZSTD)
         self._writer.start(profile="", library=f"{LIBRARY} {_dist_version()}")
-        self._channels = ChannelRegistry(self._writer)
+        self._encoder = MessageEncoder(ChannelRegistry(self._writer), image_format, jpeg_quality)
         run: dict[str, str] = {}
         _flatten("", dict(run_info), run)
         run.setdefault("start_time", datetime.now(UTC).isoformat(timespec="milliseconds").replace("+00:00", "Z"))
@@ -268,18 +258,24 @@ class Recorder:
     def _put(self, item: tuple[Any, ...]) -> None:
         if self._closed:
             raise RecordingError(f"{self.path}: the recorder is closed")
-        try:
-            self._queue.put_nowait(item)
-        except queue.Full:
+        if not self._queue.offer(item):
             self._count_lost(item[1])
 
     def _count_lost(self, topic: str) -> None:
         with self._lost_lock:
             self._lost[topic] = self._lost.get(topic, 0) + 1
 
+    def _topic(self, kind: int, name: str) -> str:
+        """The topic of a camera, joint-state role or controller group (resolved and checked once per name)."""
+        topic = self._topics.get((kind, name))
+        if topic is None:
+            resolve = {_IMAGE: camera_topic, _JOINTS: joint_topic, _INTERNALS: controller_topic}[kind]
+            topic = self._topics[(kind, name)] = resolve(name)
+        return topic
+
     def image(self, topic_or_camera: str, period: int, t: float, image_bgr: np.ndarray) -> None:
         """One camera frame (BGR or grey uint8), encoded in the writer thread (not copied: don't mutate it)."""
-        topic = camera_topic(topic_or_camera)
+        topic = self._topic(_IMAGE, topic_or_camera)
         if not isinstance(image_bgr, np.ndarray) or image_bgr.dtype != np.uint8 or image_bgr.size == 0 or not (
                 image_bgr.ndim == 2 or (image_bgr.ndim == 3 and image_bgr.shape[2] in (1, 3, 4))):
             raise ValueError(f"{topic}: an image must be a non-empty HxW or HxWxC (C = 1, 3, 4) uint8 array")
@@ -306,10 +302,12 @@ class Recorder:
                     positions: Sequence[float] | np.ndarray,
                     velocities: Sequence[float] | np.ndarray | None = None) -> None:
         """A joint state ("commanded", "measured", "target" or its /joints/ topic): rad and rad/s."""
-        full = joint_topic(topic)
-        names_t = tuple(str(n) for n in names)
-        q = _vector(positions, len(names_t), f"{full} positions")
-        dq = _vector(velocities, len(names_t), f"{full} velocities")
+        full = self._topic(_JOINTS, topic)
+        names_t = _str_tuple(names, self._joint_names.get(full))
+        self._joint_names[full] = names_t
+        n = len(names_t)
+        q = _float64_bytes(positions, n, f"{full} positions")
+        dq = b"" if velocities is None else _float64_bytes(velocities, n, f"{full} velocities")
         self._put((_JOINTS, full, _period(period), _t_ns(t), names_t, q, dq))
 
     def internals(self, group: str, period: int, t: float, names: Sequence[str] | None,
@@ -319,19 +317,23 @@ class Recorder:
         `names=None` makes a variable-length group (e.g. ibvs_singular_values), its elements
         labelled "0", "1", ... per message.
         """
-        topic = controller_topic(group)
-        period, t_ns = _period(period), _t_ns(t)
-        names_t = None if names is None else tuple(str(n) for n in names)
-        known = self._groups.get(group, False)
-        if known is False:
-            self._groups[group] = names_t
-        elif known != names_t:
-            raise ValueError(f"{topic}: names {names_t} differ from the group's names {known}")
-        if names_t is None:
-            array = np.array(values, dtype=np.float64).reshape(-1)
+        known = self._groups.get(group)
+        if known is None:
+            topic = controller_topic(group)
+            names_t = None if names is None else _str_tuple(names, None)
+            known = self._groups[group] = (topic, names_t, None if names_t is None else ",".join(names_t))
+        topic, names_t, label = known
+        if names is None or names_t is None:
+            if names is not names_t:
+                raise ValueError(f"{topic}: names {names if names is None else tuple(names)} differ from the "
+                                 f"group's names {names_t}")
+            data = _float64_bytes(values, None, topic)
         else:
-            array = _vector(values, len(names_t), topic)
-        self._put((_INTERNALS, topic, period, t_ns, names_t, array))
+            given = _str_tuple(names, names_t)
+            if given is not names_t and given != names_t:
+                raise ValueError(f"{topic}: names {tuple(names)} differ from the group's names {names_t}")
+            data = _float64_bytes(values, len(names_t), topic)
+        self._put((_INTERNALS, topic, _period(period), _t_ns(t), label, data))
 
     def close(self, summary: Mapping[str, Any] | None = None) -> dict[str, str]:
         """Flush, write the summary metadata and finish the file; returns the summary.
@@ -343,13 +345,7 @@ class Recorder:
             if not self._closed:
                 self._closed = True
                 _OPEN.discard(self)
-                item = (_CLOSE, "", dict(summary or {}))
-                while self._thread.is_alive():
-                    try:
-                        self._queue.put(item, timeout=0.1)
-                        break
-                    except queue.Full:
-                        continue
+                self._queue.force((_CLOSE, "", dict(summary or {})))
                 self._thread.join()
                 if self._fatal is None and self._summary is None:
                     self._fatal = "the writer thread stopped before finishing the file"
@@ -375,7 +371,7 @@ class Recorder:
     def _pause_writer(self) -> threading.Event:
         """Test hook: park the writer thread with the queue drained; set the returned event to resume."""
         reached, resume = threading.Event(), threading.Event()
-        self._queue.put((_PAUSE, "", reached, resume))
+        self._queue.force((_PAUSE, "", reached, resume))
         if not reached.wait(10.0):
             raise RecordingError(f"{self.path}: the writer thread did not pause")
         return resume
@@ -392,20 +388,17 @@ class Recorder:
             raise
 
     def _loop(self) -> None:
+        handoff = self._queue
+        last_item = time.monotonic()
+        slice_end = 0.0
         while True:
-            if self._chunk_start is None:
-                item = self._queue.get()
-            else:
-                try:
-                    item = self._queue.get(timeout=self._chunk_seconds)
-                except queue.Empty:  # the loop stalled: put the open chunk on disk now
-                    if self._fatal is None:
-                        try:
-                            self._flush_chunk()
-                        except OSError as exc:
-                            self._fatal = f"writing failed: {exc.strerror or exc}"
-                    self._chunk_start = None
-                    continue
+            item = handoff.take()
+            if item is None:
+                if self._chunk_start is not None and time.monotonic() - last_item >= self._chunk_seconds:
+                    self._flush_stalled()  # the loop stalled: put the open chunk on disk now
+                handoff.wait()
+                slice_end = time.perf_counter() + _SLICE_S
+                continue
             kind = item[0]
             if kind == _CLOSE:
                 self._finish(item[2])
@@ -414,6 +407,7 @@ class Recorder:
                 item[2].set()
                 item[3].wait()
                 continue
+            last_item = time.monotonic()
             if self._fatal is not None:
                 self._count_lost(item[1])
                 continue
@@ -425,48 +419,32 @@ class Recorder:
             except Exception as exc:
                 self._errors.append(f"{item[1]}: {type(exc).__name__}: {_one_line(str(exc))}")
                 self._count_lost(item[1])
+            if time.perf_counter() >= slice_end:  # a backlog: let a waiting control thread have the GIL
+                time.sleep(_YIELD_S)
+                slice_end = time.perf_counter() + _SLICE_S
+
+    def _flush_stalled(self) -> None:
+        if self._fatal is None:
+            try:
+                self._flush_chunk()
+            except OSError as exc:
+                self._fatal = f"writing failed: {exc.strerror or exc}"
+        self._chunk_start = None
 
     def _write(self, item: tuple[Any, ...]) -> None:
         kind, topic, period, t_ns = item[:4]
-        if kind == _IMAGE:
-            channel = self._channels.protobuf(topic, CompressedImage)
-            if self.image_format == "jpeg":
-                ok, data = cv2.imencode(".jpg", item[4], self._jpeg_params)
-            else:
-                ok, data = cv2.imencode(".png", item[4])
-            if not ok:
-                raise ValueError(f"{self.image_format} encoding failed")
-            message: Any = CompressedImage(timestamp=_timestamp(t_ns), frame_id=camera_frame(topic),
-                                           data=data.tobytes(), format=self.image_format)
+        encoder = self._encoder
+        if kind == _JOINTS:
+            channel_id, data = encoder.joint_state(topic, t_ns, item[4], item[5], item[6])
+        elif kind == _INTERNALS:
+            channel_id, data = encoder.internals(topic, item[4], item[5])
         elif kind == _TF:
-            channel = self._channels.protobuf(topic, FrameTransforms)
-            stamp = _timestamp(t_ns)
-            message = FrameTransforms()
-            for parent, child, m in item[4]:
-                x, y, z, w = _quaternion(m[:3, :3])
-                tf: FrameTransform = message.transforms.add()
-                tf.timestamp.CopyFrom(stamp)
-                tf.parent_frame_id = parent
-                tf.child_frame_id = child
-                tf.translation.x, tf.translation.y, tf.translation.z = (float(v) for v in m[:3, 3])
-                tf.rotation.x, tf.rotation.y, tf.rotation.z, tf.rotation.w = x, y, z, w
-        elif kind == _LOG:
-            channel = self._channels.protobuf(topic, Log)
-            message = Log(timestamp=_timestamp(t_ns), level=LOG_LEVELS[item[4]], name=item[5], message=item[6])
-        elif kind == _JOINTS:
-            channel = self._channels.ros2(topic, JOINT_STATE)
-            message = {
-                "header": {"stamp": {"sec": t_ns // 1_000_000_000, "nanosec": t_ns % 1_000_000_000}, "frame_id": ""},
-                "name": list(item[4]), "position": item[5].tolist(), "velocity": item[6].tolist(), "effort": [],
-            }
+            channel_id, data = encoder.transforms(t_ns, item[4])
+        elif kind == _IMAGE:
+            channel_id, data = encoder.image(topic, t_ns, item[4])
         else:
-            channel = self._channels.ros2(topic, FLOAT64_MULTI_ARRAY)
-            names, values = item[4], item[5]
-            label = ",".join(names if names is not None else (str(i) for i in range(values.size)))
-            message = {"layout": {"dim": [{"label": label, "size": values.size, "stride": values.size}],
-                                  "data_offset": 0},
-                       "data": values.tolist()}
-        self._add(channel.channel_id, topic, period, t_ns, channel.encode(message))
+            channel_id, data = encoder.log(t_ns, item[4], item[5], item[6])
+        self._add(channel_id, topic, period, t_ns, data)
 
     def _add(self, channel_id: int, topic: str, period: int, t_ns: int, data: bytes) -> None:
         if self._chunk_start is not None and abs(t_ns - self._chunk_start) >= self._chunk_ns:
