@@ -21,7 +21,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from mcap.exceptions import McapError
+from mcap.exceptions import EndOfFile, McapError
+from mcap.opcode import Opcode
 from mcap.reader import SeekingReader
 from mcap.records import (
     Attachment,
@@ -35,12 +36,13 @@ from mcap.records import (
     Schema,
     Statistics,
 )
-from mcap.stream_reader import MAGIC_SIZE, StreamReader, breakup_chunk
+from mcap.stream_reader import MAGIC_SIZE, StreamReader
 from mcap.writer import CompressionType
 from mcap.writer import Writer as McapWriter
 from mcap_protobuf.decoder import DecoderFactory as ProtobufDecoderFactory
 from mcap_ros2.decoder import DecoderFactory as Ros2DecoderFactory
 
+from recordings.chunks import split_chunk
 from recordings.errors import RecordingError
 from recordings.recorder import LIBRARY
 
@@ -249,10 +251,32 @@ class _BoundedReads:
         return data
 
 
+class _SkippedIndex:
+    """A message index record, read past unparsed."""
+
+
+class _StreamReader(StreamReader):
+    """mcap's StreamReader, its message index records read past without parsing their entries.
+
+    Nothing here uses message indexes, and parsing their one entry per message was half the time
+    of reading a file. The same bytes are consumed as mcap's `MessageIndex.read` would (its own
+    records length, whole 16-byte entries), so a damaged index stops or passes the read as before.
+    """
+
+    def _read_record(self, opcode: int, length: int) -> Any:
+        if opcode != Opcode.MESSAGE_INDEX:
+            return super()._read_record(opcode, length)
+        self._stream.read(2)  # channel id
+        entries = -(-self._stream.read4() // 16) * 16
+        if len(self._stream.read(entries)) != entries:
+            raise EndOfFile()
+        return _SkippedIndex()
+
+
 def _scan_stream(path: Path, size: int) -> _Scan:
     """Every record that can be read in file order; stops at the first unreadable record.
 
-    StreamReader(emit_chunks=True) + breakup_chunk rather than NonSeekingReader: the latter stops
+    StreamReader(emit_chunks=True) + split_chunk rather than NonSeekingReader: the latter stops
     at the first damaged chunk; taking chunks one by one lets the salvage skip it and read on. What
     no CRC vouches for is not taken as data: an attachment whose CRC fails; the summary section's
     schemas and channels (after DataEnd) unless the footer's summary CRC checks out; a footer that
@@ -264,8 +288,8 @@ def _scan_stream(path: Path, size: int) -> _Scan:
     scan = _Scan(complete=False)
     summary: list[Any] | None = None  # None until DataEnd: then the summary section's records
     with open(path, "rb") as f:
-        reader = StreamReader(_BoundedReads(f, size), emit_chunks=True, validate_crcs=False,
-                              record_size_limit=size)
+        reader = _StreamReader(_BoundedReads(f, size), emit_chunks=True, validate_crcs=False,
+                               record_size_limit=size)
         records = reader.records
         offset = MAGIC_SIZE
         while True:
@@ -303,13 +327,17 @@ def _scan_stream(path: Path, size: int) -> _Scan:
 
 def _chunk(scan: _Scan, chunk: Chunk, end: int) -> None:
     try:
-        inner = breakup_chunk(chunk, validate_crc=True)
+        inner = split_chunk(chunk)
     except Exception as exc:
         scan.notes.append(f"skipped a damaged chunk ending at byte {end} ({type(exc).__name__})")
         return
     scan.chunks += 1
+    messages = scan.messages
     for item in inner:
-        _take(scan, item)
+        if type(item) is Message:
+            messages.append(item)
+        else:
+            _take(scan, item)
 
 
 def _footer(scan: _Scan, summary: list[Any], f: io.BufferedReader, size: int, start: int, end: int) -> None:
