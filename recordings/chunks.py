@@ -1,27 +1,62 @@
-"""The records inside an MCAP chunk, split with a few struct calls per message.
+"""The records inside an MCAP chunk, its messages split out as columns.
 
 mcap's `breakup_chunk` parses every record through a Python data stream (a dozen calls per
-message); a recording of a two-minute run has some 60 000 messages, and that was most of the
-time reading one took. `split_chunk` does what it does (decompress, check the CRC, return the
-Schema, Channel and Message records in order, skip unknown records) with `struct.unpack_from`
-on the decompressed bytes for the messages; the few schema and channel records still go
-through mcap's own record parsers. Damage raises, as `breakup_chunk` does.
+message, one `Message` object each); a recording of a two-minute run has some 60 000 messages,
+and that was most of the time reading one took. `split_chunk` does what it does (decompress,
+check the CRC, find the Schema, Channel and Message records in order, skip unknown records) with
+one `struct` call per record to walk the lengths, then reads every message header at once with
+numpy: a `MessageBatch` of channel ids, sequences, times and payload bytes. The few schema and
+channel records still go through mcap's own parsers. Damage raises, as `breakup_chunk` does.
 """
 
 from __future__ import annotations
 
 import struct
+from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
 from mcap.data_stream import ReadDataStream
 from mcap.exceptions import EndOfFile, McapError
 from mcap.opcode import Opcode
 from mcap.records import Channel, Chunk, Message, Schema
 from mcap.stream_reader import get_chunk_data_stream
 
-_RECORD = struct.Struct("<BQ")  # opcode, record length
-_MESSAGE = struct.Struct("<HIQQ")  # channel id, sequence, log time, publish time
-_MESSAGE_RECORD = struct.Struct("<BQHIQQ")  # both at once: most records of a chunk are messages
+_LENGTH = struct.Struct("<Q")
+#: opcode, record length, channel id, sequence, log time, publish time: a message record's first 31 bytes
+_HEADER = np.dtype([("opcode", "u1"), ("length", "<u8"), ("channel_id", "<u2"), ("sequence", "<u4"),
+                    ("log_time", "<u8"), ("publish_time", "<u8")])
+_MESSAGE_FIELDS = 2 + 4 + 8 + 8
+
+
+@dataclass(frozen=True)
+class MessageBatch:
+    """Message records as columns, in file order: channel ids, sequences, log and publish times [ns], payloads."""
+
+    channel_id: np.ndarray
+    sequence: np.ndarray
+    log_time: np.ndarray
+    publish_time: np.ndarray
+    data: list[bytes]
+
+    def __len__(self) -> int:
+        return len(self.data)
+
+    def messages(self) -> list[Message]:
+        """The batch as mcap `Message` records."""
+        return [Message(channel_id=c, sequence=s, log_time=t, publish_time=p, data=d) for c, s, t, p, d in zip(
+            self.channel_id.tolist(), self.sequence.tolist(), self.log_time.tolist(), self.publish_time.tolist(),
+            self.data, strict=True)]
+
+    @staticmethod
+    def of(messages: Sequence[Message]) -> MessageBatch:
+        """A batch of mcap `Message` records."""
+        def column(name: str, dtype: str) -> np.ndarray:
+            return np.array([getattr(m, name) for m in messages], dtype=dtype)
+
+        return MessageBatch(column("channel_id", "u2"), column("sequence", "u4"), column("log_time", "u8"),
+                            column("publish_time", "u8"), [bytes(m.data) for m in messages])
 
 
 def _records(chunk: Chunk) -> bytes:
@@ -33,35 +68,39 @@ def _records(chunk: Chunk) -> bytes:
     return data
 
 
-def split_chunk(chunk: Chunk) -> list[Any]:
-    """The Schema, Channel and Message records of `chunk`, in order (what `mcap.stream_reader.breakup_chunk`
-    returns with validate_crc=True)."""
+def _parse(record: type[Schema] | type[Channel], data: bytes) -> Any:
+    return record.read(ReadDataStream(_Bytes(data)))
+
+
+def split_chunk(chunk: Chunk) -> tuple[MessageBatch, list[Any]]:
+    """The messages of `chunk` as a batch, and its Schema and Channel records (in order)."""
     data = _records(chunk)
-    out: list[Any] = []
+    starts: list[int] = []
+    others: list[Any] = []
     at, end = 0, len(data)
-    message_opcode, header_size = Opcode.MESSAGE, _MESSAGE_RECORD.size
-    unpack_message, unpack_record = _MESSAGE_RECORD.unpack_from, _RECORD.unpack_from
+    unpack, message = _LENGTH.unpack_from, Opcode.MESSAGE
     while at < end:
-        if at + header_size <= end and data[at] == message_opcode:
-            _op, length, channel_id, sequence, log_time, publish_time = unpack_message(data, at)
-            body_end = at + 9 + length
-            if length < _MESSAGE.size or body_end > end:
-                raise EndOfFile("a message record runs past the end of its chunk")
-            out.append(Message(channel_id=channel_id, sequence=sequence, log_time=log_time,
-                               publish_time=publish_time, data=data[at + header_size:body_end]))
-            at = body_end
-            continue
-        opcode, length = unpack_record(data, at)
-        body, at = at + 9, at + 9 + length
+        if at + 9 > end:
+            raise EndOfFile("a record header runs past the end of its chunk")
+        opcode = data[at]
+        body, at = at + 9, at + 9 + unpack(data, at + 1)[0]
         if at > end:
             raise EndOfFile("a record runs past the end of its chunk")
-        if opcode == Opcode.SCHEMA:
-            out.append(Schema.read(ReadDataStream(_Bytes(data[body:at]))))
+        if opcode == message:
+            if at - body < _MESSAGE_FIELDS:
+                raise EndOfFile("a message record shorter than its header")
+            starts.append(body - 9)
+        elif opcode == Opcode.SCHEMA:
+            others.append(_parse(Schema, data[body:at]))
         elif opcode == Opcode.CHANNEL:
-            out.append(Channel.read(ReadDataStream(_Bytes(data[body:at]))))
-        elif opcode == message_opcode:  # too short for a message header, as mcap's parser finds too
-            raise EndOfFile("a message record shorter than its header")
-    return out
+            others.append(_parse(Channel, data[body:at]))
+    offsets = np.array(starts, np.int64)
+    headers = np.frombuffer(data, np.uint8)[offsets[:, None] + np.arange(_HEADER.itemsize)].view(_HEADER)[:, 0]
+    first = offsets + _HEADER.itemsize
+    last = offsets + 9 + headers["length"].astype(np.int64)
+    payloads = [data[a:b] for a, b in zip(first.tolist(), last.tolist(), strict=True)]
+    return MessageBatch(headers["channel_id"], headers["sequence"], headers["log_time"], headers["publish_time"],
+                        payloads), others
 
 
 class _Bytes:
@@ -76,4 +115,4 @@ class _Bytes:
         return out
 
 
-__all__ = ["split_chunk"]
+__all__ = ["MessageBatch", "split_chunk"]

@@ -42,7 +42,7 @@ from mcap.writer import Writer as McapWriter
 from mcap_protobuf.decoder import DecoderFactory as ProtobufDecoderFactory
 from mcap_ros2.decoder import DecoderFactory as Ros2DecoderFactory
 
-from recordings.chunks import split_chunk
+from recordings.chunks import MessageBatch, split_chunk
 from recordings.errors import RecordingError
 from recordings.recorder import LIBRARY
 
@@ -141,13 +141,22 @@ class _Scan:
     header: Header | None = None
     schemas: dict[int, Schema] = field(default_factory=dict)
     channels: dict[int, Channel] = field(default_factory=dict)
-    messages: list[Message] = field(default_factory=list)
+    batches: list[MessageBatch] = field(default_factory=list)  # the messages, in file order
     metadata: list[Metadata] = field(default_factory=list)
     attachments: list[Attachment] = field(default_factory=list)
     complete: bool = True
     chunks: int = 0
     notes: list[str] = field(default_factory=list)
     stopped: str | None = None
+
+    @property
+    def message_count(self) -> int:
+        return sum(len(batch) for batch in self.batches)
+
+    @property
+    def messages(self) -> list[Message]:
+        """Every message as an mcap `Message` record, in file order."""
+        return [message for batch in self.batches for message in batch.messages()]
 
 
 def _open_checked(path: Path) -> int:
@@ -224,12 +233,12 @@ def _scan_complete(path: Path, size: int) -> _Scan | None:
                 return None
             scan = _Scan(header=reader.get_header(), schemas=dict(summary.schemas),
                          channels=dict(summary.channels), chunks=len(summary.chunk_indexes))
-            scan.messages = [message for _, _, message in reader.iter_messages(log_time_order=False)]
+            scan.batches = [MessageBatch.of([message for _, _, message in reader.iter_messages(log_time_order=False)])]
             scan.metadata = list(reader.iter_metadata())
             scan.attachments = list(reader.iter_attachments())
     except Exception:  # any failure of the indexed path: read the file sequentially instead
         return None
-    if len(scan.messages) != summary.statistics.message_count:
+    if scan.message_count != summary.statistics.message_count:
         return None
     return scan
 
@@ -327,17 +336,14 @@ def _scan_stream(path: Path, size: int) -> _Scan:
 
 def _chunk(scan: _Scan, chunk: Chunk, end: int) -> None:
     try:
-        inner = split_chunk(chunk)
+        batch, others = split_chunk(chunk)
     except Exception as exc:
         scan.notes.append(f"skipped a damaged chunk ending at byte {end} ({type(exc).__name__})")
         return
     scan.chunks += 1
-    messages = scan.messages
-    for item in inner:
-        if type(item) is Message:
-            messages.append(item)
-        else:
-            _take(scan, item)
+    scan.batches.append(batch)
+    for item in others:
+        _take(scan, item)
 
 
 def _footer(scan: _Scan, summary: list[Any], f: io.BufferedReader, size: int, start: int, end: int) -> None:
@@ -355,7 +361,7 @@ def _footer(scan: _Scan, summary: list[Any], f: io.BufferedReader, size: int, st
         if not isinstance(item, Statistics):
             _take(scan, item)
             continue
-        for what, counted, found in (("messages", item.message_count, len(scan.messages)),
+        for what, counted, found in (("messages", item.message_count, scan.message_count),
                                      ("attachments", item.attachment_count, len(scan.attachments)),
                                      ("metadata records", item.metadata_count, len(scan.metadata))):
             if counted != found:
@@ -370,7 +376,7 @@ def _take(scan: _Scan, record: Any) -> None:
     elif isinstance(record, Channel):
         scan.channels.setdefault(record.id, record)
     elif isinstance(record, Message):
-        scan.messages.append(record)
+        scan.batches.append(MessageBatch.of([record]))
     elif isinstance(record, Metadata):
         scan.metadata.append(record)
     elif isinstance(record, Attachment):
@@ -478,11 +484,12 @@ def read_recording(path: str | os.PathLike[str], *, recover: bool = False,
 
 def _salvage_note(scan: _Scan, metadata: dict[str, dict[str, str]], orphans: int, undecodable: int) -> str:
     parts = []
-    if scan.messages:
-        first = min(m.log_time for m in scan.messages) / 1e9
-        last = max(m.log_time for m in scan.messages) / 1e9
-        last_period = max(m.sequence for m in scan.messages)
-        parts.append(f"recovered {len(scan.messages)} messages in {scan.chunks} complete chunks "
+    batches = [batch for batch in scan.batches if len(batch)]
+    if batches:
+        first = min(int(batch.log_time.min()) for batch in batches) / 1e9
+        last = max(int(batch.log_time.max()) for batch in batches) / 1e9
+        last_period = max(int(batch.sequence.max()) for batch in batches)
+        parts.append(f"recovered {scan.message_count} messages in {scan.chunks} complete chunks "
                      f"(log time {first:.3f}-{last:.3f} s, up to period {last_period})")
     else:
         parts.append("recovered no messages")
@@ -540,7 +547,7 @@ def recover_recording(src: str | os.PathLike[str], dst: str | os.PathLike[str]) 
             for record in scan.metadata:
                 writer.add_metadata(record.name, dict(record.metadata))
             writer.add_metadata("recovery", {"source": str(src), "salvage": recording_note or "complete",
-                                             "messages": str(len(scan.messages))})
+                                             "messages": str(scan.message_count)})
             for record in scan.attachments:
                 writer.add_attachment(record.create_time, record.log_time, record.name, record.media_type,
                                       bytes(record.data))

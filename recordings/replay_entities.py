@@ -1,0 +1,236 @@
+"""The replay's entities: each kind of topic's columns (`recordings.columns`) logged to a Rerun stream.
+
+Everything goes in as columns (`send_columns`) on two timelines, `period` (the control period
+index, MCAP sequence) and `sim_time` (the run clock, MCAP log time); camera frames stay encoded
+(`EncodedImage` with the recorded JPEG/PNG bytes). Entity paths are listed in `recordings.replay`.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+import rerun as rr
+
+from recordings.columns import ArrayColumns, JointColumns, MessageColumns, Stamps
+
+#: foxglove.Log level -> Rerun TextLogLevel
+_LOG_LEVELS = {0: "UNKNOWN", 1: "DEBUG", 2: "INFO", 3: "WARN", 4: "ERROR", 5: "CRITICAL"}
+
+#: one colour per joint, shared by its commanded, measured and target series
+_JOINT_COLOURS = [(31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189),
+                  (140, 86, 75), (227, 119, 194), (127, 127, 127), (188, 189, 34), (23, 190, 207)]
+_SERIES_WIDTH = {"measured": 2.5, "commanded": 1.0, "target": 1.0}
+
+#: camera frames per send_columns call: a long run becomes many moderate chunks, not one huge one
+_IMAGE_BATCH = 32
+
+_DET_LABEL = re.compile(r"^(u|v|w|h|x|y|width|height)(?:_?(\d+))?$")
+
+
+def safe(name: str) -> str:
+    """An entity-path part made of a topic or frame name."""
+    return re.sub(r"[^A-Za-z0-9_\-]", "_", name) or "_"
+
+
+def times(stamps: Stamps) -> list[rr.TimeColumn]:
+    """The `period` and `sim_time` index columns of some rows."""
+    return [rr.TimeColumn("period", sequence=stamps.period),
+            rr.TimeColumn("sim_time", duration=stamps.time_ns.astype("timedelta64[ns]"))]
+
+
+def _media_type(fmt: str) -> str:
+    fmt = fmt.lower().strip()
+    if "/" in fmt:
+        return fmt
+    return {"jpg": "image/jpeg", "jpeg": "image/jpeg", "png": "image/png"}.get(fmt, f"image/{fmt}")
+
+
+def log_images(rec: rr.RecordingStream, entity: str, columns: MessageColumns) -> None:
+    """Camera frames as EncodedImage, their bytes as recorded."""
+    msgs = columns.messages
+    for start in range(0, len(msgs), _IMAGE_BATCH):
+        batch = msgs[start:start + _IMAGE_BATCH]
+        rows = np.arange(start, start + len(batch))
+        rec.send_columns(entity, indexes=times(columns.stamps.take(rows)), columns=rr.EncodedImage.columns(
+            blob=[bytes(m.data) for m in batch], media_type=[_media_type(m.format) for m in batch]))
+
+
+def joint_order(topics: Sequence[JointColumns]) -> list[str]:
+    """Every joint-state topic's joint names, in order of first appearance (topic by topic)."""
+    order: list[str] = []
+    for columns in topics:
+        order += [n for n in columns.names() if n not in order]
+    return order
+
+
+def log_joints(rec: rr.RecordingStream, kind: str, columns: JointColumns, order: list[str]) -> None:
+    """A joint-state topic as Scalars, one series per joint of `order` (NaN where a message lacks it)."""
+    index = {name: i for i, name in enumerate(order)}
+    values = np.full((len(columns.stamps), len(order)), np.nan)
+    for block in columns.blocks:
+        for j, name in enumerate(block.key[:block.values.shape[1]]):
+            values[block.rows, index[name]] = block.values[:, j]
+    entity = f"joints/{kind}"
+    width = _SERIES_WIDTH.get(kind, 1.5)
+    rec.log(entity, rr.SeriesLines(colors=[_JOINT_COLOURS[i % len(_JOINT_COLOURS)] for i in range(len(order))],
+                                   names=[f"{name} {kind}" for name in order],
+                                   widths=[width] * len(order)), static=True)
+    rec.send_columns(entity, indexes=times(columns.stamps), columns=rr.Scalars.columns(scalars=values))
+
+
+def log_controller(rec: rr.RecordingStream, group: str, columns: ArrayColumns) -> None:
+    """A controller group as Scalars, one series per label (and "<group>[i]" past them)."""
+    labels = columns.labels
+    width = max(len(labels), columns.values.shape[1])
+    names = labels + [f"{group}[{i}]" for i in range(len(labels), width)]
+    values = np.full((len(columns.stamps), width), np.nan)
+    values[:, :columns.values.shape[1]] = columns.values
+    entity = f"controller/{group}"
+    rec.log(entity, rr.SeriesLines(names=names[:width]), static=True)
+    rec.send_columns(entity, indexes=times(columns.stamps), columns=rr.Scalars.columns(scalars=values))
+
+
+def log_detections(rec: rr.RecordingStream, entity: str, columns: ArrayColumns) -> bool:
+    """Draw a detections group over its camera: u,v[,w,h] per detection (suffixes 0, 1, ...)."""
+    fields: dict[str, dict[str, int]] = {}
+    for col, label in enumerate(columns.labels):
+        match = _DET_LABEL.match(label)
+        if match:
+            key = {"x": "u", "y": "v", "width": "w", "height": "h"}.get(match[1], match[1])
+            fields.setdefault(match[2] or "", {})[key] = col
+    dets = [d for d in fields.values() if "u" in d and "v" in d]
+    if not dets:
+        return False
+    boxes = all("w" in d and "h" in d for d in dets)
+    rows, width = columns.values.shape
+    padded = np.full((rows, width + 1), np.nan)  # the last column: NaN for a label past every row's data
+    padded[:, :width] = columns.values
+
+    def column(d: dict[str, int], key: str) -> np.ndarray:
+        return padded[:, min(d[key], width)]
+
+    centres = np.stack([np.stack([column(d, "u"), column(d, "v")], axis=1) for d in dets], axis=1)
+    seen = np.stack([np.isfinite(np.stack([column(d, k) for k in ("u", "v", "w", "h") if k in d], axis=1)).all(axis=1)
+                     for d in dets], axis=1)  # (rows, detections): every field of that detection finite
+    lengths = seen.sum(axis=1)
+    if boxes:
+        sizes = np.stack([np.stack([column(d, "w"), column(d, "h")], axis=1) for d in dets], axis=1)
+        array = rr.Boxes2D.columns(centers=centres[seen].reshape(-1, 2), half_sizes=sizes[seen].reshape(-1, 2) / 2)
+    else:
+        array = rr.Points2D.columns(positions=centres[seen].reshape(-1, 2))
+    rec.log(entity, rr.Boxes2D.from_fields(colors=[(0, 255, 0)]) if boxes else rr.Points2D.from_fields(
+        colors=[(0, 255, 0)], radii=[4.0]), static=True)
+    rec.send_columns(entity, indexes=times(columns.stamps), columns=array.partition(lengths.tolist()))
+    return True
+
+
+def log_events(rec: rr.RecordingStream, columns: MessageColumns) -> list[str]:
+    """/events as TextLog, one entity per source."""
+    by_source: dict[str, list[int]] = {}
+    for row, m in enumerate(columns.messages):
+        by_source.setdefault(m.name or "unknown", []).append(row)
+    entities = []
+    for source, rows in by_source.items():
+        entity = f"events/{safe(source)}"
+        group = [columns.messages[r] for r in rows]
+        rec.send_columns(entity, indexes=times(columns.stamps.take(np.array(rows))), columns=rr.TextLog.columns(
+            text=[m.message for m in group], level=[_LOG_LEVELS.get(int(m.level), "INFO") for m in group]))
+        entities.append(entity)
+    return entities
+
+
+def _quat_matrices(q: np.ndarray) -> np.ndarray:
+    """Rotation matrices (n x 3 x 3) of unit quaternions (n x 4, x y z w); a zero quaternion is taken as is."""
+    norm = np.linalg.norm(q, axis=1)
+    x, y, z, w = (q / np.where(norm == 0.0, 1.0, norm)[:, None]).T
+    return np.stack([np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], axis=1),
+                     np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], axis=1),
+                     np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], axis=1)], axis=1)
+
+
+class _Frames:
+    """/tf by child frame: parent, and the rows, translations and rotations it appears with."""
+
+    def __init__(self, messages: Sequence[Any]) -> None:
+        self.parent: dict[str, str] = {}
+        self.rows: dict[str, list[int]] = {}
+        self.translations: dict[str, list[tuple[float, float, float]]] = {}
+        self.rotations: dict[str, list[tuple[float, float, float, float]]] = {}
+        for row, m in enumerate(messages):
+            for tr in m.transforms:
+                child, t, r = tr.child_frame_id, tr.translation, tr.rotation
+                self.parent[child] = tr.parent_frame_id
+                if child not in self.rows:
+                    self.rows[child], self.translations[child], self.rotations[child] = [], [], []
+                self.rows[child].append(row)
+                self.translations[child].append((t.x, t.y, t.z))
+                self.rotations[child].append((r.x, r.y, r.z, r.w))
+        self._paths: dict[str, str] = {}
+
+    def path_of(self, frame: str, depth: int = 0) -> str:
+        """The entity path of a frame: its chain of parents under world/."""
+        if frame not in self._paths:
+            up = self.parent.get(frame)
+            if up is None or depth > 64:
+                self._paths[frame] = "world" if frame == "world" else f"world/{safe(frame)}"
+            else:
+                self._paths[frame] = f"{self.path_of(up, depth + 1)}/{safe(frame)}"
+        return self._paths[frame]
+
+    def chain(self, frame: str) -> list[str]:
+        """The frame and its parents, root first."""
+        out = [frame]
+        while out[-1] in self.parent and len(out) < 64:
+            out.append(self.parent[out[-1]])
+        return out[::-1]
+
+    def link_origins(self, links: list[str], rows: int) -> np.ndarray:
+        """Per message row, the origins of `links[1:]` composed from the root, each frame at its latest pose
+        so far (identity before it first appears): (rows, len(links), 3)."""
+        rotation = np.broadcast_to(np.eye(3), (rows, 3, 3)).copy()
+        origin = np.zeros((rows, 3))
+        points = [origin]
+        for frame in links[1:]:
+            latest = np.searchsorted(np.array(self.rows[frame]), np.arange(rows), side="right") - 1
+            seen = latest >= 0
+            step_r = np.broadcast_to(np.eye(3), (rows, 3, 3)).copy()
+            step_t = np.zeros((rows, 3))
+            step_r[seen] = _quat_matrices(np.array(self.rotations[frame]))[latest[seen]]
+            step_t[seen] = np.array(self.translations[frame])[latest[seen]]
+            origin = origin + np.einsum("nij,nj->ni", rotation, step_t)
+            rotation = rotation @ step_r
+            points.append(origin)
+        return np.stack(points, axis=1)
+
+
+def log_tf(rec: rr.RecordingStream, columns: MessageColumns) -> list[str]:
+    """/tf as a Transform3D entity hierarchy under world/, and a line strip through the arm."""
+    frames = _Frames(columns.messages)
+    entities = []
+    for frame, rows in frames.rows.items():
+        entity = frames.path_of(frame)
+        rec.log(entity, rr.TransformAxes3D(axis_length=0.04), static=True)
+        rec.send_columns(entity, indexes=times(columns.stamps.take(np.array(rows))), columns=rr.Transform3D.columns(
+            translation=np.array(frames.translations[frame]), quaternion=np.array(frames.rotations[frame])))
+        entities.append(entity)
+
+    # The arm: the longest chain from a root, camera frames left out.
+    arm_frames = [f for f in frames.rows if "camera" not in f]
+    if not arm_frames:
+        return entities
+    links = max((frames.chain(f) for f in arm_frames), key=len)
+    if len(links) < 3:
+        return entities
+    strips = frames.link_origins(links, len(columns.messages))
+    entity = f"{frames.path_of(links[0])}/arm"
+    rec.log(entity, rr.LineStrips3D.from_fields(colors=[(230, 230, 230)], radii=[0.008]), static=True)
+    rec.send_columns(entity, indexes=times(columns.stamps), columns=rr.LineStrips3D.columns(strips=list(strips)))
+    entities.append(entity)
+    return entities
+
+
+__all__ = ["joint_order", "log_controller", "log_detections", "log_events", "log_images", "log_joints", "log_tf",
+           "safe", "times"]
