@@ -1,8 +1,14 @@
 """Benchmark: replay conversion speed, MCAP session -> Rerun .rrd, as a multiple of real time.
 
-A synthetic session (two JPEG cameras and joint states at the loop rate, controller groups, /tf
-and events) is written once; each repeat reads it back and replays it into a .rrd file. The
+The session is recorded once as the bench loop records a run (`benchmarks.recording.loop_recording`:
+the loop's own Telemetry calls at 50 Hz: three joint states, the gripper group and the reactive
+controller's internals every period, three /tf frames, the gripper camera's 640x480 frame every
+3rd period and the overhead one's every 30th, events), with a run's table and objects in the
+metadata. Each repeat reads it back (`load_recording`) and replays it into a .rrd file. The
 figure is session duration / conversion wall time (median), with and without the read.
+
+`write_synthetic_session` writes another session, with every replay feature in it (the arm's
+link chain, an overhead detection group), for the replay tests.
 """
 
 from __future__ import annotations
@@ -83,13 +89,30 @@ def write_synthetic_session(path: Path, seconds: float = 5.0, rate_hz: float = 5
     return int(summary["messages_total"])
 
 
+def write_loop_session(path: Path, seconds: float = 5.0) -> int:
+    """Record `seconds` of the bench loop's channels at their rates (see the module docstring); the message count."""
+    from benchmarks.recording import RATE, camera_frames, loop_recording
+
+    run_info = {"clock": "lockstep", "seed": 0, "rate_hz": RATE, "driver": "synthetic",
+                "table": {"centre": [0.25, 0.0], "size": [0.8, 1.0]},
+                "objects": [{"name": "red cube", "position": [0.30, 0.10, 0.0]},
+                            {"name": "blue sphere", "position": [0.28, -0.12, 0.0]}]}
+    attachments = {"bench.toml": "[driver]\nkind = 'synthetic'\n", "scenario.toml": "[task]\nobjects = 2\n"}
+    periods = round(seconds * RATE)
+    with Recorder(path, run_info=run_info, attachments=attachments, queue_size=16 * periods + 64) as rec:
+        for _ in loop_recording(rec, periods, camera_frames(8)):
+            pass
+        summary = rec.close({"result": "ok"})
+    return int(summary["messages_total"])
+
+
 def run(repeats: int = 3, seconds: float = 5.0) -> dict[str, float]:
     """Run the benchmark; returns median replay speed as multiples of real time."""
     from recordings.replay import load_recording, replay_to_rerun
 
     with tempfile.TemporaryDirectory() as tmp:
         src, out = Path(tmp) / "session.mcap", Path(tmp) / "session.rrd"
-        count = write_synthetic_session(src, seconds=seconds)
+        count = write_loop_session(src, seconds=seconds)
         total, convert = [], []
         for _ in range(repeats):
             t0 = time.perf_counter()
