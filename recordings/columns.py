@@ -17,10 +17,12 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from recordings.cdr_columns import Block, float64_array_blocks, joint_state_blocks
+from recordings.bulk import Block
+from recordings.cdr_columns import float64_array_blocks, joint_state_blocks
 from recordings.errors import RecordingError
 from recordings.raw import RawRecording, RawTopic
 from recordings.schemas import FLOAT64_MULTI_ARRAY, JOINT_STATE
+from recordings.tf_columns import FrameSeries, frames_from_messages, frames_from_payloads
 
 KINDS = ("image", "joints", "controller", "tf", "log", "other")
 
@@ -70,6 +72,14 @@ class ArrayColumns:
     stamps: Stamps
     labels: list[str]
     values: np.ndarray
+
+
+@dataclass(frozen=True)
+class FrameColumns:
+    """A /tf topic: per child frame (in order of first appearance) its parent, rows and poses."""
+
+    stamps: Stamps
+    frames: dict[str, FrameSeries]
 
 
 @dataclass(frozen=True)
@@ -167,6 +177,8 @@ def _columns_of(kind: str, stamps: Stamps, values: list[Any]) -> Any:
         return _joints_from_values(stamps, values)
     if kind == "controller":
         return _arrays_from_values(stamps, values)
+    if kind == "tf":
+        return FrameColumns(stamps, frames_from_messages(values))
     return MessageColumns(stamps, values)
 
 
@@ -189,6 +201,11 @@ class _Decoding:
 
     def __init__(self, path: Path, recover: bool) -> None:
         self.path, self.recover, self.undecodable = path, recover, 0
+
+    def value(self, raw: RawTopic, i: int) -> Any | None:
+        """Row `i` decoded, or None if it does not decode (recover)."""
+        ok, value = self.row(raw, i)
+        return value if ok else None
 
     def row(self, raw: RawTopic, i: int) -> tuple[bool, Any]:
         decode = raw.decoders[0 if raw.which is None else int(raw.which[i])]
@@ -233,19 +250,27 @@ def _raw_arrays(raw: RawTopic, decoding: _Decoding) -> tuple[ArrayColumns, Stamp
     return ArrayColumns(stamps, labels_of(first.key) if first else [], _padded(blocks, len(kept))), stamps
 
 
+def _raw_frames(raw: RawTopic, decoding: _Decoding) -> tuple[FrameColumns, Stamps]:
+    frames, kept = frames_from_payloads(raw.data, lambda i: decoding.value(raw, i))
+    stamps = Stamps(raw.sequence, raw.log_time).take(kept)
+    return FrameColumns(stamps, frames), stamps
+
+
+#: (schema encoding, message encoding, schema name) -> kind and bulk decoder of the channels decoded in bulk
+_BULK = {("ros2msg", "cdr", JOINT_STATE): ("joints", _raw_joints),
+         ("ros2msg", "cdr", FLOAT64_MULTI_ARRAY): ("controller", _raw_arrays),
+         ("protobuf", "protobuf", "foxglove.FrameTransforms"): ("tf", _raw_frames)}
+
+
 def from_raw(recording: RawRecording, recover: bool = False) -> tuple[Columns, int]:
     """Columns of an undecoded recording, and how many messages did not decode (recover; else that raises)."""
     out = Columns()
     decoding = _Decoding(recording.path, recover)
     for topic, raw in sorted(recording.topics.items()):
-        bulk = (raw.which is None and raw.schema_encoding == "ros2msg" and raw.message_encoding == "cdr"
-                and raw.schema_name in (JOINT_STATE, FLOAT64_MULTI_ARRAY) and raw.decoders[0] is not None)
-        if bulk and raw.schema_name == JOINT_STATE:
-            columns, stamps = _raw_joints(raw, decoding)
-            kind = "joints"
-        elif bulk:
-            columns, stamps = _raw_arrays(raw, decoding)
-            kind = "controller"
+        bulk = _BULK.get((raw.schema_encoding, raw.message_encoding, raw.schema_name))
+        if bulk is not None and raw.which is None and raw.decoders[0] is not None:
+            kind, decode = bulk
+            columns, stamps = decode(raw, decoding)
         else:
             rows, values = [], []
             for i in range(len(raw)):
@@ -263,5 +288,5 @@ def from_raw(recording: RawRecording, recover: bool = False) -> tuple[Columns, i
     return out, decoding.undecodable
 
 
-__all__ = ["KINDS", "ArrayColumns", "Columns", "JointColumns", "MessageColumns", "Stamps", "from_messages",
-           "from_raw", "kind_of", "labels_of"]
+__all__ = ["KINDS", "ArrayColumns", "Columns", "FrameColumns", "JointColumns", "MessageColumns", "Stamps",
+           "from_messages", "from_raw", "kind_of", "labels_of"]

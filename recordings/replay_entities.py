@@ -9,12 +9,12 @@ from __future__ import annotations
 
 import re
 from collections.abc import Sequence
-from typing import Any
 
 import numpy as np
 import rerun as rr
 
-from recordings.columns import ArrayColumns, JointColumns, MessageColumns, Stamps
+from recordings.columns import ArrayColumns, FrameColumns, JointColumns, MessageColumns, Stamps
+from recordings.tf_columns import FrameSeries
 
 #: foxglove.Log level -> Rerun TextLogLevel
 _LOG_LEVELS = {0: "UNKNOWN", 1: "DEBUG", 2: "INFO", 3: "WARN", 4: "ERROR", 5: "CRITICAL"}
@@ -151,23 +151,11 @@ def _quat_matrices(q: np.ndarray) -> np.ndarray:
                      np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], axis=1)], axis=1)
 
 
-class _Frames:
-    """/tf by child frame: parent, and the rows, translations and rotations it appears with."""
+class _Tree:
+    """The frame tree of /tf: entity paths under world/ and chains of parents."""
 
-    def __init__(self, messages: Sequence[Any]) -> None:
-        self.parent: dict[str, str] = {}
-        self.rows: dict[str, list[int]] = {}
-        self.translations: dict[str, list[tuple[float, float, float]]] = {}
-        self.rotations: dict[str, list[tuple[float, float, float, float]]] = {}
-        for row, m in enumerate(messages):
-            for tr in m.transforms:
-                child, t, r = tr.child_frame_id, tr.translation, tr.rotation
-                self.parent[child] = tr.parent_frame_id
-                if child not in self.rows:
-                    self.rows[child], self.translations[child], self.rotations[child] = [], [], []
-                self.rows[child].append(row)
-                self.translations[child].append((t.x, t.y, t.z))
-                self.rotations[child].append((r.x, r.y, r.z, r.w))
+    def __init__(self, frames: dict[str, FrameSeries]) -> None:
+        self.parent = {child: series.parent for child, series in frames.items()}
         self._paths: dict[str, str] = {}
 
     def path_of(self, frame: str, depth: int = 0) -> str:
@@ -187,45 +175,47 @@ class _Frames:
             out.append(self.parent[out[-1]])
         return out[::-1]
 
-    def link_origins(self, links: list[str], rows: int) -> np.ndarray:
-        """Per message row, the origins of `links[1:]` composed from the root, each frame at its latest pose
-        so far (identity before it first appears): (rows, len(links), 3)."""
-        rotation = np.broadcast_to(np.eye(3), (rows, 3, 3)).copy()
-        origin = np.zeros((rows, 3))
-        points = [origin]
-        for frame in links[1:]:
-            latest = np.searchsorted(np.array(self.rows[frame]), np.arange(rows), side="right") - 1
-            seen = latest >= 0
-            step_r = np.broadcast_to(np.eye(3), (rows, 3, 3)).copy()
-            step_t = np.zeros((rows, 3))
-            step_r[seen] = _quat_matrices(np.array(self.rotations[frame]))[latest[seen]]
-            step_t[seen] = np.array(self.translations[frame])[latest[seen]]
-            origin = origin + np.einsum("nij,nj->ni", rotation, step_t)
-            rotation = rotation @ step_r
-            points.append(origin)
-        return np.stack(points, axis=1)
+
+def _link_origins(frames: dict[str, FrameSeries], links: list[str], rows: int) -> np.ndarray:
+    """Per message row, the origins of `links[1:]` composed from the root, each frame at its latest pose so far
+    (identity before it first appears): (rows, len(links), 3)."""
+    rotation = np.broadcast_to(np.eye(3), (rows, 3, 3)).copy()
+    origin = np.zeros((rows, 3))
+    points = [origin]
+    for frame in links[1:]:
+        series = frames[frame]
+        latest = np.searchsorted(series.rows, np.arange(rows), side="right") - 1
+        seen = latest >= 0
+        step_r = np.broadcast_to(np.eye(3), (rows, 3, 3)).copy()
+        step_t = np.zeros((rows, 3))
+        step_r[seen] = _quat_matrices(series.rotation)[latest[seen]]
+        step_t[seen] = series.translation[latest[seen]]
+        origin = origin + np.einsum("nij,nj->ni", rotation, step_t)
+        rotation = rotation @ step_r
+        points.append(origin)
+    return np.stack(points, axis=1)
 
 
-def log_tf(rec: rr.RecordingStream, columns: MessageColumns) -> list[str]:
+def log_tf(rec: rr.RecordingStream, columns: FrameColumns) -> list[str]:
     """/tf as a Transform3D entity hierarchy under world/, and a line strip through the arm."""
-    frames = _Frames(columns.messages)
+    tree = _Tree(columns.frames)
     entities = []
-    for frame, rows in frames.rows.items():
-        entity = frames.path_of(frame)
+    for frame, series in columns.frames.items():
+        entity = tree.path_of(frame)
         rec.log(entity, rr.TransformAxes3D(axis_length=0.04), static=True)
-        rec.send_columns(entity, indexes=times(columns.stamps.take(np.array(rows))), columns=rr.Transform3D.columns(
-            translation=np.array(frames.translations[frame]), quaternion=np.array(frames.rotations[frame])))
+        rec.send_columns(entity, indexes=times(columns.stamps.take(series.rows)), columns=rr.Transform3D.columns(
+            translation=series.translation, quaternion=series.rotation))
         entities.append(entity)
 
     # The arm: the longest chain from a root, camera frames left out.
-    arm_frames = [f for f in frames.rows if "camera" not in f]
+    arm_frames = [f for f in columns.frames if "camera" not in f]
     if not arm_frames:
         return entities
-    links = max((frames.chain(f) for f in arm_frames), key=len)
+    links = max((tree.chain(f) for f in arm_frames), key=len)
     if len(links) < 3:
         return entities
-    strips = frames.link_origins(links, len(columns.messages))
-    entity = f"{frames.path_of(links[0])}/arm"
+    strips = _link_origins(columns.frames, links, len(columns.stamps))
+    entity = f"{tree.path_of(links[0])}/arm"
     rec.log(entity, rr.LineStrips3D.from_fields(colors=[(230, 230, 230)], radii=[0.008]), static=True)
     rec.send_columns(entity, indexes=times(columns.stamps), columns=rr.LineStrips3D.columns(strips=list(strips)))
     entities.append(entity)

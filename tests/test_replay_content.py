@@ -199,9 +199,10 @@ def test_frames_events_and_the_arm_strip(replayed: tuple[Any, Rrd]) -> None:
 
 
 def test_raw_and_decoded_reading_give_the_same_columns(tmp_path: Path) -> None:
-    """The bulk CDR decoding equals mcap's per-message decoding: names, labels, every value, both timelines,
-    with variable-length groups, joint names that change, effort and frame_id set, and a big-endian message
-    the bulk parser leaves to mcap's decoder."""
+    """The bulk decoding equals mcap's per-message decoding: names, labels, frames, every value, both timelines,
+    with variable-length groups, joint names that change, effort and frame_id set, a big-endian message the bulk
+    parser leaves to mcap's decoder; frames that come and go, appear twice in a message, sit at exact zeros
+    (absent in protobuf), and a FrameTransforms with a field the bulk parser does not know."""
     path = tmp_path / "odd.mcap"
     with Recorder(path, run_info={}) as rec:
         for p in range(40):
@@ -210,12 +211,20 @@ def test_raw_and_decoded_reading_give_the_same_columns(tmp_path: Path) -> None:
             rec.joint_state("target", p, p * 0.02, names, np.full(len(names), -0.5 * p))
             rec.internals("ibvs_singular_values", p, p * 0.02, None, np.linspace(1, 2, 1 + p % 5))
             rec.internals("image_error", p, p * 0.02, ["e_u", "e_v", "norm"], [p, -p, math.hypot(p, p)])
+            tool = np.eye(4)
+            tool[:3, 3] = (0.0, 0.01 * p, 0.3)
+            frames = [("world", "base", np.eye(4)), ("base", "tool", tool)]
+            if p % 4 == 1:
+                frames.append(("base", "tool", tool @ tool))
+            if p >= 10:
+                frames.append(("tool", f"camera_{p % 3}", _rz(0.1 * p)))
+            rec.transforms(p, p * 0.02, frames)
     _append_foreign_joint_states(path, tmp_path / "mixed.mcap")
     for mcap in (path, tmp_path / "mixed.mcap"):
         raw, undecodable = from_raw(read_raw(mcap))
         decoded = from_messages(as_session(read_recording(mcap)).topics)
         assert undecodable == 0 and raw.messages == decoded.messages and raw.duration_s == decoded.duration_s
-        for kind in ("joints", "controller"):
+        for kind in ("joints", "controller", "tf"):
             assert [t for t, _ in raw.kinds[kind]] == [t for t, _ in decoded.kinds[kind]]
             for (_, a), (_, b) in zip(raw.kinds[kind], decoded.kinds[kind], strict=True):
                 assert a.stamps.period.tolist() == b.stamps.period.tolist()
@@ -223,9 +232,22 @@ def test_raw_and_decoded_reading_give_the_same_columns(tmp_path: Path) -> None:
                 if kind == "controller":
                     assert a.labels == b.labels
                     np.testing.assert_array_equal(a.values, b.values)
-                else:
+                elif kind == "joints":
                     assert a.names() == b.names()
                     assert _by_row(a) == _by_row(b)
+                else:
+                    assert list(a.frames) == list(b.frames)
+                    for child, series in a.frames.items():
+                        other = b.frames[child]
+                        assert series.parent == other.parent and series.rows.tolist() == other.rows.tolist()
+                        np.testing.assert_array_equal(series.translation, other.translation)
+                        np.testing.assert_array_equal(series.rotation, other.rotation)
+
+
+def _rz(angle: float) -> np.ndarray:
+    pose = np.eye(4)
+    pose[:2, :2] = [[math.cos(angle), -math.sin(angle)], [math.sin(angle), math.cos(angle)]]
+    return pose
 
 
 def _by_row(columns: Any) -> dict[int, tuple[tuple[str, ...], list[float]]]:
@@ -267,10 +289,12 @@ def _big_endian_joint_state(sec: int, frame_id: str, names: list[str], position:
 
 
 def _append_foreign_joint_states(src: Path, dst: Path) -> None:
-    """`src`'s joint states rewritten by mcap's own writer, plus a /joints/commanded channel with a frame id,
-    effort, and every third message in big-endian CDR."""
+    """`src`'s joint states and frames rewritten by mcap's own writer, plus a /joints/commanded channel with a
+    frame id, effort, and every third message in big-endian CDR, and frames with an unknown field (42) added."""
+    from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
     from mcap.well_known import MessageEncoding, SchemaEncoding
     from mcap.writer import Writer
+    from mcap_protobuf.schema import build_file_descriptor_set
     from mcap_ros2._dynamic import serialize_dynamic
 
     from recordings.schemas import JOINT_STATE_MSGDEF
@@ -283,6 +307,12 @@ def _append_foreign_joint_states(src: Path, dst: Path) -> None:
         schema = writer.register_schema(JOINT_STATE, SchemaEncoding.ROS2, JOINT_STATE_MSGDEF.encode())
         ids = {topic: writer.register_channel(topic, MessageEncoding.CDR, schema)
                for topic in [*recording.messages, "/joints/commanded"] if topic.startswith("/joints/")}
+        tf_schema = writer.register_schema("foxglove.FrameTransforms", SchemaEncoding.Protobuf,
+                                           build_file_descriptor_set(FrameTransforms).SerializeToString())
+        tf = writer.register_channel("/tf", MessageEncoding.Protobuf, tf_schema)
+        for m in recording.messages["/tf"]:
+            data = m.message.SerializeToString() + (b"\xd0\x02\x07" if m.sequence % 5 == 3 else b"")
+            writer.add_message(tf, m.log_time_ns, data, m.log_time_ns, m.sequence)
         for topic, msgs in recording.messages.items():
             if topic in ids:
                 for m in msgs:
