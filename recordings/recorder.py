@@ -158,7 +158,6 @@ def _close_open_recorders() -> None:
             print(f"recorder: {exc}", file=sys.stderr)
 
 
-
 def _float64_bytes(values: Sequence[float] | np.ndarray, n: int | None, what: str) -> bytes:
     """Little-endian float64 bytes of `values` (a copy), checked to hold `n` numbers (any count if None)."""
     try:

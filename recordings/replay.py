@@ -37,16 +37,7 @@ from recordings.columns import Columns, from_messages, from_raw
 from recordings.errors import RecordingError
 from recordings.raw import RawRecording, read_raw
 from recordings.reader import Recording
-from recordings.replay_entities import (
-    joint_order,
-    log_controller,
-    log_detections,
-    log_events,
-    log_images,
-    log_joints,
-    log_tf,
-    safe,
-)
+from recordings.replay_entities import EntityLog, joint_order, safe
 
 #: default work-cell table (sim_backends.workcell.layout.Table): centre, size [m]; z = 0 is its top
 _TABLE_CENTRE, _TABLE_SIZE, _TABLE_THICKNESS = (0.25, 0.0), (0.8, 1.0), 0.02
@@ -244,31 +235,32 @@ def _check_viewer_possible() -> None:
 
 def _log_session(rec: rr.RecordingStream, replayable: _Replayable) -> list[str]:
     kinds = replayable.columns.kinds
+    log = EntityLog(rec)
     entities: list[str] = []
     cameras = set()
     for topic, columns in kinds["image"]:
         camera = safe(_camera_name(topic))
         cameras.add(camera)
-        log_images(rec, f"cameras/{camera}", columns)
+        log.images(f"cameras/{camera}", columns)
         entities.append(f"cameras/{camera}")
     order = joint_order([columns for _topic, columns in kinds["joints"]])
     for topic, columns in kinds["joints"]:
         kind = _group(topic)
-        log_joints(rec, kind, columns, order)
+        log.joints(kind, columns, order)
         entities.append(f"joints/{kind}")
     for topic, columns in kinds["controller"]:
         group = _group(topic)
-        log_controller(rec, group, columns)
+        log.controller(group, columns)
         entities.append(f"controller/{group}")
         if group.startswith("detection"):
             camera = "gripper" if "gripper" in group else "overhead"
-            if camera in cameras and log_detections(rec, f"cameras/{camera}/detections/{group}", columns):
+            if camera in cameras and log.detections(f"cameras/{camera}/detections/{group}", columns):
                 entities.append(f"cameras/{camera}/detections/{group}")
     for _topic, columns in kinds["tf"]:
-        entities += log_tf(rec, columns)
+        entities += log.tf(columns)
     entities += _log_scene(rec, replayable.metadata)
     for _topic, columns in kinds["log"]:
-        entities += log_events(rec, columns)
+        entities += log.events(columns)
     return entities
 
 

@@ -35,27 +35,11 @@ def safe(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9_\-]", "_", name) or "_"
 
 
-def times(stamps: Stamps) -> list[rr.TimeColumn]:
-    """The `period` and `sim_time` index columns of some rows."""
-    return [rr.TimeColumn("period", sequence=stamps.period),
-            rr.TimeColumn("sim_time", duration=stamps.time_ns.astype("timedelta64[ns]"))]
-
-
 def _media_type(fmt: str) -> str:
     fmt = fmt.lower().strip()
     if "/" in fmt:
         return fmt
     return {"jpg": "image/jpeg", "jpeg": "image/jpeg", "png": "image/png"}.get(fmt, f"image/{fmt}")
-
-
-def log_images(rec: rr.RecordingStream, entity: str, columns: MessageColumns) -> None:
-    """Camera frames as EncodedImage, their bytes as recorded."""
-    msgs = columns.messages
-    for start in range(0, len(msgs), _IMAGE_BATCH):
-        batch = msgs[start:start + _IMAGE_BATCH]
-        rows = np.arange(start, start + len(batch))
-        rec.send_columns(entity, indexes=times(columns.stamps.take(rows)), columns=rr.EncodedImage.columns(
-            blob=[bytes(m.data) for m in batch], media_type=[_media_type(m.format) for m in batch]))
 
 
 def joint_order(topics: Sequence[JointColumns]) -> list[str]:
@@ -64,82 +48,6 @@ def joint_order(topics: Sequence[JointColumns]) -> list[str]:
     for columns in topics:
         order += [n for n in columns.names() if n not in order]
     return order
-
-
-def log_joints(rec: rr.RecordingStream, kind: str, columns: JointColumns, order: list[str]) -> None:
-    """A joint-state topic as Scalars, one series per joint of `order` (NaN where a message lacks it)."""
-    index = {name: i for i, name in enumerate(order)}
-    values = np.full((len(columns.stamps), len(order)), np.nan)
-    for block in columns.blocks:
-        for j, name in enumerate(block.key[:block.values.shape[1]]):
-            values[block.rows, index[name]] = block.values[:, j]
-    entity = f"joints/{kind}"
-    width = _SERIES_WIDTH.get(kind, 1.5)
-    rec.log(entity, rr.SeriesLines(colors=[_JOINT_COLOURS[i % len(_JOINT_COLOURS)] for i in range(len(order))],
-                                   names=[f"{name} {kind}" for name in order],
-                                   widths=[width] * len(order)), static=True)
-    rec.send_columns(entity, indexes=times(columns.stamps), columns=rr.Scalars.columns(scalars=values))
-
-
-def log_controller(rec: rr.RecordingStream, group: str, columns: ArrayColumns) -> None:
-    """A controller group as Scalars, one series per label (and "<group>[i]" past them)."""
-    labels = columns.labels
-    width = max(len(labels), columns.values.shape[1])
-    names = labels + [f"{group}[{i}]" for i in range(len(labels), width)]
-    values = np.full((len(columns.stamps), width), np.nan)
-    values[:, :columns.values.shape[1]] = columns.values
-    entity = f"controller/{group}"
-    rec.log(entity, rr.SeriesLines(names=names[:width]), static=True)
-    rec.send_columns(entity, indexes=times(columns.stamps), columns=rr.Scalars.columns(scalars=values))
-
-
-def log_detections(rec: rr.RecordingStream, entity: str, columns: ArrayColumns) -> bool:
-    """Draw a detections group over its camera: u,v[,w,h] per detection (suffixes 0, 1, ...)."""
-    fields: dict[str, dict[str, int]] = {}
-    for col, label in enumerate(columns.labels):
-        match = _DET_LABEL.match(label)
-        if match:
-            key = {"x": "u", "y": "v", "width": "w", "height": "h"}.get(match[1], match[1])
-            fields.setdefault(match[2] or "", {})[key] = col
-    dets = [d for d in fields.values() if "u" in d and "v" in d]
-    if not dets:
-        return False
-    boxes = all("w" in d and "h" in d for d in dets)
-    rows, width = columns.values.shape
-    padded = np.full((rows, width + 1), np.nan)  # the last column: NaN for a label past every row's data
-    padded[:, :width] = columns.values
-
-    def column(d: dict[str, int], key: str) -> np.ndarray:
-        return padded[:, min(d[key], width)]
-
-    centres = np.stack([np.stack([column(d, "u"), column(d, "v")], axis=1) for d in dets], axis=1)
-    seen = np.stack([np.isfinite(np.stack([column(d, k) for k in ("u", "v", "w", "h") if k in d], axis=1)).all(axis=1)
-                     for d in dets], axis=1)  # (rows, detections): every field of that detection finite
-    lengths = seen.sum(axis=1)
-    if boxes:
-        sizes = np.stack([np.stack([column(d, "w"), column(d, "h")], axis=1) for d in dets], axis=1)
-        array = rr.Boxes2D.columns(centers=centres[seen].reshape(-1, 2), half_sizes=sizes[seen].reshape(-1, 2) / 2)
-    else:
-        array = rr.Points2D.columns(positions=centres[seen].reshape(-1, 2))
-    rec.log(entity, rr.Boxes2D.from_fields(colors=[(0, 255, 0)]) if boxes else rr.Points2D.from_fields(
-        colors=[(0, 255, 0)], radii=[4.0]), static=True)
-    rec.send_columns(entity, indexes=times(columns.stamps), columns=array.partition(lengths.tolist()))
-    return True
-
-
-def log_events(rec: rr.RecordingStream, columns: MessageColumns) -> list[str]:
-    """/events as TextLog, one entity per source."""
-    by_source: dict[str, list[int]] = {}
-    for row, m in enumerate(columns.messages):
-        by_source.setdefault(m.name or "unknown", []).append(row)
-    entities = []
-    for source, rows in by_source.items():
-        entity = f"events/{safe(source)}"
-        group = [columns.messages[r] for r in rows]
-        rec.send_columns(entity, indexes=times(columns.stamps.take(np.array(rows))), columns=rr.TextLog.columns(
-            text=[m.message for m in group], level=[_LOG_LEVELS.get(int(m.level), "INFO") for m in group]))
-        entities.append(entity)
-    return entities
 
 
 def _quat_matrices(q: np.ndarray) -> np.ndarray:
@@ -196,31 +104,132 @@ def _link_origins(frames: dict[str, FrameSeries], links: list[str], rows: int) -
     return np.stack(points, axis=1)
 
 
-def log_tf(rec: rr.RecordingStream, columns: FrameColumns) -> list[str]:
-    """/tf as a Transform3D entity hierarchy under world/, and a line strip through the arm."""
-    tree = _Tree(columns.frames)
-    entities = []
-    for frame, series in columns.frames.items():
-        entity = tree.path_of(frame)
-        rec.log(entity, rr.TransformAxes3D(axis_length=0.04), static=True)
-        rec.send_columns(entity, indexes=times(columns.stamps.take(series.rows)), columns=rr.Transform3D.columns(
-            translation=series.translation, quaternion=series.rotation))
+class EntityLog:
+    """Logs a replay's columns to one Rerun stream; each distinct set of rows gets its index columns built once
+    (the joint states, most controller groups and the frames of a run share one)."""
+
+    def __init__(self, rec: rr.RecordingStream) -> None:
+        self.rec = rec
+        self._times: dict[tuple[bytes, bytes], list[rr.TimeColumn]] = {}
+
+    def times(self, stamps: Stamps) -> list[rr.TimeColumn]:
+        """The `period` and `sim_time` index columns of some rows."""
+        key = (stamps.period.tobytes(), stamps.time_ns.tobytes())
+        made = self._times.get(key)
+        if made is None:
+            made = self._times[key] = [
+                rr.TimeColumn("period", sequence=stamps.period),
+                rr.TimeColumn("sim_time", duration=stamps.time_ns.astype("timedelta64[ns]"))]
+        return made
+
+    def images(self, entity: str, columns: MessageColumns) -> None:
+        """Camera frames as EncodedImage, their bytes as recorded."""
+        msgs = columns.messages
+        for start in range(0, len(msgs), _IMAGE_BATCH):
+            batch = msgs[start:start + _IMAGE_BATCH]
+            rows = np.arange(start, start + len(batch))
+            frames = rr.EncodedImage.columns(blob=[bytes(m.data) for m in batch],
+                                             media_type=[_media_type(m.format) for m in batch])
+            self.rec.send_columns(entity, indexes=self.times(columns.stamps.take(rows)), columns=frames)
+
+    def joints(self, kind: str, columns: JointColumns, order: list[str]) -> None:
+        """A joint-state topic as Scalars, one series per joint of `order` (NaN where a message lacks it)."""
+        index = {name: i for i, name in enumerate(order)}
+        values = np.full((len(columns.stamps), len(order)), np.nan)
+        for block in columns.blocks:
+            for j, name in enumerate(block.key[:block.values.shape[1]]):
+                values[block.rows, index[name]] = block.values[:, j]
+        entity = f"joints/{kind}"
+        width = _SERIES_WIDTH.get(kind, 1.5)
+        self.rec.log(entity, rr.SeriesLines(colors=[_JOINT_COLOURS[i % len(_JOINT_COLOURS)] for i in range(len(order))],
+                                       names=[f"{name} {kind}" for name in order],
+                                       widths=[width] * len(order)), static=True)
+        self.rec.send_columns(entity, indexes=self.times(columns.stamps), columns=rr.Scalars.columns(scalars=values))
+
+    def controller(self, group: str, columns: ArrayColumns) -> None:
+        """A controller group as Scalars, one series per label (and "<group>[i]" past them)."""
+        labels = columns.labels
+        width = max(len(labels), columns.values.shape[1])
+        names = labels + [f"{group}[{i}]" for i in range(len(labels), width)]
+        values = np.full((len(columns.stamps), width), np.nan)
+        values[:, :columns.values.shape[1]] = columns.values
+        entity = f"controller/{group}"
+        self.rec.log(entity, rr.SeriesLines(names=names[:width]), static=True)
+        self.rec.send_columns(entity, indexes=self.times(columns.stamps), columns=rr.Scalars.columns(scalars=values))
+
+    def detections(self, entity: str, columns: ArrayColumns) -> bool:
+        """Draw a detections group over its camera: u,v[,w,h] per detection (suffixes 0, 1, ...)."""
+        fields: dict[str, dict[str, int]] = {}
+        for col, label in enumerate(columns.labels):
+            match = _DET_LABEL.match(label)
+            if match:
+                key = {"x": "u", "y": "v", "width": "w", "height": "h"}.get(match[1], match[1])
+                fields.setdefault(match[2] or "", {})[key] = col
+        dets = [d for d in fields.values() if "u" in d and "v" in d]
+        if not dets:
+            return False
+        boxes = all("w" in d and "h" in d for d in dets)
+        rows, width = columns.values.shape
+        padded = np.full((rows, width + 1), np.nan)  # the last column: NaN for a label past every row's data
+        padded[:, :width] = columns.values
+
+        def column(d: dict[str, int], key: str) -> np.ndarray:
+            return padded[:, min(d[key], width)]
+
+        centres = np.stack([np.stack([column(d, "u"), column(d, "v")], axis=1) for d in dets], axis=1)
+        fields_of = [np.stack([column(d, k) for k in ("u", "v", "w", "h") if k in d], axis=1) for d in dets]
+        seen = np.stack([np.isfinite(f).all(axis=1) for f in fields_of], axis=1)  # (rows, detections) all finite
+        lengths = seen.sum(axis=1)
+        if boxes:
+            sizes = np.stack([np.stack([column(d, "w"), column(d, "h")], axis=1) for d in dets], axis=1)
+            array = rr.Boxes2D.columns(centers=centres[seen].reshape(-1, 2), half_sizes=sizes[seen].reshape(-1, 2) / 2)
+        else:
+            array = rr.Points2D.columns(positions=centres[seen].reshape(-1, 2))
+        self.rec.log(entity, rr.Boxes2D.from_fields(colors=[(0, 255, 0)]) if boxes else rr.Points2D.from_fields(
+            colors=[(0, 255, 0)], radii=[4.0]), static=True)
+        self.rec.send_columns(entity, indexes=self.times(columns.stamps), columns=array.partition(lengths.tolist()))
+        return True
+
+    def events(self, columns: MessageColumns) -> list[str]:
+        """/events as TextLog, one entity per source."""
+        by_source: dict[str, list[int]] = {}
+        for row, m in enumerate(columns.messages):
+            by_source.setdefault(m.name or "unknown", []).append(row)
+        entities = []
+        for source, rows in by_source.items():
+            entity = f"events/{safe(source)}"
+            group = [columns.messages[r] for r in rows]
+            texts = rr.TextLog.columns(text=[m.message for m in group],
+                                       level=[_LOG_LEVELS.get(int(m.level), "INFO") for m in group])
+            self.rec.send_columns(entity, indexes=self.times(columns.stamps.take(np.array(rows))), columns=texts)
+            entities.append(entity)
+        return entities
+
+    def tf(self, columns: FrameColumns) -> list[str]:
+        """/tf as a Transform3D entity hierarchy under world/, and a line strip through the arm."""
+        tree = _Tree(columns.frames)
+        entities = []
+        for frame, series in columns.frames.items():
+            entity = tree.path_of(frame)
+            self.rec.log(entity, rr.TransformAxes3D(axis_length=0.04), static=True)
+            poses = rr.Transform3D.columns(translation=series.translation, quaternion=series.rotation)
+            self.rec.send_columns(entity, indexes=self.times(columns.stamps.take(series.rows)), columns=poses)
+            entities.append(entity)
+
+        # The arm: the longest chain from a root, camera frames left out.
+        arm_frames = [f for f in columns.frames if "camera" not in f]
+        if not arm_frames:
+            return entities
+        links = max((tree.chain(f) for f in arm_frames), key=len)
+        if len(links) < 3:
+            return entities
+        strips = _link_origins(columns.frames, links, len(columns.stamps))
+        entity = f"{tree.path_of(links[0])}/arm"
+        self.rec.log(entity, rr.LineStrips3D.from_fields(colors=[(230, 230, 230)], radii=[0.008]), static=True)
+        self.rec.send_columns(entity, indexes=self.times(columns.stamps),
+                              columns=rr.LineStrips3D.columns(strips=list(strips)))
         entities.append(entity)
-
-    # The arm: the longest chain from a root, camera frames left out.
-    arm_frames = [f for f in columns.frames if "camera" not in f]
-    if not arm_frames:
         return entities
-    links = max((tree.chain(f) for f in arm_frames), key=len)
-    if len(links) < 3:
-        return entities
-    strips = _link_origins(columns.frames, links, len(columns.stamps))
-    entity = f"{tree.path_of(links[0])}/arm"
-    rec.log(entity, rr.LineStrips3D.from_fields(colors=[(230, 230, 230)], radii=[0.008]), static=True)
-    rec.send_columns(entity, indexes=times(columns.stamps), columns=rr.LineStrips3D.columns(strips=list(strips)))
-    entities.append(entity)
-    return entities
 
 
-__all__ = ["joint_order", "log_controller", "log_detections", "log_events", "log_images", "log_joints", "log_tf",
-           "safe", "times"]
+__all__ = ["EntityLog", "joint_order", "safe"]
