@@ -4,8 +4,10 @@ The session is recorded once as the bench loop records a run (`benchmarks.record
 the loop's own Telemetry calls at 50 Hz: three joint states, the gripper group and the reactive
 controller's internals every period, three /tf frames, the gripper camera's 640x480 frame every
 3rd period and the overhead one's every 30th, events), with a run's table and objects in the
-metadata. Each repeat reads it back (`load_recording`) and replays it into a .rrd file. The
-figure is session duration / conversion wall time (median), with and without the read.
+metadata. Each repeat reads it back (`load_recording`) and replays it into a .rrd file, after one
+untimed replay (first-use costs in Rerun and numpy are the process's, like its imports, not the
+conversion's). The figure is session duration / conversion wall time (median), with and without
+the read.
 
 `write_synthetic_session` writes another session, with every replay feature in it (the arm's
 link chain, an overhead detection group), for the replay tests.
@@ -113,6 +115,7 @@ def run(repeats: int = 3, seconds: float = 5.0) -> dict[str, float]:
     with tempfile.TemporaryDirectory() as tmp:
         src, out = Path(tmp) / "session.mcap", Path(tmp) / "session.rrd"
         count = write_loop_session(src, seconds=seconds)
+        replay_to_rerun(load_recording(src), save=out)  # warm-up, untimed
         total, convert = [], []
         for _ in range(repeats):
             t0 = time.perf_counter()
