@@ -56,7 +56,9 @@ def blocks(data: list[bytes], layout_of: Callable[[bytes], Layout | None]) -> tu
     lengths = np.fromiter(map(len, data), np.int64, len(data))
     for length in np.unique(lengths).tolist():
         pending = np.flatnonzero(lengths == length)
-        matrix = np.frombuffer(b"".join([data[i] for i in pending.tolist()]), np.uint8).reshape(len(pending), length)
+        one_length = len(pending) == len(data)  # the common case: no gathering of rows
+        matrix = np.frombuffer(b"".join(data if one_length else [data[i] for i in pending.tolist()]),
+                               np.uint8).reshape(len(pending), length)
         left = np.arange(len(pending))
         for _ in range(_MAX_LAYOUTS):
             if not left.size:
@@ -69,8 +71,12 @@ def blocks(data: list[bytes], layout_of: Callable[[bytes], Layout | None]) -> tu
             fixed = np.ones(length, bool)
             for begin, end in layout.varying:
                 fixed[begin:end] = False
-            rows = matrix[left]
-            same = (rows[:, fixed] == rows[0, fixed]).all(axis=1)
+            rows = matrix if len(left) == len(matrix) else matrix[left]
+            same = ~((rows != rows[0]) & fixed).any(axis=1)
+            if same.all():
+                out.append(Block(pending[left], layout.key, _values(rows, layout.offsets)))
+                left = left[:0]
+                break
             out.append(Block(pending[left[same]], layout.key, _values(rows[same], layout.offsets)))
             left = left[~same]
         for i in left.tolist():  # many layouts of one length: row by row
