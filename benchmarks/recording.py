@@ -90,13 +90,16 @@ def loop_recording(recorder: Recorder, periods: int, frames: dict[str, list[np.n
         internals = [Internal("task", _TASK, (3.0, float(p % 7), float(p % 50), float(vision), 0.01 * s)),
                      Internal(group, names, tuple(0.01 * (1 - s) * (k + 1) for k in range(len(names)))),
                      Internal("reactive_velocity", _VELOCITY, (0.01 * (1 - s), -0.005, 0.0, 0.02 * s))]
+        images = [(name, cameras[name].read().image) for name in telemetry.images_due()]  # rendered before
         t0 = time.perf_counter()
+        for name, image in images:  # the loop records the period's images first (the scene vision saw)
+            telemetry.image(name, image)
         if p % (10 * RATE) == 0:
             telemetry.log("INFO", "task", f"state change at period {p}")
         if vision:
             telemetry.gripper_frame(0.02, 1.5 * s)
         telemetry.internals(internals)
-        telemetry.period(q_target, q_cmd, state, 1.0 if s > 0.5 else 0.0, tf, cameras)  # type: ignore[arg-type]
+        telemetry.period(q_target, q_cmd, state, 1.0 if s > 0.5 else 0.0, tf)
         yield time.perf_counter() - t0
         clock.tick()
 

@@ -84,7 +84,8 @@ BENCHMARKS: dict[str, tuple[Callable[[bool], dict[str, float]], str]] = {
     ),
     "recording": (
         lambda quick: recording.run(repeats=3 if quick else 5, seconds=2.0 if quick else 5.0),
-        "MCAP recording: two 640x480 cameras at 30 fps, joints and internals at 50 Hz (throughput, us per period)",
+        "MCAP recording as the bench loop records (its Telemetry calls and rates, 640x480 frames): "
+        "control-thread us per period, throughput, lost",
     ),
     "replay": (
         lambda quick: replay.run(repeats=3, seconds=2.0 if quick else 5.0),
