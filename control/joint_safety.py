@@ -43,8 +43,8 @@ def _joint_vector(name: str, value: object, n: int | None = None) -> np.ndarray:
         raise ValueError(f"{name} must be a 1-D joint vector, got shape {arr.shape}")
     if n is not None and arr.shape[0] != n:
         raise ValueError(f"{name} has {arr.shape[0]} joints, expected {n}")
-    bad = np.flatnonzero(~np.isfinite(arr))
-    if bad.size:
+    if not np.isfinite(arr).all():
+        bad = np.flatnonzero(~np.isfinite(arr))
         raise ValueError(f"{name} is not finite at joint(s) {bad.tolist()}: {arr[bad].tolist()}")
     return arr
 
@@ -60,7 +60,7 @@ def clamp_to_limits(q: np.ndarray, lower: np.ndarray, upper: np.ndarray,
     n = qv.shape[0]
     lo = _joint_vector("lower", lower, n)
     hi = _joint_vector("upper", upper, n)
-    if np.any(lo > hi):
+    if (lo > hi).any():
         raise ValueError(f"lower > upper at joint(s) {np.flatnonzero(lo > hi).tolist()}")
     if names is not None and len(names) != n:
         raise ValueError(f"names has {len(names)} entries, expected {n}")
@@ -89,7 +89,7 @@ def limit_step(q_target: np.ndarray, q_current: np.ndarray, max_step: float | np
         bound = np.full(n, float(bound))
     if bound.shape != (n,):
         raise ValueError(f"max_step must be a scalar or have {n} entries, got shape {bound.shape}")
-    if np.any(np.isnan(bound)) or np.any(bound <= 0.0):
+    if np.isnan(bound).any() or (bound <= 0.0).any():
         raise ValueError(f"max_step must be positive (or +inf), got {bound.tolist()}")
     step = qt - qc
     ratio = float(np.max(np.abs(step) / bound)) if n else 0.0

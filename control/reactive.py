@@ -100,9 +100,9 @@ TABLE_V_F3 = ReactiveParams(e_max=math.radians(25.0), s_max=0.15, epsilon=math.r
 
 def _as_magnitude(e: float | np.ndarray) -> np.ndarray:
     arr = np.asarray(e, dtype=float)
-    if np.any(np.isnan(arr)):
+    if np.isnan(arr).any():
         raise ValueError("reactive function: error magnitude is NaN")
-    if np.any(arr < 0.0):
+    if (arr < 0.0).any():
         raise ValueError(f"reactive function: error magnitude must be >= 0, got min {float(np.min(arr))!r}")
     return arr
 

@@ -62,7 +62,7 @@ def _vector(name: str, value: object, sizes: tuple[int, ...]) -> np.ndarray:
     if arr.ndim != 1 or arr.shape[0] not in sizes:
         want = " or ".join(f"({n},)" for n in sizes)
         raise ValueError(f"{name} must have shape {want}, got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
+    if not np.isfinite(arr).all():
         raise ValueError(f"{name} must be finite, got {arr.tolist()}")
     return arr
 

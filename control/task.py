@@ -174,7 +174,7 @@ def _finite_vector(owner: str, name: str, value: object, size: int) -> np.ndarra
         raise ValueError(f"{owner}.{name} must be a vector of {size} numbers, got {value!r}") from None
     if arr.shape != (size,):
         raise ValueError(f"{owner}.{name} must have shape ({size},), got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
+    if not np.isfinite(arr).all():
         raise ValueError(f"{owner}.{name} must be finite, got {arr.tolist()}")
     arr.flags.writeable = False
     return arr
@@ -322,7 +322,7 @@ def _optional_vector(value: object, size: int) -> np.ndarray | None:
     arr = np.array(value, dtype=float)
     if arr.shape != (size,):
         raise ValueError(f"TaskObservation.object_pixel must have shape ({size},) or be None, got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
+    if not np.isfinite(arr).all():
         return None
     arr.flags.writeable = False
     return arr
@@ -777,7 +777,7 @@ class PickPlaceStateMachine:
 
     @staticmethod
     def _finite(pose: DesiredPose) -> bool:
-        return bool(np.all(np.isfinite(pose.as_vector())))
+        return bool(np.isfinite(pose.as_vector()).all())
 
     def _command(self, law: LawStep, transition: Transition | None = None) -> TaskCommand:
         """The period's command: the law's pose, the state's gripper command, the internals."""

@@ -83,7 +83,7 @@ class ControllerInput:
     @property
     def stationary(self) -> bool:
         """At rest: no joint moving and nothing queued in the device (planned == positions)."""
-        return bool(np.all(self.velocities == 0.0) and np.array_equal(self.planned, self.positions))
+        return bool((self.velocities == 0.0).all() and np.array_equal(self.planned, self.positions))
 
 
 @dataclass(frozen=True)
