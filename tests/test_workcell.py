@@ -175,3 +175,25 @@ def test_jaws_square_a_cube_they_squeeze(skew_deg: float, squared: bool) -> None
     world.step(hole.position.copy(), math.radians(-5.0), 1.0)  # turned to the hole's angle...
     world.step(hole.position.copy(), math.radians(-5.0), 0.0)  # ...and released
     assert world.placements[-1].correct is squared, world.placements[-1].reason
+
+
+def test_a_random_task_cell_is_the_seeds_own_layout_of_tsais_scene() -> None:
+    """`workcell = "random"`: the same seed the same layout, another seed another; the boxes and spots of the
+    default scene, each object within 5 mm of its spot and each cube within 30 deg of square."""
+    import math
+
+    from hil.run.config import load_scenario
+    from hil.run.tasks import make_workcell
+    from sim_backends.workcell import default_workcell, random_task_cell
+
+    base = {o.name: o for o in default_workcell().objects}
+    a, again, b = random_task_cell(3), random_task_cell(3), random_task_cell(4)
+    assert a == again and a != b and a.boxes == default_workcell().boxes
+    for o in a.objects:
+        ref = base[o.name]
+        assert max(abs(o.position[0] - ref.position[0]), abs(o.position[1] - ref.position[1])) <= 0.005 + 1e-9
+        assert abs(o.yaw) <= math.radians(30) + 1e-9 and (o.yaw != 0.0) == (o.kind == "cube")
+    import dataclasses
+
+    scenario = dataclasses.replace(load_scenario(), workcell="random")
+    assert make_workcell(scenario, 3) == a and make_workcell(scenario, 4) == b

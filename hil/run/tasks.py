@@ -12,7 +12,7 @@ from control.vision.calibration import TableCalibration
 from control.vision.pipeline import Detection
 from hil.run.config import ScenarioConfig
 from hil.run.config_files import BenchConfigError
-from sim_backends.workcell import WorkCell, default_workcell, random_workcell
+from sim_backends.workcell import WorkCell, default_workcell, random_task_cell
 from sim_backends.workcell.layout import load_workcell, pan_workcell
 
 #: an object's kind -> the shape of its hole
@@ -28,7 +28,7 @@ def make_workcell(scenario: ScenarioConfig, seed: int) -> WorkCell:
     if scenario.workcell == "default":
         return default_workcell()
     if scenario.workcell == "random":
-        return random_workcell(seed)
+        return random_task_cell(seed)
     if scenario.workcell in ("pan", "pan_interference"):
         return pan_workcell(interference=scenario.workcell == "pan_interference")
     return load_workcell(scenario.workcell)

@@ -19,6 +19,7 @@ from sim_backends.workcell.layout import (
     load_workcell,
     pan_workcell,
     parse_workcell,
+    random_task_cell,
     random_workcell,
 )
 
@@ -41,5 +42,6 @@ __all__ = [
     "load_workcell",
     "pan_workcell",
     "parse_workcell",
+    "random_task_cell",
     "random_workcell",
 ]

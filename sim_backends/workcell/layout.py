@@ -298,6 +298,36 @@ def default_workcell() -> WorkCell:
     return WorkCell(objects=objects, boxes=boxes)
 
 
+TASK_SPOT_JITTER = 0.005
+"""How far [m] `random_task_cell` moves each object from its spot, at most, in x and in y."""
+TASK_MAX_YAW = math.radians(30.0)
+"""The largest cube yaw [rad] `random_task_cell` draws, either way."""
+
+
+def random_task_cell(seed: int, *, jitter: float = TASK_SPOT_JITTER, max_yaw: float = TASK_MAX_YAW) -> WorkCell:
+    """A seeded random pick-and-place cell (`workcell = "random"`): Tsai's scene (`default_workcell`) with
+    each object moved from its spot by up to `jitter` [m] in x and y and each cube at a random yaw within
+    `max_yaw` either way.
+
+    The spots stay near the ones the task's views are known to keep clear: every marker, object and hole in
+    view of the overhead camera, no object in front of the box row (from above it hides or splits a square
+    hole's face) or next to the box of its own colour (the two would merge into one blob). The overhead
+    detector is sensitive here: of seeds 0-39, with these defaults 34 layouts are planned (the rest lose a
+    cube at its drawn yaw, mostly the red one in the image corner), with 10 mm and 30 deg 16, dealing the
+    objects to other spots or scattering them fewer still; `random_workcell`'s cells, made for the shape
+    dataset, keep none of it (0 of 40). A layout the overhead camera cannot plan stops its run with the
+    object or hole it did not find (a campaign's row says which)."""
+    rng = np.random.default_rng(seed)
+    base = default_workcell()
+    objects = []
+    for o in base.objects:
+        dx, dy = rng.uniform(-jitter, jitter, 2)
+        yaw = round(float(rng.uniform(-max_yaw, max_yaw)), 4) if o.kind == "cube" else 0.0
+        x, y = o.position[0] + dx, o.position[1] + dy
+        objects.append(replace(o, position=(round(float(x), 4), round(float(y), 4), 0.0), yaw=yaw))
+    return WorkCell(objects=tuple(objects), boxes=base.boxes)
+
+
 def pan_workcell(interference: bool = False) -> WorkCell:
     """Pan et al.'s scene: four planar targets near (0.30, 0); with `interference` a cable, the table's
     far edge in view (a shorter table) and stray clutter blobs."""
@@ -379,7 +409,9 @@ def random_workcell(seed: int, *, colours: Sequence[str] = COLOURS, kinds: Seque
                     size_range: tuple[float, float] = (0.03, 0.04), clearance: float = 0.01,
                     max_tries: int = 2000) -> WorkCell:
     """A seeded random cell: one object per colour x kind, one box per colour (holes within reach),
-    optional Pan targets, cables and clutter, nothing overlapping (`clearance` [m] apart)."""
+    optional Pan targets, cables and clutter, nothing overlapping (`clearance` [m] apart). Made for the
+    shape dataset: its boxes may hide markers and objects from the overhead camera (`random_task_cell`
+    is the pick-and-place one)."""
     rng = np.random.default_rng(seed)
     rmin, rmax = WORKSPACE_RADII
     cell = WorkCell()
