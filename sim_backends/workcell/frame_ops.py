@@ -1,0 +1,389 @@
+"""The renderer's per-frame work in a few numpy passes: the static layer of a pose, the objects' ops.
+
+A `StaticScene` holds everything of a cell that never moves (table, quiet zones, markers, cables,
+clutter, targets, boxes and their holes) as one `PolygonBatch`, built once per static geometry.
+`static_layer` projects it in one pass for a pose and paints the table layer and the boxes (in
+depth order); `object_draws` does the same for the objects of a frame. The ops, their order and
+their colours are those of ./painter.py's one-polygon-at-a-time builders, bit for bit.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from sim_backends.pinhole import PinholeCamera
+from sim_backends.workcell.layout import Box, Marker, SceneObject, WorkCell
+from sim_backends.workcell.painter import (
+    CIRCLE_SAMPLES,
+    LAYER_SCALES,
+    TOWARD_LIGHT,
+    Colour,
+    bgr,
+    box_centre,
+    box_face_colour,
+    box_faces,
+    covers_image,
+    cube_sides,
+    fill_fixed,
+    flat_polygons,
+    floor_image,
+    marker_corners,
+    object_centre,
+    on_image,
+    plain_image,
+    round_hole,
+    side_factor,
+    sphere_colours,
+    sphere_layers,
+    square_hole,
+    unit_circle,
+    warp_marker,
+)
+from sim_backends.workcell.projection import SCALE, PolygonBatch, ProjectedBatch, project_batch
+
+Bounds = tuple[float, float, float, float]
+FixedOp = tuple[np.ndarray, Colour]
+"""A fixed-point pixel polygon (N, 2) int32 and its colour."""
+
+
+def row_dots(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a[i] . b[i] for every row (k, 3), as `a[i] @ b[i]` computes it (one BLAS dot per row: the same
+    bits, where a sum of products in numpy would round differently)."""
+    return np.matmul(a[:, None, :], b[:, :, None])[:, 0, 0]
+
+
+def _grown(bounds: Sequence[Bounds | None]) -> Bounds | None:
+    """`painter.bbox` of ops from their polygons' bounds: the union, grown by 1 px."""
+    real = [b for b in bounds if b is not None]
+    if not real:
+        return None
+    return (min(b[0] for b in real) - 1, min(b[1] for b in real) - 1,
+            max(b[2] for b in real) + 1, max(b[3] for b in real) + 1)
+
+
+def _facing(pose: np.ndarray, normals: np.ndarray, points: np.ndarray) -> list[bool]:
+    """`painter.visible` of many faces at once."""
+    if not len(normals):
+        return []
+    return (row_dots(normals, pose[:3, 3] - points) > 0.0).tolist()
+
+
+def _distances(pose: np.ndarray, centres: np.ndarray) -> list[float]:
+    """`painter.distance` of many points at once."""
+    if not len(centres):
+        return []
+    d = centres - pose[:3, 3]
+    return np.sqrt(row_dots(d, d)).tolist()
+
+
+# --- the static scene ---------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class _BoxFace:
+    polygon: int
+    """Index of the face in the scene's batch."""
+    hole: int | None
+    """Index of the hole it carries (round on the slope, square on the top), if any."""
+    colours: tuple[Colour, Colour]
+    """Colour without and with shading."""
+
+
+@dataclass(frozen=True)
+class StaticScene:
+    """A cell's static polygons in one batch, with what paints them: colours, markers, boxes' faces."""
+
+    batch: PolygonBatch
+    table_colour: Colour
+    floor_colour: str
+    quiet: range
+    """Batch indices of the markers' quiet zones."""
+    markers: tuple[Marker, ...]
+    marker_rows: int
+    """First vertex row of the markers' corners (4 per marker, after the polygons)."""
+    flat: tuple[tuple[int, Colour], ...]
+    boxes: tuple[Box, ...]
+    faces: tuple[tuple[_BoxFace, ...], ...]
+    normals: np.ndarray
+    """(faces, 3) outward normals of every box face, box after box."""
+    face_points: np.ndarray
+    """(faces, 3) the point of each face that `painter.box_ops` tests visibility at."""
+    centres: np.ndarray
+    """(boxes, 3) the boxes' centres for the depth order."""
+
+
+def _box_polygons(box: Box, first: int) -> tuple[list[np.ndarray], list[_BoxFace]]:
+    polygons: list[np.ndarray] = []
+    faces: list[_BoxFace] = []
+    for part, corners, normal in box_faces(box):
+        hole = round_hole(box, CIRCLE_SAMPLES) if part == "slope" else square_hole(box) if part == "top" else None
+        colours = (box_face_colour(box, part, normal, False), box_face_colour(box, part, normal, True))
+        index = first + len(polygons)
+        polygons.append(corners)
+        if hole is not None:
+            polygons.append(hole)
+        faces.append(_BoxFace(index, index + 1 if hole is not None else None, colours))
+    return polygons, faces
+
+
+def _build_scene(cell: WorkCell) -> StaticScene:
+    table, quiet, rest = flat_polygons(cell)
+    polygons: list[np.ndarray] = [table, *quiet, *(world for world, _, _ in rest)]
+    flat = tuple((1 + len(quiet) + k, colour) for k, (_, colour, _) in enumerate(rest))
+    faces: list[tuple[_BoxFace, ...]] = []
+    for box in cell.boxes:
+        more, box_faces_ = _box_polygons(box, len(polygons))
+        polygons += more
+        faces.append(tuple(box_faces_))
+    batch = PolygonBatch.of(polygons, [marker_corners(m) for m in cell.markers])
+    all_faces = [f for box in cell.boxes for f in box_faces(box)]
+    return StaticScene(
+        batch, bgr(cell.table.colour), cell.table.floor_colour, range(1, 1 + len(quiet)),
+        cell.markers, batch.edges[-1], flat, cell.boxes, tuple(faces),
+        np.array([n for _, _, n in all_faces]).reshape(-1, 3), np.array([c[0] for _, c, _ in all_faces]).reshape(-1, 3),
+        np.array([box_centre(b) for b in cell.boxes]).reshape(-1, 3))
+
+
+_SCENES: dict[tuple[object, ...], StaticScene] = {}
+_SCENE_MEMORY = 16
+
+
+def scene_of(cell: WorkCell) -> StaticScene:
+    """The static scene of a cell, built once per static geometry (`WorkCell.static_key`)."""
+    key = cell.static_key()
+    scene = _SCENES.get(key)
+    if scene is None:
+        scene = _build_scene(cell)
+        if len(_SCENES) >= _SCENE_MEMORY:
+            _SCENES.clear()
+        _SCENES[key] = scene
+    return scene
+
+
+# --- the static layer of a pose -----------------------------------------------------------------------
+
+@dataclass
+class ObjectDraw:
+    """An object's part of a frame: its distance from the camera, its ops, their `painter.bbox`."""
+
+    distance: float
+    ops: list[FixedOp]
+    bbox: Bounds | None
+
+
+@dataclass
+class StaticLayer:
+    """The table layer and the boxes painted for one pose; each box's ops and bbox for redrawing it over
+    an object; the objects' draws already made for this pose (objects that stood still re-use theirs)."""
+
+    image: np.ndarray
+    box_ops: list[list[FixedOp]]
+    box_bbox: list[Bounds | None]
+    box_distance: list[float]
+    objects: dict[SceneObject, ObjectDraw] = field(default_factory=dict)
+
+
+def _paint_markers(image: np.ndarray, camera: PinholeCamera, scene: StaticScene, projected: ProjectedBatch) -> None:
+    """`painter.draw_marker` of each marker, skipping at once those behind the camera or off the image."""
+    if not scene.markers:
+        return
+    rows = slice(scene.marker_rows, scene.marker_rows + 4 * len(scene.markers))
+    front = projected.in_front[rows].reshape(-1, 4).all(axis=1).tolist()
+    px = projected.pixels_of_vertices[rows].reshape(-1, 4, 2)
+    with np.errstate(invalid="ignore"):  # markers behind the camera: nan, skipped
+        low, high = np.floor(px.min(axis=1) - 2).tolist(), np.ceil(px.max(axis=1) + 2).tolist()
+    for k, marker in enumerate(scene.markers):
+        if front[k] and high[k][0] > 0 and high[k][1] > 0 and low[k][0] < camera.width and low[k][1] < camera.height:
+            warp_marker(image, camera, marker, px[k])
+
+
+def _box_draws(scene: StaticScene, facing: list[bool], projected: ProjectedBatch, camera: PinholeCamera,
+               shading: bool) -> tuple[list[list[FixedOp]], list[Bounds | None]]:
+    """Each box's ops that touch the image, and the bbox of all its ops."""
+    ops: list[list[FixedOp]] = []
+    bounds: list[Bounds | None] = []
+    faces_facing = iter(facing)
+    for faces in scene.faces:
+        box_ops: list[FixedOp] = []
+        box_bounds: list[Bounds] = []
+        for face in faces:
+            if not next(faces_facing):
+                continue
+            for index, colour in ((face.polygon, face.colours[shading]), (face.hole, bgr("hole"))):
+                found = projected.bounds[index] if index is not None else None
+                if found is not None:
+                    box_bounds.append(found)
+                    if on_image(found, camera):
+                        box_ops.append((projected.fixed[index], colour))
+        ops.append(box_ops)
+        bounds.append(_grown(box_bounds))
+    return ops, bounds
+
+
+def _table_layer(scene: StaticScene, projected: ProjectedBatch, camera: PinholeCamera) -> np.ndarray:
+    """The floor and the table: the plain table colour when the table covers the image."""
+    table = projected.bounds[0]
+    if table is not None and covers_image(projected.pixels[0], camera):
+        return plain_image(camera, scene.table_colour)
+    image = floor_image(camera, scene.floor_colour)
+    if table is not None and on_image(table, camera):
+        fill_fixed(image, [(projected.fixed[0], scene.table_colour)])
+    return image
+
+
+def _visible_ops(projected: ProjectedBatch, ops: Iterable[tuple[int, Colour]], camera: PinholeCamera) -> list[FixedOp]:
+    """The polygons (batch index, colour) that are left after clipping and touch the image."""
+    return [(projected.fixed[i], colour) for i, colour in ops
+            if (b := projected.bounds[i]) is not None and on_image(b, camera)]
+
+
+def _wanted(scene: StaticScene, facing: list[bool]) -> list[bool]:
+    """Which polygons of the scene the layer paints: all but the faces turned away and their holes."""
+    wanted = [True] * len(scene.batch)
+    for face, shown in zip((f for faces in scene.faces for f in faces), facing, strict=True):
+        if not shown:
+            wanted[face.polygon] = False
+            if face.hole is not None:
+                wanted[face.hole] = False
+    return wanted
+
+
+def static_layer(scene: StaticScene, pose: np.ndarray, camera: PinholeCamera, shading: bool) -> StaticLayer:
+    """Paint the floor, the table layer (table, quiet zones, markers, flat items) and the boxes, farthest
+    first, as the reference renderer does before any object."""
+    facing = _facing(pose, scene.normals, scene.face_points)
+    projected = project_batch(pose, camera, scene.batch, wanted=_wanted(scene, facing))
+    image = _table_layer(scene, projected, camera)
+    fill_fixed(image, _visible_ops(projected, ((i, bgr("white")) for i in scene.quiet), camera))
+    _paint_markers(image, camera, scene, projected)
+    fill_fixed(image, _visible_ops(projected, scene.flat, camera))
+    ops, bounds = _box_draws(scene, facing, projected, camera, shading)
+    distances = _distances(pose, scene.centres)
+    for i in sorted(range(len(distances)), key=distances.__getitem__, reverse=True):
+        fill_fixed(image, ops[i])
+    return StaticLayer(image, ops, bounds, distances)
+
+
+# --- the objects of a frame ----------------------------------------------------------------------------
+
+def silhouettes(pose: np.ndarray, spheres: Sequence[SceneObject], samples: int) -> np.ndarray:
+    """`painter.sphere_silhouette` of many spheres at once (spheres, samples, 3), operation for operation."""
+    centre = np.array([object_centre(o) for o in spheres])
+    r = np.array([o.size / 2 for o in spheres])
+    to_cam = pose[:3, 3] - centre
+    d = np.sqrt(row_dots(to_cam, to_cam))
+    w = to_cam / d[:, None]
+    zero = np.zeros(len(spheres))
+    e1 = np.where((np.abs(w[:, 0]) < 0.9)[:, None], np.stack([zero, w[:, 2], -w[:, 1]], axis=1),
+                  np.stack([-w[:, 2], zero, w[:, 0]], axis=1))
+    e1 = e1 / np.sqrt(row_dots(e1, e1))[:, None]
+    e2 = np.stack([w[:, 1] * e1[:, 2] - w[:, 2] * e1[:, 1], w[:, 2] * e1[:, 0] - w[:, 0] * e1[:, 2],
+                   w[:, 0] * e1[:, 1] - w[:, 1] * e1[:, 0]], axis=1)
+    rr = np.minimum(r, 0.999 * d)
+    middle = centre + ((rr * rr / d)[:, None] * w)
+    # Python's float power, as in painter.sphere_silhouette (numpy squares: not always the same bits)
+    radius = np.array([a * math.sqrt(1.0 - (a / b) ** 2) for a, b in zip(rr.tolist(), d.tolist(), strict=True)])
+    cos, sin = unit_circle(samples)
+    return middle[:, None, :] + radius[:, None, None] * (cos * e1[:, None, :] + sin * e2[:, None, :])
+
+
+def _cube_polygons(pose: np.ndarray, cubes: Sequence[SceneObject],
+                   shading: bool) -> list[list[tuple[np.ndarray, Colour]]]:
+    """Per cube, its sides facing the camera and its top, with their colours."""
+    sides = [cube_sides(o) for o in cubes]
+    normals = np.array([n for _, four in sides for _, n in four]).reshape(-1, 3)
+    points = np.array([face[3] for _, four in sides for face, _ in four]).reshape(-1, 3)
+    facing = iter(_facing(pose, normals, points))
+    out = []
+    for obj, (top, four) in zip(cubes, sides, strict=True):
+        polygons = [(face, bgr(obj.colour, side_factor(normal, shading))) for face, normal in four if next(facing)]
+        out.append([*polygons, (top, bgr(obj.colour))])
+    return out
+
+
+def _layers(outlines: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """`painter.sphere_layers` of many unclipped outlines (spheres, N, 2) at once, as x and y planes
+    (spheres, layers, N); None when an outline is degenerate (zero area: the per-sphere path decides)."""
+    x, y = outlines[..., 0], outlines[..., 1]
+    xn, yn = np.concatenate((x[:, 1:], x[:, :1]), axis=1), np.concatenate((y[:, 1:], y[:, :1]), axis=1)
+    cross = x * yn - xn * y
+    area = cross.sum(axis=1) / 2.0
+    if (np.abs(area) < 1e-12).any():
+        return None
+    cx = ((x + xn) * cross).sum(axis=1) / (6.0 * area)
+    cy = ((y + yn) * cross).sum(axis=1) / (6.0 * area)
+    dx, dy = x - cx[:, None], y - cy[:, None]
+    radius = np.sqrt((dx * dx + dy * dy).max(axis=1))
+    scale = LAYER_SCALES[None, :, :, 0]  # (1, layers, 1)
+    shift = (0.3 * radius)[:, None, None] * (1 - scale)
+    lx = (cx[:, None, None] + shift * TOWARD_LIGHT[0]) + scale * dx[:, None, :]
+    ly = (cy[:, None, None] + shift * TOWARD_LIGHT[1]) + scale * dy[:, None, :]
+    return lx, ly
+
+
+def _shaded_draws(layers: np.ndarray, colours: Sequence[list[Colour]]) -> list[tuple[list[FixedOp], Bounds]]:
+    """Ops and bbox of spheres from their shading layers (spheres, layers, N, 2)."""
+    fixed = np.round(layers * SCALE).astype(np.int32)
+    flat = layers.reshape(len(layers), -1, 2)
+    xs, ys = flat[..., 0], flat[..., 1]
+    lows = np.stack([xs.min(axis=1), ys.min(axis=1)], axis=1).tolist()
+    highs = np.stack([xs.max(axis=1), ys.max(axis=1)], axis=1).tolist()
+    return [([(fixed[k, j], c) for j, c in enumerate(cs)], (lo[0] - 1, lo[1] - 1, hi[0] + 1, hi[1] + 1))
+            for k, (cs, lo, hi) in enumerate(zip(colours, lows, highs, strict=True))]
+
+
+def _sphere_draws(spheres: Sequence[SceneObject], projected: ProjectedBatch,
+                  shading: bool) -> list[tuple[list[FixedOp], Bounds | None]]:
+    """Ops and bbox of each sphere, whose outlines are the first polygons of `projected`."""
+    colours = [sphere_colours(o.colour, shading) for o in spheres]
+    out: list[tuple[list[FixedOp], Bounds | None]] = []
+    for i, cs in enumerate(colours):
+        found = projected.bounds[i] is not None
+        out.append(([(projected.fixed[i], cs[0])] if found else [], _grown([projected.bounds[i]])))
+    if not shading:
+        return out
+    whole = [i for i in range(len(spheres)) if len(projected.pixels[i]) == CIRCLE_SAMPLES]
+    planes = _layers(np.array([projected.pixels[i] for i in whole])) if whole else None
+    if planes is None:
+        whole = []
+    else:
+        layers = np.stack(planes, axis=-1)
+        for i, draw in zip(whole, _shaded_draws(layers, [colours[i] for i in whole]), strict=True):
+            out[i] = draw
+    for i in range(len(spheres)):
+        if i not in whole and projected.bounds[i] is not None:
+            out[i] = _shaded_draws(sphere_layers(projected.pixels[i])[None], [colours[i]])[0]
+    return out
+
+
+def object_draws(pose: np.ndarray, camera: PinholeCamera, objects: Sequence[SceneObject],
+                 shading: bool) -> list[ObjectDraw]:
+    """The draws of `objects` for a pose, as `painter.object_ops` makes them, in a few passes for all."""
+    if not objects:
+        return []
+    spheres = [o for o in objects if o.kind == "sphere"]
+    cubes = [o for o in objects if o.kind != "sphere"]
+    cube_polys = _cube_polygons(pose, cubes, shading)
+    worlds = [*(silhouettes(pose, spheres, CIRCLE_SAMPLES) if spheres else []),
+              *(world for polys in cube_polys for world, _ in polys)]
+    projected = project_batch(pose, camera, PolygonBatch.of(worlds))
+    sphere_draws = iter(_sphere_draws(spheres, projected, shading))
+    distances = iter(_distances(pose, np.array([object_centre(o) for o in objects])))
+    cube_iter = iter(cube_polys)
+    k = len(spheres)
+    draws: list[ObjectDraw] = []
+    for obj in objects:
+        if obj.kind == "sphere":
+            ops, bounds = next(sphere_draws)
+        else:
+            polys = next(cube_iter)
+            found = range(k, k + len(polys))
+            k += len(polys)
+            ops = [(projected.fixed[i], colour) for i, (_, colour) in zip(found, polys, strict=True)
+                   if projected.bounds[i] is not None]
+            bounds = _grown([projected.bounds[i] for i in found])
+        draws.append(ObjectDraw(next(distances), ops, bounds))
+    return draws

@@ -1,0 +1,273 @@
+"""Pinhole projection of planar world polygons to pixel outlines, one at a time or many in one numpy pass.
+
+`project_polygon` is the per-polygon reference: near-plane clip, guard-band clip, edge subdivision
+when the camera distorts. `project_batch` projects a `PolygonBatch` (every polygon of a frame in one
+vertex array) with one matrix product and a handful of array operations; polygons that need a clip
+or a subdivision take `project_polygon`'s own code on their rows, so every outline is bit-identical
+to `project_polygon`'s (the matrix product of a row does not depend on the rows around it).
+"""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from sim_backends.pinhole import PinholeCamera
+
+SHIFT = 8
+"""Fractional bits of the fixed-point vertices handed to OpenCV."""
+SCALE = float(1 << SHIFT)
+NEAR = 1e-3
+"""Near plane [m]: polygons are clipped to camera depth >= NEAR."""
+GUARD_PX = 64.0
+"""Clip band [px] around the image when the camera distorts (the radial model is valid near the image)."""
+FAR_GUARD_PX = 20000.0
+"""Clip band [px] without distortion: only keeps fixed-point vertices in range; OpenCV clips the rest."""
+_EMPTY = np.empty((0, 2))
+
+
+def _clip_near(pc: np.ndarray) -> np.ndarray:
+    inside = pc[:, 2] >= NEAR
+    if inside.all():
+        return pc
+    out = []
+    n = len(pc)
+    for i in range(n):
+        a, b = pc[i], pc[(i + 1) % n]
+        if a[2] >= NEAR:
+            out.append(a)
+        if (a[2] >= NEAR) != (b[2] >= NEAR):
+            t = (NEAR - a[2]) / (b[2] - a[2])
+            out.append(a + t * (b - a))
+    return np.array(out).reshape(-1, 3)
+
+
+def _clip_rect(xy: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    for axis in (0, 1):
+        for bound, sign in ((lo[axis], 1.0), (hi[axis], -1.0)):
+            if len(xy) == 0:
+                return xy
+            d = sign * (xy[:, axis] - bound)
+            if (d >= 0).all():
+                continue
+            out = []
+            n = len(xy)
+            for i in range(n):
+                j = (i + 1) % n
+                if d[i] >= 0:
+                    out.append(xy[i])
+                if (d[i] >= 0) != (d[j] >= 0):
+                    out.append(xy[i] + d[i] / (d[i] - d[j]) * (xy[j] - xy[i]))
+            xy = np.array(out).reshape(-1, 2)
+    return xy
+
+
+def _subdivide(xy: np.ndarray, step: float) -> np.ndarray:
+    nxt = np.roll(xy, -1, axis=0)
+    counts = np.maximum(1, np.ceil(np.linalg.norm(nxt - xy, axis=1) / step).astype(int))
+    if counts.max() == 1:
+        return xy
+    parts = [a + np.linspace(0.0, 1.0, k, endpoint=False)[:, None] * (b - a) for a, b, k in zip(xy, nxt, counts,
+                                                                                                 strict=True)]
+    return np.concatenate(parts)
+
+
+@functools.lru_cache(maxsize=16)
+def guard_box(camera: PinholeCamera) -> tuple[np.ndarray, np.ndarray]:
+    """Normalised image bounds (lo, hi) of the clip band around the image."""
+    f = np.array([camera.fx, camera.fy])
+    c = np.array([camera.cx, camera.cy])
+    guard = GUARD_PX if camera.distorted else FAR_GUARD_PX
+    return (-guard - c) / f, (np.array([camera.width, camera.height]) + guard - c) / f
+
+
+def _camera_polygon_to_pixels(pc: np.ndarray, camera: PinholeCamera, step_px: float) -> np.ndarray:
+    """`project_polygon` after the change to camera coordinates: clip, subdivide, distort."""
+    pc = _clip_near(pc)
+    if len(pc) < 3:
+        return _EMPTY
+    xy = pc[:, :2] / pc[:, 2:3]
+    lo, hi = guard_box(camera)
+    if (xy < lo).any() or (xy > hi).any():
+        xy = _clip_rect(xy, lo, hi)
+        if len(xy) < 3:
+            return _EMPTY
+    if camera.distorted:
+        xy = _subdivide(xy, step_px / camera.fx)
+    return camera.normalised_to_pixels(xy)
+
+
+def project_polygon(pose: np.ndarray, camera: PinholeCamera, points: np.ndarray, step_px: float = 6.0) -> np.ndarray:
+    """Pixel outline (N, 2) of a planar world polygon (M, 3), clipped to the near plane and a guard band
+    around the image; straight edges are subdivided every `step_px` when the camera distorts."""
+    pc = (np.asarray(points, dtype=float) - pose[:3, 3]) @ pose[:3, :3]
+    return _camera_polygon_to_pixels(pc, camera, step_px)
+
+
+@dataclass(frozen=True)
+class PolygonBatch:
+    """World polygons (each >= 3 vertices) stacked in one (N, 3) vertex array: polygon i is
+    points[edges[i]:edges[i + 1]]; rows after the last polygon are loose points (projected, not
+    clipped). Built once per set of polygons; projected once per frame."""
+
+    points: np.ndarray
+    starts: np.ndarray
+    """(polygons + 1,) first row of each polygon, then the end of the last."""
+    edges: tuple[int, ...]
+    """`starts` as Python ints."""
+
+    @classmethod
+    def of(cls, polygons: Sequence[np.ndarray], loose: Sequence[np.ndarray] = ()) -> PolygonBatch:
+        """The batch of `polygons` (each (M, 3), M >= 3), in order, then the `loose` points (K, 3)."""
+        sizes = [len(p) for p in polygons]
+        starts = np.zeros(len(sizes) + 1, np.intp)
+        np.cumsum(sizes, out=starts[1:])
+        parts = [*polygons, *loose]
+        points = np.concatenate(parts).reshape(-1, 3).astype(float, copy=False) if parts else np.empty((0, 3))
+        return cls(points, starts, tuple(starts.tolist()))
+
+    def __len__(self) -> int:
+        return len(self.edges) - 1
+
+
+@dataclass
+class ProjectedBatch:
+    """A projected `PolygonBatch`, per polygon: its pixel outline (N, 2) (empty when clipping leaves
+    nothing), its fixed-point outline (N, 2) int32 for `cv2.fillPoly(..., shift=SHIFT)` and its pixel
+    bounds (x0, y0, x1, y1) (None when empty); `pixels_of_vertices` (N, 2) are the plain projections of
+    the batch's vertices (distorted, not clipped: the markers' corners)."""
+
+    pixels: list[np.ndarray]
+    fixed: list[np.ndarray]
+    bounds: list[tuple[float, float, float, float] | None]
+    pixels_of_vertices: np.ndarray
+    in_front: np.ndarray
+    """Per vertex: camera depth >= NEAR."""
+
+
+_NO_FIXED = np.empty((0, 2), np.int32)
+
+
+def _bounds(pts: np.ndarray) -> tuple[float, float, float, float] | None:
+    if len(pts) < 3:
+        return None
+    (x0, y0), (x1, y1) = pts.min(axis=0).tolist(), pts.max(axis=0).tolist()
+    return (x0, y0, x1, y1)
+
+
+# The clips of `_clip_near` and `_clip_rect` on Python floats: the same operations in the same order (so the
+# same bits), without numpy's cost per vertex; a clipped polygon has a few vertices.
+
+def _clip_near_rows(rows: list[list[float]]) -> list[list[float]]:
+    if all(r[2] >= NEAR for r in rows):
+        return rows
+    out = []
+    n = len(rows)
+    for i in range(n):
+        a, b = rows[i], rows[(i + 1) % n]
+        if a[2] >= NEAR:
+            out.append(a)
+        if (a[2] >= NEAR) != (b[2] >= NEAR):
+            t = (NEAR - a[2]) / (b[2] - a[2])
+            out.append([a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1]), a[2] + t * (b[2] - a[2])])
+    return out
+
+
+def _clip_rect_rows(xy: list[list[float]], lo: list[float], hi: list[float]) -> list[list[float]]:
+    for axis in (0, 1):
+        for bound, sign in ((lo[axis], 1.0), (hi[axis], -1.0)):
+            if not xy:
+                return xy
+            d = [sign * (p[axis] - bound) for p in xy]
+            if all(v >= 0 for v in d):
+                continue
+            out = []
+            n = len(xy)
+            for i in range(n):
+                j = (i + 1) % n
+                if d[i] >= 0:
+                    out.append(xy[i])
+                if (d[i] >= 0) != (d[j] >= 0):
+                    q = d[i] / (d[i] - d[j])
+                    out.append([xy[i][0] + q * (xy[j][0] - xy[i][0]), xy[i][1] + q * (xy[j][1] - xy[i][1])])
+            xy = out
+    return xy
+
+
+def _clipped(pc: np.ndarray, camera: PinholeCamera, lo: list[float], hi: list[float],
+             step_px: float) -> tuple[np.ndarray, np.ndarray, tuple[float, float, float, float] | None]:
+    """`_camera_polygon_to_pixels` with the clipping (and, without distortion, the change to pixels and
+    fixed point) done on Python floats: (pixels, fixed-point pixels, bounds)."""
+    rows = _clip_near_rows(pc.tolist())
+    if len(rows) < 3:
+        return _EMPTY, _NO_FIXED, None
+    xy = [[x / z, y / z] for x, y, z in rows]
+    if any(x < lo[0] or y < lo[1] or x > hi[0] or y > hi[1] for x, y in xy):
+        xy = _clip_rect_rows(xy, lo, hi)
+        if len(xy) < 3:
+            return _EMPTY, _NO_FIXED, None
+    if camera.distorted:
+        pts = camera.normalised_to_pixels(_subdivide(np.array(xy), step_px / camera.fx))
+        return pts, np.round(pts * SCALE).astype(np.int32), _bounds(pts)
+    cx, cy, fx, fy = camera.cx, camera.cy, camera.fx, camera.fy
+    px = [[cx + fx * x, cy + fy * y] for x, y in xy]  # PinholeCamera.normalised_to_pixels
+    us, vs = [p[0] for p in px], [p[1] for p in px]
+    fixed = np.array([[round(u * SCALE), round(v * SCALE)] for u, v in px], np.int32)  # np.round: half to even
+    return np.array(px), fixed, (min(us), min(vs), max(us), max(vs))
+
+
+@functools.lru_cache(maxsize=16)
+def _pixel_map(camera: PinholeCamera) -> tuple[np.ndarray, np.ndarray, list[float], list[float]]:
+    """(fx, fy), (cx, cy) and the guard box as Python lists, per camera."""
+    lo, hi = guard_box(camera)
+    return np.array([camera.fx, camera.fy]), np.array([camera.cx, camera.cy]), lo.tolist(), hi.tolist()
+
+
+def project_batch(pose: np.ndarray, camera: PinholeCamera, batch: PolygonBatch, step_px: float = 6.0,
+                  wanted: Sequence[bool] | None = None) -> ProjectedBatch:
+    """Every polygon of `batch` projected as `project_polygon` does, in one pass for the polygons that
+    lie in front of the camera and inside the guard band (the others are clipped one by one; those not
+    `wanted` are left empty when they need that)."""
+    focal, centre, lo, hi = _pixel_map(camera)
+    pc = (batch.points - pose[:3, 3]) @ pose[:3, :3]
+    edges = batch.edges
+    n = len(edges) - 1
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):  # behind the camera: slow polygons
+        xy = pc[:, :2] / pc[:, 2:3]
+        # cx + fx * x, as PinholeCamera.normalised_to_pixels (+ and * commute exactly)
+        px = xy * focal + centre if not camera.distorted else camera.normalised_to_pixels(xy)
+        fixed_all = np.round(px * SCALE).astype(np.int32)
+    in_front = pc[:, 2] >= NEAR
+    if camera.distorted:  # every polygon is subdivided before distorting: the per-polygon path
+        slow = [True] * n
+    elif n:
+        lo_box, hi_box = guard_box(camera)
+        beyond = (xy < lo_box) | (xy > hi_box)
+        outside = ~in_front[:edges[-1]] | beyond[:edges[-1]].view(np.uint16)[:, 0].astype(bool)
+        slow = np.logical_or.reduceat(outside, batch.starts[:-1]).tolist()
+    else:
+        slow = []
+    fast = not all(slow)
+    polygon_px = px[:edges[-1]]  # rows past the last polygon are loose points (the markers' corners)
+    lows = np.minimum.reduceat(polygon_px, batch.starts[:-1], axis=0).tolist() if fast else []
+    highs = np.maximum.reduceat(polygon_px, batch.starts[:-1], axis=0).tolist() if fast else []
+    pixels: list[np.ndarray] = []
+    fixed: list[np.ndarray] = []
+    bounds: list[tuple[float, float, float, float] | None] = []
+    for i, is_slow in enumerate(slow):
+        a, b = edges[i], edges[i + 1]
+        if not is_slow:
+            pixels.append(px[a:b])
+            fixed.append(fixed_all[a:b])
+            low, high = lows[i], highs[i]
+            bounds.append((low[0], low[1], high[0], high[1]))
+            continue
+        pts, pts_fixed, pts_bounds = _clipped(pc[a:b], camera, lo, hi, step_px) \
+            if wanted is None or wanted[i] else (_EMPTY, _NO_FIXED, None)
+        pixels.append(pts)
+        fixed.append(pts_fixed)
+        bounds.append(pts_bounds)
+    return ProjectedBatch(pixels, fixed, bounds, px, in_front)
