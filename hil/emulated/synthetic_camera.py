@@ -12,7 +12,7 @@ import numpy as np
 from drivers.cameras import Frame
 from sim_backends.pinhole import PinholeCamera
 from sim_backends.workcell.layout import WorkCell
-from sim_backends.workcell.render import RenderParams, render
+from sim_backends.workcell.render import RenderCache, RenderParams, render
 
 
 class SyntheticCamera:
@@ -29,9 +29,11 @@ class SyntheticCamera:
     def of_workcell(cls, workcell: Callable[[], WorkCell], pose: Callable[[], np.ndarray], clock: Callable[[], float],
                     camera: PinholeCamera | None = None, params: RenderParams | None = None,
                     seed: int = 0, source: str = "synthetic") -> SyntheticCamera:
-        """A camera rendering `workcell()` from `pose()` (world_from_camera, 4x4) at every read."""
+        """A camera rendering `workcell()` from `pose()` (world_from_camera, 4x4) at every read, with a
+        `RenderCache` of its own (what stands still between its frames is not painted again)."""
         rng = np.random.default_rng(seed)
-        return cls(lambda: render(workcell(), pose(), camera, params=params, rng=rng), clock, source)
+        cache = RenderCache()
+        return cls(lambda: render(workcell(), pose(), camera, params=params, rng=rng, cache=cache), clock, source)
 
     def read(self) -> Frame:
         """Render and stamp the next frame."""

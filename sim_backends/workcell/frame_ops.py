@@ -20,6 +20,7 @@ from sim_backends.workcell.layout import Box, Marker, SceneObject, WorkCell
 from sim_backends.workcell.painter import (
     CIRCLE_SAMPLES,
     LAYER_SCALES,
+    LIGHT,
     TOWARD_LIGHT,
     Colour,
     bgr,
@@ -27,7 +28,6 @@ from sim_backends.workcell.painter import (
     box_face_colour,
     box_faces,
     covers_image,
-    cube_sides,
     fill_fixed,
     flat_polygons,
     floor_image,
@@ -36,7 +36,6 @@ from sim_backends.workcell.painter import (
     on_image,
     plain_image,
     round_hole,
-    side_factor,
     sphere_colours,
     sphere_layers,
     square_hole,
@@ -217,7 +216,7 @@ def _box_draws(scene: StaticScene, facing: list[bool], projected: ProjectedBatch
                 if found is not None:
                     box_bounds.append(found)
                     if on_image(found, camera):
-                        box_ops.append((projected.fixed[index], colour))
+                        box_ops.append((projected.fixed(index), colour))
         ops.append(box_ops)
         bounds.append(_grown(box_bounds))
     return ops, bounds
@@ -226,17 +225,17 @@ def _box_draws(scene: StaticScene, facing: list[bool], projected: ProjectedBatch
 def _table_layer(scene: StaticScene, projected: ProjectedBatch, camera: PinholeCamera) -> np.ndarray:
     """The floor and the table: the plain table colour when the table covers the image."""
     table = projected.bounds[0]
-    if table is not None and covers_image(projected.pixels[0], camera):
+    if table is not None and covers_image(projected.pixels(0), camera):
         return plain_image(camera, scene.table_colour)
     image = floor_image(camera, scene.floor_colour)
     if table is not None and on_image(table, camera):
-        fill_fixed(image, [(projected.fixed[0], scene.table_colour)])
+        fill_fixed(image, [(projected.fixed(0), scene.table_colour)])
     return image
 
 
 def _visible_ops(projected: ProjectedBatch, ops: Iterable[tuple[int, Colour]], camera: PinholeCamera) -> list[FixedOp]:
     """The polygons (batch index, colour) that are left after clipping and touch the image."""
-    return [(projected.fixed[i], colour) for i, colour in ops
+    return [(projected.fixed(i), colour) for i, colour in ops
             if (b := projected.bounds[i]) is not None and on_image(b, camera)]
 
 
@@ -270,37 +269,69 @@ def static_layer(scene: StaticScene, pose: np.ndarray, camera: PinholeCamera, sh
 # --- the objects of a frame ----------------------------------------------------------------------------
 
 def silhouettes(pose: np.ndarray, spheres: Sequence[SceneObject], samples: int) -> np.ndarray:
-    """`painter.sphere_silhouette` of many spheres at once (spheres, samples, 3), operation for operation."""
-    centre = np.array([object_centre(o) for o in spheres])
-    r = np.array([o.size / 2 for o in spheres])
-    to_cam = pose[:3, 3] - centre
-    d = np.sqrt(row_dots(to_cam, to_cam))
-    w = to_cam / d[:, None]
-    zero = np.zeros(len(spheres))
-    e1 = np.where((np.abs(w[:, 0]) < 0.9)[:, None], np.stack([zero, w[:, 2], -w[:, 1]], axis=1),
-                  np.stack([-w[:, 2], zero, w[:, 0]], axis=1))
+    """`painter.sphere_silhouette` of many spheres at once (spheres, samples, 3), operation for operation:
+    the dot products in numpy (one BLAS dot per sphere), the rest on Python floats (the same IEEE
+    operations; Python's float power, which numpy's squaring does not always match)."""
+    centres = np.array([object_centre(o) for o in spheres])
+    to_cam = pose[:3, 3] - centres
+    distances = np.sqrt(row_dots(to_cam, to_cam)).tolist()
+    ws = [[c / d for c in row] for row, d in zip(to_cam.tolist(), distances, strict=True)]
+    e1 = np.array([[0.0, w[2], -w[1]] if abs(w[0]) < 0.9 else [-w[2], 0.0, w[0]] for w in ws])
     e1 = e1 / np.sqrt(row_dots(e1, e1))[:, None]
-    e2 = np.stack([w[:, 1] * e1[:, 2] - w[:, 2] * e1[:, 1], w[:, 2] * e1[:, 0] - w[:, 0] * e1[:, 2],
-                   w[:, 0] * e1[:, 1] - w[:, 1] * e1[:, 0]], axis=1)
-    rr = np.minimum(r, 0.999 * d)
-    middle = centre + ((rr * rr / d)[:, None] * w)
-    # Python's float power, as in painter.sphere_silhouette (numpy squares: not always the same bits)
-    radius = np.array([a * math.sqrt(1.0 - (a / b) ** 2) for a, b in zip(rr.tolist(), d.tolist(), strict=True)])
+    middles, radii, e2 = [], [], []
+    for o, centre, d, w, (a, b, c) in zip(spheres, centres.tolist(), distances, ws, e1.tolist(), strict=True):
+        e2.append([w[1] * c - w[2] * b, w[2] * a - w[0] * c, w[0] * b - w[1] * a])
+        rr = min(o.size / 2, 0.999 * d)
+        step = rr * rr / d
+        middles.append([p + step * q for p, q in zip(centre, w, strict=True)])
+        radii.append(rr * math.sqrt(1.0 - (rr / d) ** 2))
     cos, sin = unit_circle(samples)
-    return middle[:, None, :] + radius[:, None, None] * (cos * e1[:, None, :] + sin * e2[:, None, :])
+    return np.array(middles)[:, None, :] + np.array(radii)[:, None, None] * (cos * e1[:, None, :]
+                                                                           + sin * np.array(e2)[:, None, :])
+
+
+_CORNER_SIGNS = np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]])
+_NEXT = [1, 2, 3, 0]
+
+
+def cube_geometry(cubes: Sequence[SceneObject]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """`painter.cube_sides` of many cubes at once, operation for operation: tops (cubes, 4, 3), sides
+    (cubes, 4, 4, 3) and their outward normals (cubes, 4, 3)."""
+    half = np.array([o.size / 2 for o in cubes])
+    turns = np.array([[[c, s], [-s, c]] for c, s in ((math.cos(o.yaw), math.sin(o.yaw)) for o in cubes)])
+    local = np.matmul(_CORNER_SIGNS * half[:, None, None], turns)  # one BLAS product per cube
+    top = np.empty((len(cubes), 4, 3))
+    top[:, :, :2] = local + np.array([o.position[:2] for o in cubes], dtype=float)[:, None, :]
+    top[:, :, 2] = np.array([o.position[2] + o.size for o in cubes])[:, None]
+    drop = np.zeros((len(cubes), 1, 3))
+    drop[:, 0, 2] = [o.size for o in cubes]
+    bottom = top - drop
+    edge = top[:, _NEXT] - top
+    flat = np.ascontiguousarray(edge[:, :, :2]).reshape(-1, 2)
+    length = np.sqrt(row_dots(flat, flat)).reshape(len(cubes), 4, 1)
+    normals = np.stack([edge[:, :, 1], -edge[:, :, 0], np.zeros(edge.shape[:2])], axis=2) / length
+    sides = np.stack([bottom, bottom[:, _NEXT], top[:, _NEXT], top], axis=2)
+    return top, sides, normals
 
 
 def _cube_polygons(pose: np.ndarray, cubes: Sequence[SceneObject],
                    shading: bool) -> list[list[tuple[np.ndarray, Colour]]]:
     """Per cube, its sides facing the camera and its top, with their colours."""
-    sides = [cube_sides(o) for o in cubes]
-    normals = np.array([n for _, four in sides for _, n in four]).reshape(-1, 3)
-    points = np.array([face[3] for _, four in sides for face, _ in four]).reshape(-1, 3)
-    facing = iter(_facing(pose, normals, points))
+    if not cubes:
+        return []
+    top, sides, normals = cube_geometry(cubes)
+    flat_normals = normals.reshape(-1, 3)
+    facing = iter(_facing(pose, flat_normals, sides[:, :, 3].reshape(-1, 3)))
+    lit = iter(row_dots(flat_normals, np.tile(LIGHT, (len(flat_normals), 1))).tolist() if shading
+               else [None] * len(flat_normals))
     out = []
-    for obj, (top, four) in zip(cubes, sides, strict=True):
-        polygons = [(face, bgr(obj.colour, side_factor(normal, shading))) for face, normal in four if next(facing)]
-        out.append([*polygons, (top, bgr(obj.colour))])
+    for k, obj in enumerate(cubes):
+        polygons = []
+        for i in range(4):
+            dot = next(lit)
+            if next(facing):  # painter.side_factor
+                polygons.append((sides[k, i], bgr(obj.colour, 0.35 + 0.4 * max(0.0, dot) if dot is not None else 1.0)))
+        out.append([*polygons, (top[k], bgr(obj.colour))])
     return out
 
 
@@ -324,38 +355,32 @@ def _layers(outlines: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
     return lx, ly
 
 
-def _shaded_draws(layers: np.ndarray, colours: Sequence[list[Colour]]) -> list[tuple[list[FixedOp], Bounds]]:
-    """Ops and bbox of spheres from their shading layers (spheres, layers, N, 2)."""
-    fixed = np.round(layers * SCALE).astype(np.int32)
-    flat = layers.reshape(len(layers), -1, 2)
-    xs, ys = flat[..., 0], flat[..., 1]
-    lows = np.stack([xs.min(axis=1), ys.min(axis=1)], axis=1).tolist()
-    highs = np.stack([xs.max(axis=1), ys.max(axis=1)], axis=1).tolist()
-    return [([(fixed[k, j], c) for j, c in enumerate(cs)], (lo[0] - 1, lo[1] - 1, hi[0] + 1, hi[1] + 1))
-            for k, (cs, lo, hi) in enumerate(zip(colours, lows, highs, strict=True))]
+def _shaded_draws(lx: np.ndarray, ly: np.ndarray,
+                  colours: Sequence[list[Colour]]) -> list[tuple[list[FixedOp], Bounds | None]]:
+    """Ops and bbox of spheres from the x and y planes (spheres, layers, N) of their shading layers."""
+    fixed = np.round(np.stack([lx, ly], axis=-1) * SCALE).astype(np.int32)
+    xs, ys = lx.reshape(len(lx), -1), ly.reshape(len(ly), -1)
+    bounds = np.stack([xs.min(axis=1) - 1, ys.min(axis=1) - 1, xs.max(axis=1) + 1, ys.max(axis=1) + 1], axis=1)
+    return [([(fixed[k, j], c) for j, c in enumerate(cs)], (b[0], b[1], b[2], b[3]))
+            for k, (cs, b) in enumerate(zip(colours, bounds.tolist(), strict=True))]
 
 
 def _sphere_draws(spheres: Sequence[SceneObject], projected: ProjectedBatch,
                   shading: bool) -> list[tuple[list[FixedOp], Bounds | None]]:
     """Ops and bbox of each sphere, whose outlines are the first polygons of `projected`."""
     colours = [sphere_colours(o.colour, shading) for o in spheres]
-    out: list[tuple[list[FixedOp], Bounds | None]] = []
-    for i, cs in enumerate(colours):
-        found = projected.bounds[i] is not None
-        out.append(([(projected.fixed[i], cs[0])] if found else [], _grown([projected.bounds[i]])))
     if not shading:
-        return out
-    whole = [i for i in range(len(spheres)) if len(projected.pixels[i]) == CIRCLE_SAMPLES]
-    planes = _layers(np.array([projected.pixels[i] for i in whole])) if whole else None
-    if planes is None:
-        whole = []
-    else:
-        layers = np.stack(planes, axis=-1)
-        for i, draw in zip(whole, _shaded_draws(layers, [colours[i] for i in whole]), strict=True):
-            out[i] = draw
-    for i in range(len(spheres)):
-        if i not in whole and projected.bounds[i] is not None:
-            out[i] = _shaded_draws(sphere_layers(projected.pixels[i])[None], [colours[i]])[0]
+        return [([(projected.fixed(i), cs[0])] if projected.bounds[i] is not None else [],
+                 _grown([projected.bounds[i]])) for i, cs in enumerate(colours)]
+    whole = projected.leading(len(spheres), CIRCLE_SAMPLES)
+    planes = _layers(whole) if len(whole) else None
+    out: list[tuple[list[FixedOp], Bounds | None]] = _shaded_draws(*planes, colours[:len(whole)]) if planes else []
+    for i in range(len(out), len(spheres)):
+        if projected.bounds[i] is None:
+            out.append(([], None))
+        else:
+            layers = sphere_layers(projected.pixels(i))
+            out += _shaded_draws(layers[None, ..., 0], layers[None, ..., 1], [colours[i]])
     return out
 
 
@@ -382,7 +407,7 @@ def object_draws(pose: np.ndarray, camera: PinholeCamera, objects: Sequence[Scen
             polys = next(cube_iter)
             found = range(k, k + len(polys))
             k += len(polys)
-            ops = [(projected.fixed[i], colour) for i, (_, colour) in zip(found, polys, strict=True)
+            ops = [(projected.fixed(i), colour) for i, (_, colour) in zip(found, polys, strict=True)
                    if projected.bounds[i] is not None]
             bounds = _grown([projected.bounds[i] for i in found])
         draws.append(ObjectDraw(next(distances), ops, bounds))

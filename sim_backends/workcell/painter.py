@@ -22,7 +22,8 @@ from sim_backends.workcell.layout import PALETTE, Box, Marker, SceneObject, Work
 from sim_backends.workcell.projection import NEAR, SCALE, SHIFT, project_polygon
 
 CIRCLE_SAMPLES = 96
-_LIGHT = np.array([-0.3, -0.2, 1.0]) / math.sqrt(0.09 + 0.04 + 1.0)
+LIGHT = np.array([-0.3, -0.2, 1.0]) / math.sqrt(0.09 + 0.04 + 1.0)
+"""Direction towards the light that shades side faces."""
 SPHERE_LAYERS = ((1.0, 0.6), (0.85, 0.72), (0.68, 0.84), (0.5, 0.93), (0.3, 1.0))
 """(scale of the silhouette, brightness) of the concentric discs that shade a sphere."""
 TOWARD_LIGHT = np.array([-1.0, -1.0]) / math.sqrt(2.0)
@@ -167,7 +168,7 @@ def bgr(name: str, factor: float = 1.0) -> Colour:
 
 def side_factor(normal: np.ndarray, shading: bool) -> float:
     """Brightness of a side face lit by the fixed light (1 without shading)."""
-    return 0.35 + 0.4 * max(0.0, float(normal @ _LIGHT)) if shading else 1.0
+    return 0.35 + 0.4 * max(0.0, float(normal @ LIGHT)) if shading else 1.0
 
 
 def box_face_colour(box: Box, part: str, normal: np.ndarray, shading: bool) -> Colour:
@@ -348,6 +349,8 @@ def on_image(bounds: tuple[float, float, float, float], camera: PinholeCamera) -
 def covers_image(pts: np.ndarray, camera: PinholeCamera) -> bool:
     """True when the convex polygon `pts` (N, 2) contains the image, every edge at least 2 * _MARGIN_PX
     from it: then its anti-aliased fill sets every pixel to the plain colour."""
+    if len(pts) > 16:  # a curved (distorted) outline: not worth the test
+        return False
     m = _MARGIN_PX
     corners = ((-m, -m), (camera.width - 1 + m, -m), (camera.width - 1 + m, camera.height - 1 + m),
                (-m, camera.height - 1 + m))

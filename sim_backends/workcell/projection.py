@@ -118,40 +118,74 @@ class PolygonBatch:
     """(polygons + 1,) first row of each polygon, then the end of the last."""
     edges: tuple[int, ...]
     """`starts` as Python ints."""
+    sizes: np.ndarray
+    """(polygons,) vertices per polygon."""
 
     @classmethod
     def of(cls, polygons: Sequence[np.ndarray], loose: Sequence[np.ndarray] = ()) -> PolygonBatch:
         """The batch of `polygons` (each (M, 3), M >= 3), in order, then the `loose` points (K, 3)."""
-        sizes = [len(p) for p in polygons]
+        sizes = np.array([len(p) for p in polygons], np.intp)
         starts = np.zeros(len(sizes) + 1, np.intp)
         np.cumsum(sizes, out=starts[1:])
         parts = [*polygons, *loose]
         points = np.concatenate(parts).reshape(-1, 3).astype(float, copy=False) if parts else np.empty((0, 3))
-        return cls(points, starts, tuple(starts.tolist()))
+        return cls(points, starts, tuple(starts.tolist()), sizes)
+
+    @functools.cached_property
+    def next_rows(self) -> np.ndarray:
+        """(rows of the polygons,) the row of each vertex's successor around its polygon."""
+        rows = np.arange(self.edges[-1]) + 1
+        rows[self.starts[1:] - 1] = self.starts[:-1]
+        return rows
 
     def __len__(self) -> int:
         return len(self.edges) - 1
 
 
-@dataclass
-class ProjectedBatch:
-    """A projected `PolygonBatch`, per polygon: its pixel outline (N, 2) (empty when clipping leaves
-    nothing), its fixed-point outline (N, 2) int32 for `cv2.fillPoly(..., shift=SHIFT)` and its pixel
-    bounds (x0, y0, x1, y1) (None when empty); `pixels_of_vertices` (N, 2) are the plain projections of
-    the batch's vertices (distorted, not clipped: the markers' corners)."""
+Bounds = tuple[float, float, float, float]
 
-    pixels: list[np.ndarray]
-    fixed: list[np.ndarray]
-    bounds: list[tuple[float, float, float, float] | None]
-    pixels_of_vertices: np.ndarray
-    in_front: np.ndarray
-    """Per vertex: camera depth >= NEAR."""
+
+class ProjectedBatch:
+    """A projected `PolygonBatch`, per polygon i: `pixels(i)` its pixel outline (N, 2) (empty when
+    clipping leaves nothing), `fixed(i)` the same in fixed point (int32, SHIFT fractional bits) for
+    `cv2.fillPoly`, `bounds[i]` its pixel bounds (x0, y0, x1, y1) (None when empty); and, per row of the
+    batch, `pixels_of_vertices` (N, 2), the projection of the row, not clipped nor subdivided (the
+    markers' corners), and `in_front` (N,), depth >= NEAR."""
+
+    def __init__(self, vertices: np.ndarray, in_front: np.ndarray, outlines: np.ndarray, fixed: np.ndarray,
+                 edges: tuple[int, ...], bounds: list[Bounds | None],
+                 clipped: dict[int, tuple[np.ndarray, np.ndarray]]) -> None:
+        self.pixels_of_vertices = vertices
+        self.in_front = in_front
+        self.bounds = bounds
+        self._outlines = outlines
+        self._fixed = fixed
+        self._edges = edges
+        self._clipped = clipped
+
+    def pixels(self, i: int) -> np.ndarray:
+        """Pixel outline (N, 2) of polygon i."""
+        found = self._clipped.get(i)
+        return found[0] if found is not None else self._outlines[self._edges[i]:self._edges[i + 1]]
+
+    def fixed(self, i: int) -> np.ndarray:
+        """Fixed-point outline (N, 2) int32 of polygon i."""
+        found = self._clipped.get(i)
+        return found[1] if found is not None else self._fixed[self._edges[i]:self._edges[i + 1]]
+
+    def leading(self, count: int, size: int) -> np.ndarray:
+        """The outlines (m, size, 2) of the longest run of the first `count` polygons that are whole (not
+        clipped) and have `size` vertices each."""
+        m = 0
+        while m < count and m not in self._clipped and self._edges[m + 1] - self._edges[m] == size:
+            m += 1
+        return self._outlines[:m * size].reshape(m, size, 2)
 
 
 _NO_FIXED = np.empty((0, 2), np.int32)
 
 
-def _bounds(pts: np.ndarray) -> tuple[float, float, float, float] | None:
+def _bounds(pts: np.ndarray) -> Bounds | None:
     if len(pts) < 3:
         return None
     (x0, y0), (x1, y1) = pts.min(axis=0).tolist(), pts.max(axis=0).tolist()
@@ -198,7 +232,7 @@ def _clip_rect_rows(xy: list[list[float]], lo: list[float], hi: list[float]) -> 
 
 
 def _clipped(pc: np.ndarray, camera: PinholeCamera, lo: list[float], hi: list[float],
-             step_px: float) -> tuple[np.ndarray, np.ndarray, tuple[float, float, float, float] | None]:
+             step_px: float) -> tuple[np.ndarray, np.ndarray, Bounds | None]:
     """`_camera_polygon_to_pixels` with the clipping (and, without distortion, the change to pixels and
     fixed point) done on Python floats: (pixels, fixed-point pixels, bounds)."""
     rows = _clip_near_rows(pc.tolist())
@@ -210,7 +244,7 @@ def _clipped(pc: np.ndarray, camera: PinholeCamera, lo: list[float], hi: list[fl
         if len(xy) < 3:
             return _EMPTY, _NO_FIXED, None
     if camera.distorted:
-        pts = camera.normalised_to_pixels(_subdivide(np.array(xy), step_px / camera.fx))
+        pts = camera.normalised_to_pixels(_subdivide_one(np.array(xy), step_px / camera.fx))
         return pts, np.round(pts * SCALE).astype(np.int32), _bounds(pts)
     cx, cy, fx, fy = camera.cx, camera.cy, camera.fx, camera.fy
     px = [[cx + fx * x, cy + fy * y] for x, y in xy]  # PinholeCamera.normalised_to_pixels
@@ -226,6 +260,50 @@ def _pixel_map(camera: PinholeCamera) -> tuple[np.ndarray, np.ndarray, list[floa
     return np.array([camera.fx, camera.fy]), np.array([camera.cx, camera.cy]), lo.tolist(), hi.tolist()
 
 
+def _clipped_polygons(batch: PolygonBatch, xy: np.ndarray, in_front: np.ndarray, camera: PinholeCamera) -> list[bool]:
+    """Per polygon: some vertex lies behind the near plane or outside the guard band (clip it alone)."""
+    if not len(batch):
+        return []
+    lo, hi = guard_box(camera)
+    beyond = (xy < lo) | (xy > hi)
+    outside = ~in_front | beyond.view(np.uint16)[:, 0].astype(bool)
+    return np.logical_or.reduceat(outside, batch.starts[:-1]).tolist()
+
+
+def _pieces(xy: np.ndarray, d: np.ndarray, step: float) -> np.ndarray:
+    """How many pieces `_subdivide` cuts each edge (from xy to xy + d) into."""
+    return np.maximum(1, np.ceil(np.sqrt((d * d).sum(axis=1)) / step).astype(np.intp))
+
+
+def _split(xy: np.ndarray, d: np.ndarray, counts: np.ndarray) -> np.ndarray:
+    """`_subdivide`'s points of edges (from xy to xy + d) cut into `counts` pieces, without its loop:
+    a + np.linspace(0, 1, k, endpoint=False)[:, None] * d, whose fractions are j * (1 / k) + 0."""
+    first = np.cumsum(counts) - counts
+    within = np.arange(int(first[-1] + counts[-1])) - np.repeat(first, counts)
+    t = within * np.repeat(1.0 / counts, counts)
+    return np.repeat(xy, counts, axis=0) + t[:, None] * np.repeat(d, counts, axis=0)
+
+
+def _subdivide_one(xy: np.ndarray, step: float) -> np.ndarray:
+    """`_subdivide` of one polygon (the same bits)."""
+    d = np.concatenate((xy[1:], xy[:1])) - xy  # np.roll(xy, -1, axis=0) - xy
+    counts = _pieces(xy, d, step)
+    return xy if counts.max() == 1 else _split(xy, d, counts)
+
+
+def _subdivided(batch: PolygonBatch, xy: np.ndarray, clipped: list[bool],
+                step: float) -> tuple[np.ndarray, np.ndarray]:
+    """`_subdivide` of every polygon not `clipped` at once (normalised outlines, and their starts); the
+    clipped ones keep their rows (not used)."""
+    d = xy[batch.next_rows] - xy
+    counts = _pieces(xy, d, step)
+    counts[np.repeat(np.array(clipped, bool), batch.sizes)] = 1
+    sub = _split(xy, d, counts)
+    starts = np.zeros(len(batch) + 1, np.intp)
+    np.cumsum(np.add.reduceat(counts, batch.starts[:-1]), out=starts[1:])
+    return sub, starts
+
+
 def project_batch(pose: np.ndarray, camera: PinholeCamera, batch: PolygonBatch, step_px: float = 6.0,
                   wanted: Sequence[bool] | None = None) -> ProjectedBatch:
     """Every polygon of `batch` projected as `project_polygon` does, in one pass for the polygons that
@@ -233,41 +311,29 @@ def project_batch(pose: np.ndarray, camera: PinholeCamera, batch: PolygonBatch, 
     `wanted` are left empty when they need that)."""
     focal, centre, lo, hi = _pixel_map(camera)
     pc = (batch.points - pose[:3, 3]) @ pose[:3, :3]
-    edges = batch.edges
-    n = len(edges) - 1
-    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):  # behind the camera: slow polygons
+    end = batch.edges[-1]
+    n = len(batch)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):  # behind the camera: clipped alone
         xy = pc[:, :2] / pc[:, 2:3]
         # cx + fx * x, as PinholeCamera.normalised_to_pixels (+ and * commute exactly)
-        px = xy * focal + centre if not camera.distorted else camera.normalised_to_pixels(xy)
-        fixed_all = np.round(px * SCALE).astype(np.int32)
-    in_front = pc[:, 2] >= NEAR
-    if camera.distorted:  # every polygon is subdivided before distorting: the per-polygon path
-        slow = [True] * n
-    elif n:
-        lo_box, hi_box = guard_box(camera)
-        beyond = (xy < lo_box) | (xy > hi_box)
-        outside = ~in_front[:edges[-1]] | beyond[:edges[-1]].view(np.uint16)[:, 0].astype(bool)
-        slow = np.logical_or.reduceat(outside, batch.starts[:-1]).tolist()
-    else:
-        slow = []
-    fast = not all(slow)
-    polygon_px = px[:edges[-1]]  # rows past the last polygon are loose points (the markers' corners)
-    lows = np.minimum.reduceat(polygon_px, batch.starts[:-1], axis=0).tolist() if fast else []
-    highs = np.maximum.reduceat(polygon_px, batch.starts[:-1], axis=0).tolist() if fast else []
-    pixels: list[np.ndarray] = []
-    fixed: list[np.ndarray] = []
-    bounds: list[tuple[float, float, float, float] | None] = []
-    for i, is_slow in enumerate(slow):
-        a, b = edges[i], edges[i + 1]
-        if not is_slow:
-            pixels.append(px[a:b])
-            fixed.append(fixed_all[a:b])
-            low, high = lows[i], highs[i]
-            bounds.append((low[0], low[1], high[0], high[1]))
-            continue
-        pts, pts_fixed, pts_bounds = _clipped(pc[a:b], camera, lo, hi, step_px) \
-            if wanted is None or wanted[i] else (_EMPTY, _NO_FIXED, None)
-        pixels.append(pts)
-        fixed.append(pts_fixed)
-        bounds.append(pts_bounds)
-    return ProjectedBatch(pixels, fixed, bounds, px, in_front)
+        vertices = xy * focal + centre if not camera.distorted else camera.normalised_to_pixels(xy)
+        in_front = pc[:, 2] >= NEAR
+        clipped = _clipped_polygons(batch, xy[:end], in_front[:end], camera)
+        if camera.distorted and n:
+            sub, starts = _subdivided(batch, xy[:end], clipped, step_px / camera.fx)
+            outlines = camera.normalised_to_pixels(sub)
+        else:
+            outlines, starts = vertices[:end], batch.starts
+        fixed = np.round(outlines * SCALE).astype(np.int32)
+    whole = not all(clipped)
+    lows = np.minimum.reduceat(outlines, starts[:-1], axis=0).tolist() if whole else [[0.0, 0.0]] * n
+    highs = np.maximum.reduceat(outlines, starts[:-1], axis=0).tolist() if whole else [[0.0, 0.0]] * n
+    bounds: list[Bounds | None] = [(low[0], low[1], high[0], high[1]) for low, high in zip(lows, highs, strict=True)]
+    done: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+    edges = batch.edges
+    for i, alone in enumerate(clipped):
+        if alone:
+            pts, pts_fixed, bounds[i] = _clipped(pc[edges[i]:edges[i + 1]], camera, lo, hi, step_px) \
+                if wanted is None or wanted[i] else (_EMPTY, _NO_FIXED, None)
+            done[i] = (pts, pts_fixed)
+    return ProjectedBatch(vertices, in_front, outlines, fixed, tuple(starts.tolist()), bounds, done)

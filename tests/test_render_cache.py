@@ -1,0 +1,134 @@
+"""The fast renderer against `reference_render`: batched projection, cached static layers, objects' draws
+and painted prefixes give the same bits, and the noise draws the same numbers from the rng."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from hil.tools.shape_dataset import random_render_params, random_view
+from sim_backends.pinhole import PinholeCamera
+from sim_backends.workcell import WorkCell, default_workcell, pan_workcell, random_workcell
+from sim_backends.workcell import render_cache as render_cache_module
+from sim_backends.workcell.render import RenderCache, RenderParams, overhead_camera_pose, reference_render, render
+
+CELL = default_workcell()
+OVERHEAD = overhead_camera_pose()
+EFFECTS = RenderParams(noise_sigma=2.0, blur_ksize=3, gain=1.05, offset=-4.0, seed=4)
+CAMERAS = (PinholeCamera(), PinholeCamera(k1=-0.12, k2=0.03),
+           PinholeCamera(fx=420, fy=430, cx=161, cy=119.5, width=320, height=240))
+
+
+def _down_at(x: float, y: float, z: float, yaw: float = 0.0, tilt: float = 0.0) -> np.ndarray:
+    """A camera at (x, y, z) looking down, turned by `yaw` and tipped by `tilt` about its x axis."""
+    pose = overhead_camera_pose(z, (x, y))
+    c, s = math.cos(yaw), math.sin(yaw)
+    ct, st = math.cos(tilt), math.sin(tilt)
+    pose[:3, :3] = pose[:3, :3] @ np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]) \
+        @ np.array([[1.0, 0.0, 0.0], [0.0, ct, -st], [0.0, st, ct]])
+    return pose
+
+
+def _rng_state(rng: np.random.Generator) -> object:
+    return rng.bit_generator.state
+
+
+def _same_as_reference(cell: WorkCell, pose: np.ndarray, camera: PinholeCamera, params: RenderParams,
+                       cache: RenderCache | None, seed: int = 0) -> None:
+    rng_fast, rng_ref = np.random.default_rng(seed), np.random.default_rng(seed)
+    fast = render(cell, pose, camera, params=params, rng=rng_fast, cache=cache)
+    slow = reference_render(cell, pose, camera, params=params, rng=rng_ref)
+    assert np.array_equal(fast, slow)
+    assert _rng_state(rng_fast) == _rng_state(rng_ref)
+
+
+def _moved(cell: WorkCell, rng: np.random.Generator) -> WorkCell:
+    """Some objects shifted, lifted, turned, or hung over a box's hole (behind or inside its walls)."""
+    objects = []
+    for o in cell.objects:
+        roll = rng.uniform()
+        if roll < 0.4:
+            objects.append(o)
+        elif roll < 0.6 and cell.boxes:
+            box = cell.boxes[int(rng.integers(len(cell.boxes)))]
+            hole = box.square_hole_centre() if rng.uniform() < 0.5 else box.round_hole_centre()
+            objects.append(replace(o, position=(float(hole[0] + rng.normal(0, 0.03)),
+                                                float(hole[1] + rng.normal(0, 0.03)),
+                                                max(0.0, float(hole[2] + rng.uniform(-0.1, 0.15))))))
+        else:
+            x, y, _ = o.position
+            objects.append(replace(o, position=(x + float(rng.normal(0, 0.05)), y + float(rng.normal(0, 0.05)),
+                                                float(rng.uniform(0.0, 0.45))), yaw=o.yaw + float(rng.normal(0, 0.4))))
+    return replace(cell, objects=tuple(objects))
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_one_frame_is_the_reference_frame(seed: int) -> None:
+    rng = np.random.default_rng(100 + seed)
+    cell = (CELL, pan_workcell(interference=True), random_workcell(seed + 1))[seed % 3]
+    if seed % 2:
+        cell = _moved(cell, rng)
+    pose = random_view(rng, ("overhead", "gripper", "pan")[seed % 3])
+    params = (RenderParams(), random_render_params(rng), RenderParams(shading=False), EFFECTS)[seed % 4]
+    _same_as_reference(cell, pose, CAMERAS[seed % len(CAMERAS)], params, None, seed)
+
+
+@pytest.mark.parametrize("pose", [_down_at(0.15, 0.0, 0.35, 0.3), _down_at(0.2, 0.05, 0.30, -0.5, 0.4),
+                                  _down_at(0.3, 0.0, 0.25, 1.2, 1.3)], ids=["box_tops", "inside_boxes", "tilted"])
+def test_clipped_views_are_the_reference_frame(pose: np.ndarray) -> None:
+    """The camera at the boxes' tops, between them, or looking at the horizon: near-plane and guard-band
+    clipping of many polygons."""
+    for camera in CAMERAS[:2]:
+        _same_as_reference(CELL, pose, camera, RenderParams(), RenderCache())
+
+
+def test_a_cached_overhead_camera_paints_the_reference_frames() -> None:
+    """Fixed pose, objects moving (carried, over and into boxes): every frame is the reference frame,
+    the static layer is built twice at most, and the rng is drawn from as by the reference."""
+    cache = RenderCache()
+    rng_fast, rng_ref = np.random.default_rng(3), np.random.default_rng(3)
+    moves = np.random.default_rng(5)
+    cells = [CELL, CELL, CELL]
+    for _ in range(12):
+        cells.append(_moved(CELL, moves) if moves.uniform() < 0.7 else cells[-1])
+    built = []
+    original = render_cache_module.static_layer
+
+    def counting(*args: object, **kwargs: object) -> object:
+        built.append(1)
+        return original(*args, **kwargs)  # type: ignore[arg-type]
+
+    render_cache_module.static_layer = counting  # type: ignore[assignment]
+    try:
+        for cell in cells:
+            fast = render(cell, OVERHEAD, params=EFFECTS, rng=rng_fast, cache=cache)
+            assert np.array_equal(fast, reference_render(cell, OVERHEAD, params=EFFECTS, rng=rng_ref))
+    finally:
+        render_cache_module.static_layer = original  # type: ignore[assignment]
+    assert len(built) == 2
+    assert _rng_state(rng_fast) == _rng_state(rng_ref)
+
+
+def test_a_cached_gripper_camera_paints_the_reference_frames_moving_and_still() -> None:
+    cache = RenderCache()
+    path = [_down_at(0.12 + 0.01 * k, -0.1 + 0.03 * k, 0.35 - 0.01 * k, 0.1 * k) for k in range(6)]
+    poses = [path[0], *path, path[-1], path[-1], path[-1], path[2]]
+    moves = np.random.default_rng(6)
+    for k, pose in enumerate(poses):
+        cell = _moved(CELL, moves) if k % 3 == 2 else CELL
+        _same_as_reference(cell, pose, PinholeCamera(), RenderParams(), cache, k)
+
+
+def test_frames_do_not_share_memory_with_the_cache() -> None:
+    cache = RenderCache()
+    first = [render(CELL, OVERHEAD, cache=cache) for _ in range(3)]
+    for frame in first:
+        frame[:] = 0
+    again = render(CELL, OVERHEAD, cache=cache)
+    assert np.array_equal(again, reference_render(CELL, OVERHEAD))
+    shared = render(CELL, OVERHEAD)
+    shared[:] = 0
+    assert np.array_equal(render(CELL, OVERHEAD), again)
