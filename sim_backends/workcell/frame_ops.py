@@ -104,7 +104,6 @@ class StaticScene:
     marker_rows: int
     """First vertex row of the markers' corners (4 per marker, after the polygons)."""
     flat: tuple[tuple[int, Colour], ...]
-    boxes: tuple[Box, ...]
     faces: tuple[tuple[_BoxFace, ...], ...]
     normals: np.ndarray
     """(faces, 3) outward normals of every box face, box after box."""
@@ -112,6 +111,8 @@ class StaticScene:
     """(faces, 3) the point of each face that `painter.box_ops` tests visibility at."""
     centres: np.ndarray
     """(boxes, 3) the boxes' centres for the depth order."""
+    named: tuple[int, ...]
+    """Per box, the last box of its name (whose ops the reference paints for every box of that name)."""
 
 
 def _box_polygons(box: Box, first: int) -> tuple[list[np.ndarray], list[_BoxFace]]:
@@ -141,9 +142,10 @@ def _build_scene(cell: WorkCell) -> StaticScene:
     all_faces = [f for box in cell.boxes for f in box_faces(box)]
     return StaticScene(
         batch, bgr(cell.table.colour), cell.table.floor_colour, range(1, 1 + len(quiet)),
-        cell.markers, batch.edges[-1], flat, cell.boxes, tuple(faces),
+        cell.markers, batch.edges[-1], flat, tuple(faces),
         np.array([n for _, _, n in all_faces]).reshape(-1, 3), np.array([c[0] for _, c, _ in all_faces]).reshape(-1, 3),
-        np.array([box_centre(b) for b in cell.boxes]).reshape(-1, 3))
+        np.array([box_centre(b) for b in cell.boxes]).reshape(-1, 3),
+        tuple({b.name: k for k, b in enumerate(cell.boxes)}[b.name] for b in cell.boxes))
 
 
 _SCENES: dict[tuple[object, ...], StaticScene] = {}
@@ -260,6 +262,7 @@ def static_layer(scene: StaticScene, pose: np.ndarray, camera: PinholeCamera, sh
     _paint_markers(image, camera, scene, projected)
     fill_fixed(image, _visible_ops(projected, scene.flat, camera))
     ops, bounds = _box_draws(scene, facing, projected, camera, shading)
+    ops, bounds = [ops[k] for k in scene.named], [bounds[k] for k in scene.named]
     distances = _distances(pose, scene.centres)
     for i in sorted(range(len(distances)), key=distances.__getitem__, reverse=True):
         fill_fixed(image, ops[i])
@@ -321,16 +324,12 @@ def _cube_polygons(pose: np.ndarray, cubes: Sequence[SceneObject],
         return []
     top, sides, normals = cube_geometry(cubes)
     flat_normals = normals.reshape(-1, 3)
-    facing = iter(_facing(pose, flat_normals, sides[:, :, 3].reshape(-1, 3)))
-    lit = iter(row_dots(flat_normals, np.tile(LIGHT, (len(flat_normals), 1))).tolist() if shading
-               else [None] * len(flat_normals))
+    facing = _facing(pose, flat_normals, sides[:, :, 3].reshape(-1, 3))
+    lit = row_dots(flat_normals, np.tile(LIGHT, (len(flat_normals), 1))).tolist() if shading else []
+    factors = [0.35 + 0.4 * max(0.0, dot) for dot in lit] if shading else [1.0] * len(facing)  # side_factor
     out = []
     for k, obj in enumerate(cubes):
-        polygons = []
-        for i in range(4):
-            dot = next(lit)
-            if next(facing):  # painter.side_factor
-                polygons.append((sides[k, i], bgr(obj.colour, 0.35 + 0.4 * max(0.0, dot) if dot is not None else 1.0)))
+        polygons = [(sides[k, i], bgr(obj.colour, factors[4 * k + i])) for i in range(4) if facing[4 * k + i]]
         out.append([*polygons, (top[k], bgr(obj.colour))])
     return out
 
@@ -408,7 +407,9 @@ def object_draws(pose: np.ndarray, camera: PinholeCamera, objects: Sequence[Scen
             found = range(k, k + len(polys))
             k += len(polys)
             ops = [(projected.fixed(i), colour) for i, (_, colour) in zip(found, polys, strict=True)
-                   if projected.bounds[i] is not None]
+                   if (b := projected.bounds[i]) is not None and on_image(b, camera)]
             bounds = _grown([projected.bounds[i] for i in found])
+        if bounds is not None and not on_image(bounds, camera):
+            ops = []
         draws.append(ObjectDraw(next(distances), ops, bounds))
     return draws

@@ -14,6 +14,7 @@ from __future__ import annotations
 import threading
 from collections import OrderedDict
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 
@@ -146,13 +147,15 @@ class RenderCache:
 def _items(cell: WorkCell, layer: StaticLayer, pose: np.ndarray, camera: PinholeCamera, shading: bool) -> _Frame:
     """The frame's items in painting order, with the objects' draws (made once per object and layer)."""
     known = layer.objects
-    new = [o for o in cell.objects if o not in known]
-    if len(known) + len(new) > _OBJECT_MEMORY:
-        known.clear()
-        new = list(cell.objects)
-    if new:
-        known.update(zip(new, object_draws(pose, camera, new, shading), strict=True))
-    draws = [known[o] for o in cell.objects]
+    found = [known.get(o) for o in cell.objects]
+    missing = [k for k, draw in enumerate(found) if draw is None]
+    if missing:
+        if len(known) + len(missing) > _OBJECT_MEMORY:
+            known.clear()
+        new = [cell.objects[k] for k in missing]
+        for k, obj, draw in zip(missing, new, object_draws(pose, camera, new, shading), strict=True):
+            known[obj] = found[k] = draw
+    draws = cast(list[ObjectDraw], found)
     nb = len(layer.box_ops)
     distances = layer.box_distance + [d.distance for d in draws]
     order = sorted(range(len(distances)), key=distances.__getitem__, reverse=True)
