@@ -334,34 +334,35 @@ def _cube_polygons(pose: np.ndarray, cubes: Sequence[SceneObject],
     return out
 
 
-def _layers(outlines: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
-    """`painter.sphere_layers` of many unclipped outlines (spheres, N, 2) at once, as x and y planes
-    (spheres, layers, N); None when an outline is degenerate (zero area: the per-sphere path decides)."""
-    x, y = outlines[..., 0], outlines[..., 1]
-    xn, yn = np.concatenate((x[:, 1:], x[:, :1]), axis=1), np.concatenate((y[:, 1:], y[:, :1]), axis=1)
+_LAYER_GROWTH = LAYER_SCALES[None, None, :, :, 0]  # (1, 1, layers, 1)
+_LAYER_SHIFT = 1 - LAYER_SCALES[None, :, :, 0]  # (1, layers, 1)
+_LIGHT_SHIFT = TOWARD_LIGHT[None, :, None, None]  # (1, 2, 1, 1)
+
+
+def _layers(outlines: np.ndarray) -> np.ndarray | None:
+    """`painter.sphere_layers` of many unclipped outlines (spheres, N, 2) at once, x and y as planes:
+    (spheres, 2, layers, N); None when an outline is degenerate (zero area: the per-sphere path decides)."""
+    planes = outlines.transpose(0, 2, 1)  # (spheres, 2, N)
+    following = np.concatenate((planes[:, :, 1:], planes[:, :, :1]), axis=2)  # np.roll(., -1)
+    x, y, xn, yn = planes[:, 0], planes[:, 1], following[:, 0], following[:, 1]
     cross = x * yn - xn * y
     area = cross.sum(axis=1) / 2.0
     if (np.abs(area) < 1e-12).any():
         return None
-    cx = ((x + xn) * cross).sum(axis=1) / (6.0 * area)
-    cy = ((y + yn) * cross).sum(axis=1) / (6.0 * area)
-    dx, dy = x - cx[:, None], y - cy[:, None]
-    radius = np.sqrt((dx * dx + dy * dy).max(axis=1))
-    scale = LAYER_SCALES[None, :, :, 0]  # (1, layers, 1)
-    shift = (0.3 * radius)[:, None, None] * (1 - scale)
-    lx = (cx[:, None, None] + shift * TOWARD_LIGHT[0]) + scale * dx[:, None, :]
-    ly = (cy[:, None, None] + shift * TOWARD_LIGHT[1]) + scale * dy[:, None, :]
-    return lx, ly
+    centre = ((planes + following) * cross[:, None, :]).sum(axis=2) / (6.0 * area)[:, None]  # polygon_centroid
+    d = planes - centre[:, :, None]
+    radius = np.sqrt((d * d).sum(axis=1).max(axis=1))
+    shift = (0.3 * radius)[:, None, None] * _LAYER_SHIFT  # (spheres, layers, 1)
+    return (centre[:, :, None, None] + shift[:, None] * _LIGHT_SHIFT) + _LAYER_GROWTH * d[:, :, None, :]
 
 
-def _shaded_draws(lx: np.ndarray, ly: np.ndarray,
-                  colours: Sequence[list[Colour]]) -> list[tuple[list[FixedOp], Bounds | None]]:
-    """Ops and bbox of spheres from the x and y planes (spheres, layers, N) of their shading layers."""
-    fixed = np.round(np.stack([lx, ly], axis=-1) * SCALE).astype(np.int32)
-    xs, ys = lx.reshape(len(lx), -1), ly.reshape(len(ly), -1)
-    bounds = np.stack([xs.min(axis=1) - 1, ys.min(axis=1) - 1, xs.max(axis=1) + 1, ys.max(axis=1) + 1], axis=1)
+def _shaded_draws(layers: np.ndarray, colours: Sequence[list[Colour]]) -> list[tuple[list[FixedOp], Bounds | None]]:
+    """Ops and bbox of spheres from their shading layers as planes (spheres, 2, layers, N)."""
+    fixed = np.round(layers.transpose(0, 2, 3, 1) * SCALE).astype(np.int32, order="C")
+    flat = layers.reshape(len(layers), 2, -1)
+    bounds = np.concatenate([flat.min(axis=2) - 1, flat.max(axis=2) + 1], axis=1).tolist()
     return [([(fixed[k, j], c) for j, c in enumerate(cs)], (b[0], b[1], b[2], b[3]))
-            for k, (cs, b) in enumerate(zip(colours, bounds.tolist(), strict=True))]
+            for k, (cs, b) in enumerate(zip(colours, bounds, strict=True))]
 
 
 def _sphere_draws(spheres: Sequence[SceneObject], projected: ProjectedBatch,
@@ -372,14 +373,13 @@ def _sphere_draws(spheres: Sequence[SceneObject], projected: ProjectedBatch,
         return [([(projected.fixed(i), cs[0])] if projected.bounds[i] is not None else [],
                  _grown([projected.bounds[i]])) for i, cs in enumerate(colours)]
     whole = projected.leading(len(spheres), CIRCLE_SAMPLES)
-    planes = _layers(whole) if len(whole) else None
-    out: list[tuple[list[FixedOp], Bounds | None]] = _shaded_draws(*planes, colours[:len(whole)]) if planes else []
+    layers = _layers(whole) if len(whole) else None
+    out = _shaded_draws(layers, colours[:len(whole)]) if layers is not None else []
     for i in range(len(out), len(spheres)):
         if projected.bounds[i] is None:
             out.append(([], None))
         else:
-            layers = sphere_layers(projected.pixels(i))
-            out += _shaded_draws(layers[None, ..., 0], layers[None, ..., 1], [colours[i]])
+            out += _shaded_draws(sphere_layers(projected.pixels(i)).transpose(2, 0, 1)[None], [colours[i]])
     return out
 
 

@@ -225,6 +225,7 @@ LAYER_SCALES = np.array([s for s, _ in SPHERE_LAYERS])[:, None, None]
 """The layers' scales (layers, 1, 1), to broadcast over outlines (N, 2)."""
 
 
+@functools.lru_cache(maxsize=64)
 def sphere_colours(colour: str, shading: bool) -> list[Colour]:
     """Colours of a sphere's ops: one flat colour, or one per shading layer."""
     return [bgr(colour, f) for _, f in SPHERE_LAYERS] if shading else [bgr(colour)]
