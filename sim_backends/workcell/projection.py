@@ -196,12 +196,10 @@ def _bounds(pts: np.ndarray) -> Bounds | None:
 # same bits), without numpy's cost per vertex; a clipped polygon has a few vertices.
 
 def _clip_near_rows(rows: list[list[float]]) -> list[list[float]]:
-    if all(r[2] >= NEAR for r in rows):
+    if min(r[2] for r in rows) >= NEAR:
         return rows
     out = []
-    n = len(rows)
-    for i in range(n):
-        a, b = rows[i], rows[(i + 1) % n]
+    for a, b in zip(rows, rows[1:] + rows[:1], strict=True):
         if a[2] >= NEAR:
             out.append(a)
         if (a[2] >= NEAR) != (b[2] >= NEAR):
@@ -211,23 +209,20 @@ def _clip_near_rows(rows: list[list[float]]) -> list[list[float]]:
 
 
 def _clip_rect_rows(xy: list[list[float]], lo: list[float], hi: list[float]) -> list[list[float]]:
-    for axis in (0, 1):
-        for bound, sign in ((lo[axis], 1.0), (hi[axis], -1.0)):
-            if not xy:
-                return xy
-            d = [sign * (p[axis] - bound) for p in xy]
-            if all(v >= 0 for v in d):
-                continue
-            out = []
-            n = len(xy)
-            for i in range(n):
-                j = (i + 1) % n
-                if d[i] >= 0:
-                    out.append(xy[i])
-                if (d[i] >= 0) != (d[j] >= 0):
-                    q = d[i] / (d[i] - d[j])
-                    out.append([xy[i][0] + q * (xy[j][0] - xy[i][0]), xy[i][1] + q * (xy[j][1] - xy[i][1])])
-            xy = out
+    for axis, bound, sign in ((0, lo[0], 1.0), (0, hi[0], -1.0), (1, lo[1], 1.0), (1, hi[1], -1.0)):
+        if not xy:
+            return xy
+        d = [sign * (p[axis] - bound) for p in xy]
+        if min(d) >= 0:
+            continue
+        out = []
+        for p, dp, q, dq in zip(xy, d, xy[1:] + xy[:1], d[1:] + d[:1], strict=True):
+            if dp >= 0:
+                out.append(p)
+            if (dp >= 0) != (dq >= 0):
+                s = dp / (dp - dq)
+                out.append([p[0] + s * (q[0] - p[0]), p[1] + s * (q[1] - p[1])])
+        xy = out
     return xy
 
 
@@ -331,9 +326,11 @@ def project_batch(pose: np.ndarray, camera: PinholeCamera, batch: PolygonBatch, 
     bounds: list[Bounds | None] = [(low[0], low[1], high[0], high[1]) for low, high in zip(lows, highs, strict=True)]
     done: dict[int, tuple[np.ndarray, np.ndarray]] = {}
     edges = batch.edges
+    behind = np.logical_and.reduceat(~in_front[:end], batch.starts[:-1]).tolist() if any(clipped) else []
     for i, alone in enumerate(clipped):
         if alone:
-            pts, pts_fixed, bounds[i] = _clipped(pc[edges[i]:edges[i + 1]], camera, lo, hi, step_px) \
-                if wanted is None or wanted[i] else (_EMPTY, _NO_FIXED, None)
+            needed = (wanted is None or wanted[i]) and not behind[i]  # wholly behind: nothing is left of it
+            pts, pts_fixed, bounds[i] = _clipped(pc[edges[i]:edges[i + 1]], camera, lo, hi, step_px) if needed \
+                else (_EMPTY, _NO_FIXED, None)
             done[i] = (pts, pts_fixed)
     return ProjectedBatch(vertices, in_front, outlines, fixed, tuple(starts.tolist()), bounds, done)
