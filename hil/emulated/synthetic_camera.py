@@ -17,7 +17,7 @@ import numpy as np
 from drivers.cameras import Frame
 from sim_backends.pinhole import PinholeCamera
 from sim_backends.workcell.layout import WorkCell
-from sim_backends.workcell.render import RenderParams, render
+from sim_backends.workcell.render import RenderCache, RenderParams, render
 
 
 class SyntheticCamera:
@@ -40,9 +40,12 @@ class SyntheticCamera:
                     seed: int = 0, source: str = "synthetic",
                     scene_key: Callable[[], Hashable] | None = None) -> SyntheticCamera:
         """A camera rendering `workcell()` from `pose()` (world_from_camera, 4x4) whenever `scene_key()`
-        changed (without one: at every read)."""
+        changed (without one: at every read), with a `RenderCache` of its own (what stands still between
+        its frames is not painted again)."""
         rng = np.random.default_rng(seed)
-        return cls(lambda: render(workcell(), pose(), camera, params=params, rng=rng), clock, source, scene_key)
+        cache = RenderCache()
+        return cls(lambda: render(workcell(), pose(), camera, params=params, rng=rng, cache=cache), clock, source,
+                   scene_key)
 
     def release(self) -> None:
         """Nothing to release (a grabber thread around it calls this)."""
