@@ -48,6 +48,7 @@ from hil.tools.campaign_run import (
 )
 from hil.tools.campaign_store import CampaignStore, Identity, write_atomic
 from hil.tools.campaign_table import Aggregate, Row, aggregate, csv_text, parquet_bytes, row_from_outcome
+from hil.tools.number_ranges import format_ranges
 
 NO_FAULT = "none"
 STARTUP_MARGIN_S = 120.0
@@ -176,16 +177,7 @@ def plan_runs(spec: CampaignSpec, store: CampaignStore) -> list[Run]:
 
 def seeds_text(seeds: Sequence[int]) -> str:
     """The seeds as a list of ranges ("0-4,10,12-13")."""
-    parts: list[str] = []
-    ordered = sorted(set(seeds))
-    i = 0
-    while i < len(ordered):
-        j = i
-        while j + 1 < len(ordered) and ordered[j + 1] == ordered[j] + 1:
-            j += 1
-        parts.append(str(ordered[i]) if i == j else f"{ordered[i]}-{ordered[j]}")
-        i = j + 1
-    return ",".join(parts)
+    return format_ranges(seeds, ",")
 
 
 def run_campaign(spec: CampaignSpec, out_dir: Path, workers: int | None = None, ray_address: str | None = None,

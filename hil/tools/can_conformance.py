@@ -42,6 +42,7 @@ from canopen.sdo import SdoAbortedError, SdoCommunicationError
 
 from drivers.can_arm.device import parse_device
 from drivers.errors import DeviceDisconnected
+from hil.tools.number_ranges import format_ranges
 from hil.tools.pulse_card_conformance import CheckResult, print_results
 
 PROFILE_402 = 0x0192
@@ -67,16 +68,7 @@ class _Failed(Exception):
 
 def node_list(ids: Iterable[int]) -> str:
     """1, 2, 3, 5 -> "1-3, 5"."""
-    ordered = sorted(set(ids))
-    parts: list[str] = []
-    k = 0
-    while k < len(ordered):
-        j = k
-        while j + 1 < len(ordered) and ordered[j + 1] == ordered[j] + 1:
-            j += 1
-        parts.append(str(ordered[k]) if j == k else f"{ordered[k]}-{ordered[j]}")
-        k = j + 1
-    return ", ".join(parts)
+    return format_ranges(ids)
 
 
 def nodes_text(ids: Iterable[int]) -> str:
