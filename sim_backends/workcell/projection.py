@@ -2,9 +2,11 @@
 
 `project_polygon` is the per-polygon reference: near-plane clip, guard-band clip, edge subdivision
 when the camera distorts. `project_batch` projects a `PolygonBatch` (every polygon of a frame in one
-vertex array) with one matrix product and a handful of array operations; polygons that need a clip
-or a subdivision take `project_polygon`'s own code on their rows, so every outline is bit-identical
-to `project_polygon`'s (the matrix product of a row does not depend on the rows around it).
+vertex array) with one matrix product and a handful of array operations, subdividing all the edges
+at once; the few polygons that need a clip are clipped one by one on Python floats. Every step does
+the reference's floating-point operations in the reference's order, so every outline is
+bit-identical to `project_polygon`'s (the BLAS product of a row does not depend on the rows around
+it; elementwise operations do not depend on the array's shape).
 """
 
 from __future__ import annotations
