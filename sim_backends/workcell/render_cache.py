@@ -65,6 +65,8 @@ class RenderCache:
     painted straight onto its fresh layer (no copy), a still camera's frames start from a copy."""
 
     def __init__(self, layers: int = 2, snapshots: bool = True) -> None:
+        if layers < 1:
+            raise ValueError(f"RenderCache keeps at least one static layer, got layers={layers}")
         self._size = layers
         self._snapshots = snapshots
         self._layers: OrderedDict[tuple[object, ...], StaticLayer] = OrderedDict()
