@@ -8,7 +8,14 @@ import time
 
 import pytest
 
-from hil.run.realtime_priority import CONTROL_PRIORITY, RT_PRIORITY, raise_control_thread, realtime_priority
+from hil.run.realtime_priority import (
+    CONTROL_PRIORITY,
+    REALTIME_SWITCH_INTERVAL_S,
+    RT_PRIORITY,
+    raise_control_thread,
+    realtime_priority,
+    switch_interval,
+)
 from sim_backends.pty_server import DEVICE_PRIORITY
 from sim_backends.pulse_card import PulseCardEmulator
 
@@ -62,3 +69,12 @@ def test_a_refused_real_time_scheduler_runs_at_normal_priority_and_says_why(monk
         assert got.startswith("normal priority (SCHED_FIFO refused: Operation not permitted; run as root")
         assert os.sched_getscheduler(0) != os.SCHED_FIFO
         assert not raise_control_thread()
+
+
+def test_the_switch_interval_is_shortened_for_the_block_and_restored() -> None:
+    import sys
+
+    before = sys.getswitchinterval()
+    with switch_interval(REALTIME_SWITCH_INTERVAL_S):
+        assert sys.getswitchinterval() == pytest.approx(REALTIME_SWITCH_INTERVAL_S)
+    assert sys.getswitchinterval() == before

@@ -11,9 +11,7 @@ recording; the fault is in `RunResult.faults`.
 from __future__ import annotations
 
 import contextlib
-import sys
 import time
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any, TextIO
 
@@ -29,7 +27,12 @@ from hil.run.fault_plan import CAMERA_FAULTS, UNPLUG, WIRE_FAULTS, FaultAt, Faul
 from hil.run.jobs import job_class
 from hil.run.loop import BenchLoop, BenchParts, Injector
 from hil.run.plant import Plant, plant_class
-from hil.run.realtime_priority import raise_control_thread, realtime_priority
+from hil.run.realtime_priority import (
+    REALTIME_SWITCH_INTERVAL_S,
+    raise_control_thread,
+    realtime_priority,
+    switch_interval,
+)
 from hil.run.result import Fault, RunResult
 from hil.run.supervisor import Supervisor
 from hil.run.tasks import RunError, make_workcell
@@ -76,7 +79,7 @@ def run_bench(bench: BenchConfig, scenario: ScenarioConfig, out: Path, *, seed: 
         scheduling = ""
         if use_realtime:  # before any thread starts: they all inherit it
             scheduling = f" ({stack.enter_context(realtime_priority())})"
-            stack.enter_context(_switch_interval(REALTIME_SWITCH_INTERVAL_S))
+            stack.enter_context(switch_interval(REALTIME_SWITCH_INTERVAL_S))
         plant = plant_cls(bench, cell, stack, seed=seed, now=clock.now)  # opens the cameras, not the arm
         run_info = {"clock": clock.name, "seed": seed, "driver": bench.driver.get("driver", ""),
                     "device": plant.device, "bench_kind": bench.kind, "scenario": str(scenario.path),
@@ -152,23 +155,6 @@ def run_bench(bench: BenchConfig, scenario: ScenarioConfig, out: Path, *, seed: 
             if progress is not None:
                 print(file=progress)
     return result
-
-
-REALTIME_SWITCH_INTERVAL_S = 0.0002
-"""The interpreter's thread switch interval [s] during a real-time run: how long the control thread, woken at
-its period boundary, may wait for the interpreter while a camera, vision or device thread holds it (Python's
-default, 5 ms, is half a 100 Hz period)."""
-
-
-@contextlib.contextmanager
-def _switch_interval(seconds: float) -> Iterator[None]:
-    """`sys.setswitchinterval(seconds)` for the block, the old value after it."""
-    old = sys.getswitchinterval()
-    sys.setswitchinterval(seconds)
-    try:
-        yield
-    finally:
-        sys.setswitchinterval(old)
 
 
 def _injector(plan: FaultPlan | None, inject: Injector | None, telemetry: Telemetry,

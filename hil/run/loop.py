@@ -33,7 +33,7 @@ from hil.run.stage_times import StageTimes
 from hil.run.supervisor import SafetyStop, Supervisor
 from hil.run.telemetry import Telemetry
 from hil.run.trajectory import min_jerk
-from hil.run.vision_worker import FilteredDetector, TargetDetector, VisionWorker
+from hil.run.vision_worker import TargetDetector, VisionWorker
 from sim_backends.pinhole import GripperCameraMount
 from sim_backends.workcell.layout import SceneObject
 
@@ -67,7 +67,7 @@ class BenchParts:
     gripper_dist: np.ndarray
     tool_from_camera: np.ndarray
     target_detector: TargetDetector | None = None
-    """The gripper camera's detector of one object (tracked); None: the full-frame `detector`, filtered."""
+    """The gripper camera's detector of one object (tracked, hil/run/detector.py); None without vision."""
     vision: VisionWorker | None = None
     """On the real-time clock: the detector in its own thread (hil/run/vision_worker.py); lockstep: None."""
 
@@ -85,8 +85,7 @@ class BenchLoop:
         self.cameras = {"overhead": self.plant.overhead, "gripper": self.plant.gripper}
         self.stages = StageTimes()
         self.vision = parts.vision
-        self.target_detector: TargetDetector | None = parts.target_detector or (
-            FilteredDetector(parts.detector) if parts.detector is not None else None)
+        self.target_detector = parts.target_detector
         # known when the plant places the camera itself; else solved by the table calibration
         self.overhead_pose: np.ndarray | None = self.plant.overhead_pose
         self.plant.set_gripper_camera_pose(self.gripper_pose)
@@ -217,7 +216,7 @@ class BenchLoop:
             t1 = time.perf_counter()
             now = self.plant.camera_now()
             self.supervisor.camera("gripper", frame.stamp, now, frame.image)
-            assert self.target_detector is not None, "a pick-and-place bench has a shape detector"
+            assert self.target_detector is not None, "a pick-and-place bench has a gripper camera detector"
             dets = self.target_detector.detect(frame.image, obj.colour, obj.kind)
             self.stages.add("render", t1 - t0)
             self.stages.add("vision", time.perf_counter() - t1)

@@ -8,19 +8,25 @@ control thread waits on for the interpreter lock run on it too (one ordinary thr
 while preempted would stall the control thread behind it). The kernel's real-time throttling (by
 default 95 % of each second) keeps a runaway loop from locking the machine. Without the permission
 (no root, no CAP_SYS_NICE) or off Linux the run goes on at normal priority; the run's start line
-says which it got.
+says which it got. The interpreter's switch interval is shortened for the run too (`switch_interval`),
+so that a thread holding the interpreter lets the woken control thread have it within 0.2 ms.
 """
 
 from __future__ import annotations
 
 import contextlib
 import os
+import sys
 from collections.abc import Iterator
 
 RT_PRIORITY = 5
 """The `SCHED_FIFO` priority (1-99) of a real-time run's threads (camera, vision, recorder): above every
 ordinary process, below an emulated device's server thread (sim_backends/pty_server.py, 15), the control
 thread (20) and the kernel's own real-time threads (interrupt threads run at 50)."""
+REALTIME_SWITCH_INTERVAL_S = 0.0002
+"""The interpreter's thread switch interval [s] during a real-time run: how long the control thread, woken at
+its period boundary, may wait for the interpreter while a camera, vision or device thread holds it (Python's
+default, 5 ms, is half a 100 Hz period)."""
 CONTROL_PRIORITY = 20
 """The control thread's, above its own workers': `SCHED_FIFO` threads of one priority do not preempt each
 other, and a detection or a render takes milliseconds."""
@@ -29,7 +35,7 @@ other, and a detection or a render takes milliseconds."""
 @contextlib.contextmanager
 def realtime_priority(priority: int = RT_PRIORITY) -> Iterator[str]:
     """Run the block (and every thread it starts) under `SCHED_FIFO` `priority` when allowed; yields what the
-    process got ("SCHED_FIFO 10", or "normal priority (<why>)"), and restores the old policy after."""
+    process got ("SCHED_FIFO 5", or "normal priority (<why>)"), and restores the old policy after."""
     if not hasattr(os, "sched_setscheduler"):
         yield "normal priority (no real-time scheduler on this OS)"
         return
@@ -56,3 +62,14 @@ def raise_control_thread(priority: int = CONTROL_PRIORITY) -> bool:
     except OSError:
         return False
     return True
+
+
+@contextlib.contextmanager
+def switch_interval(seconds: float) -> Iterator[None]:
+    """`sys.setswitchinterval(seconds)` for the block, the old value after it."""
+    old = sys.getswitchinterval()
+    sys.setswitchinterval(seconds)
+    try:
+        yield
+    finally:
+        sys.setswitchinterval(old)

@@ -125,17 +125,3 @@ class VisionWorker:
                 if self._generation == generation:
                     seq = 0 if self._latest is None else self._latest.seq + 1
                     self._latest = Measurement(frame, target, found, seq)
-
-
-class FilteredDetector:
-    """A full-frame detector (`ShapeDetector`) as a `TargetDetector`: its detections of one colour and label."""
-
-    def __init__(self, detector: object) -> None:
-        self.detector = detector
-
-    def detect(self, image: np.ndarray, colour: str, label: str) -> list[Detection]:
-        """The full frame's detections of `colour` and `label`."""
-        return [d for d in self.detector(image) if d.colour == colour and d.label == label]  # type: ignore[operator]
-
-    def reset(self) -> None:
-        """Nothing is tracked."""
