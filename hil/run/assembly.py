@@ -116,7 +116,7 @@ def run_bench(bench: BenchConfig, scenario: ScenarioConfig, out: Path, *, seed: 
         parts = BenchParts(
             plant=plant, driver=driver, controller=controller, arm=bench.arm, supervisor=_supervisor(bench, driver),
             telemetry=Telemetry(recorder, clock, driver.joint_names, bench.record_every), clock=clock,
-            detector=detector, mount=job.mount, gripper_matrix=bench.gripper.matrix,
+            mount=job.mount, gripper_matrix=bench.gripper.matrix,
             gripper_dist=bench.gripper.dist_coeffs, tool_from_camera=hand_eye, target_detector=tracked,
             vision=vision)
         if plan is not None:

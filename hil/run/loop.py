@@ -24,7 +24,7 @@ from control.controllers import Controller, ControllerInput, ControllerOutput
 from control.kinematics import ToolPose, forward, yaw_of
 from control.task import GripperCommand, PickPlaceTask, gripper_closure
 from control.vision.latency import reproject_on_plane, rotate_image_angle
-from control.vision.pipeline import Detection, ShapeDetector
+from control.vision.pipeline import Detection
 from drivers import ArmDriver, JointState
 from hil.run.arm_model import ArmModel
 from hil.run.clocks import LockstepClock
@@ -61,7 +61,6 @@ class BenchParts:
     supervisor: Supervisor
     telemetry: Telemetry
     clock: LockstepClock
-    detector: ShapeDetector | None
     mount: GripperCameraMount
     gripper_matrix: np.ndarray
     gripper_dist: np.ndarray
