@@ -13,7 +13,7 @@ from hil.run.config_files import BenchConfigError
 
 #: sub-command modules, in the order `hil --help` lists them
 COMMANDS = ("demo", "run", "devices", "emulate", "benchmarks", "conformance", "shapes", "train", "recordings",
-            "experiment", "faults", "campaign")
+            "experiment", "faults", "campaign", "calibrate")
 
 
 def _version() -> str:
