@@ -4,6 +4,13 @@ The pulse card and the Dynamixel bus are both "bytes in on a pty, bytes out": on
 reads what the host wrote and answers. This base owns the pty, the thread, the live fault plan and
 its lock, and the states started / stopped / unplugged; a device implements `_serve_bytes(data)` (what
 to do with the bytes one read brought, possibly none) and may extend `_close()`.
+
+A lockstep device may instead answer in line (`start_inline`): no thread; the host opens the device by
+its `inline_url` (`lockstep:///dev/pts/N`, sim_backends/serial_handlers), whose every write is followed,
+in the host's own thread, by the device reading those bytes off the pty and writing its replies. The
+bytes still cross the kernel's tty layer both ways; what goes is the hand-over of the interpreter
+between two threads at every exchange, which cost the lockstep bench about half of each driver round
+trip (issue 15: 350 us median per exchange, 100 us of it the card's own work).
 """
 
 from __future__ import annotations
@@ -12,13 +19,33 @@ import contextlib
 import logging
 import os
 import threading
+import time
 from abc import ABC, abstractmethod
+from collections.abc import Sequence
 from typing import ClassVar, Generic, Self, TypeVar
+
+import serial
 
 from sim_backends.link_faults import LinkFaults
 from sim_backends.pty_port import PtyPort
 
 _log = logging.getLogger(__name__)
+
+INLINE_SCHEME = "lockstep://"
+"""The pyserial URL scheme of a device served in line (sim_backends/serial_handlers/protocol_lockstep.py)."""
+INLINE_ARRIVAL_TIMEOUT_S = 0.5
+"""How long an in-line device waits for the bytes the host has just written to come out of the pty [s]
+(microseconds on an idle machine; past this the bytes are lost to the device, as a line's are)."""
+_INLINE: dict[str, PtyServer] = {}
+"""Devices served in line, by pty slave path."""
+
+if "sim_backends.serial_handlers" not in serial.protocol_handler_packages:
+    serial.protocol_handler_packages.append("sim_backends.serial_handlers")
+
+
+def inline_server(path: str) -> PtyServer | None:
+    """The device served in line on the pty slave `path`, if one is."""
+    return _INLINE.get(path)
 
 Plan = TypeVar("Plan", bound=LinkFaults)
 
@@ -83,6 +110,16 @@ class PtyServer(ABC, Generic[Plan]):
         return self._lock
 
     @property
+    def inline_url(self) -> str:
+        """The pyserial URL a host opens to be answered in line (after `start_inline`)."""
+        return INLINE_SCHEME + self._device_path
+
+    @property
+    def inline(self) -> bool:
+        """True while the device answers in the host's thread (`start_inline`)."""
+        return _INLINE.get(self._device_path) is self
+
+    @property
     def running(self) -> bool:
         """True while the server thread is serving."""
         return self._thread is not None and self._thread.is_alive()
@@ -94,6 +131,59 @@ class PtyServer(ABC, Generic[Plan]):
                                             daemon=True)
             self._thread.start()
         return self
+
+    def start_inline(self) -> Self:
+        """Answer in the host's thread, through `inline_url`, instead of a server thread; returns self.
+        Only for a device whose state moves only when the host writes (lockstep)."""
+        if self._thread is not None:
+            raise RuntimeError(f"{self.thread_name} on {self._device_path} is already served by its thread")
+        if not self._done.is_set():
+            _INLINE[self._device_path] = self
+        return self
+
+    def answer(self, n_bytes: int) -> None:
+        """Serve the `n_bytes` the host has just written (the in-line URL's write calls this): read them off
+        the pty as they come out of the kernel, as the server thread would, and write the replies. A bug in
+        the device stops it for good (as it would end its thread) and is kept in `error` and logged."""
+        if not self.inline or self._stop.is_set():
+            return
+        deadline = time.monotonic() + INLINE_ARRIVAL_TIMEOUT_S
+        try:
+            while n_bytes > 0 and not self._unplug.is_set():
+                data = self._port.read(READ_CHUNK, max(0.0, deadline - time.monotonic()))
+                if not data:
+                    return
+                n_bytes -= len(data)
+                self._serve_bytes(data)
+            self._poll_later()
+        except Exception as exc:
+            self._fail_inline(exc)
+
+    def _poll_later(self) -> None:
+        """Leave the device's next timed duty (`_idle_due_s`) to a timer, as its thread's idle read would do it."""
+        due = self._idle_due_s()
+        if due is not None and self.inline:
+            timer = threading.Timer(due, self._poll_inline)
+            timer.daemon = True
+            timer.start()
+
+    def _poll_inline(self) -> None:
+        try:
+            if self.inline and not self._unplug.is_set():
+                self._serve_bytes(b"")
+                self._poll_later()
+        except Exception as exc:
+            self._fail_inline(exc)
+
+    def _fail_inline(self, exc: Exception) -> None:
+        self.error = exc
+        _log.exception("%s on %s stopped", self.thread_name, self._device_path)
+        _INLINE.pop(self._device_path, None)
+
+    def _idle_due_s(self) -> float | None:
+        """How soon [s] a device served in line must see an idle read (`_serve_bytes(b"")`) although the host
+        writes nothing (a partial frame's inter-byte timeout, say); None: not before the host's next write."""
+        return None
 
     def stop(self) -> None:
         """Stop serving, join the thread and close the pty. Idempotent."""
@@ -122,6 +212,8 @@ class PtyServer(ABC, Generic[Plan]):
 
     def _close(self) -> None:
         """Release the pty (and whatever a device adds); the device is done."""
+        if _INLINE.get(self._device_path) is self:
+            del _INLINE[self._device_path]
         self._port.close()
         self._done.set()
 
@@ -137,6 +229,20 @@ class PtyServer(ABC, Generic[Plan]):
             if self._unplug.is_set():
                 self._close()
             self._done.set()
+
+    def _send_replies(self, frames: Sequence[bytes], delay_s: float = 0.0) -> None:
+        """Write reply frames, `delay_s` late (an injected late reply): the server thread sleeps first; a
+        device answering in line leaves them to a timer, so that the host's read finds them late too."""
+        if delay_s <= 0:
+            for frame in frames:
+                self._port.write(frame)
+        elif self.inline:
+            timer = threading.Timer(delay_s, self._send_replies, (frames,))
+            timer.daemon = True
+            timer.start()
+        else:
+            time.sleep(delay_s)
+            self._send_replies(frames)
 
     @abstractmethod
     def _serve_bytes(self, data: bytes) -> None:

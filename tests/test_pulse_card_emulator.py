@@ -9,6 +9,7 @@ from __future__ import annotations
 import itertools
 import json
 import struct
+import threading
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -98,7 +99,7 @@ class Host:
     """A minimal host: one request at a time, waits for the reply with the same SEQ."""
 
     def __init__(self, path: str, timeout: float = 1.0) -> None:
-        self.ser = serial.Serial(path, 1_000_000, timeout=timeout)
+        self.ser = serial.serial_for_url(path, 1_000_000, timeout=timeout)  # a path, or the in-line URL
         self.seq = 0
 
     def read_reply(self, timeout: float = 1.0) -> bytes | None:
@@ -149,9 +150,14 @@ def make() -> Iterator:
     """Factory of started emulators with a connected Host; everything is torn down."""
     made: list[tuple[PulseCardEmulator, Host]] = []
 
-    def factory(**kwargs: object) -> tuple[PulseCardEmulator, Host]:
-        emu = PulseCardEmulator(**kwargs).start()
-        host = Host(emu.device_path)
+    def factory(inline: bool = False, **kwargs: object) -> tuple[PulseCardEmulator, Host]:
+        """`inline`: the card answers in the host's thread, opened by its `lockstep://` URL."""
+        emu = PulseCardEmulator(**kwargs)
+        if inline:
+            emu.start_inline()
+        else:
+            emu.start()
+        host = Host(emu.inline_url if inline else emu.device_path)
         made.append((emu, host))
         return emu, host
 
@@ -161,9 +167,9 @@ def make() -> Iterator:
         emu.stop()
 
 
-def ready(make, n_axes: int = 2, watchdog_ms: int = 0, mode: str = "lockstep", **cfg: int):
+def ready(make, n_axes: int = 2, watchdog_ms: int = 0, mode: str = "lockstep", inline: bool = False, **cfg: int):
     """An emulator with every axis configured (same config) and enabled."""
-    emu, host = make(n_axes=n_axes, mode=mode)
+    emu, host = make(n_axes=n_axes, mode=mode, inline=inline)
     for axis in range(n_axes):
         host.ack(CONFIG_AXIS, config(axis, **cfg))
     host.ack(ENABLE, struct.pack("<BH", 1, watchdog_ms))
@@ -486,8 +492,9 @@ def test_corrupted_reply_has_one_bit_flipped(make) -> None:
     assert emu.stats.corrupted_tx == 1
 
 
-def test_garbage_and_corruption_on_the_line(make) -> None:
-    emu, host = make(n_axes=1)
+@pytest.mark.parametrize("inline", [False, True], ids=["thread", "inline"])
+def test_garbage_and_corruption_on_the_line(make, inline: bool) -> None:
+    emu, host = make(n_axes=1, inline=inline)
     bad = bytearray(frame(1, STATUS))
     bad[3] ^= 0x01
     host.ser.write(b"\x00\x7e\xff\x13" + bytes(bad))
@@ -500,8 +507,9 @@ def test_garbage_and_corruption_on_the_line(make) -> None:
     assert seq == 4 and emu.stats.framing_errors >= 1
 
 
-def test_silent_card(make) -> None:
-    emu, host = make(n_axes=1)
+@pytest.mark.parametrize("inline", [False, True], ids=["thread", "inline"])
+def test_silent_card(make, inline: bool) -> None:
+    emu, host = make(n_axes=1, inline=inline)
     emu.set_silent(True)
     assert host.send(frame(1, IDENTIFY), timeout=0.1) is None
     emu.set_silent(False)
@@ -707,8 +715,9 @@ def test_counters_wrap_on_the_pure_card() -> None:
     assert decode_status(card.status().pack())["duplicates"] == 0
 
 
-def test_unplug_makes_host_io_fail(make) -> None:
-    emu, host = make(n_axes=1)
+@pytest.mark.parametrize("inline", [False, True], ids=["thread", "inline"])
+def test_unplug_makes_host_io_fail(make, inline: bool) -> None:
+    emu, host = make(n_axes=1, inline=inline)
     assert host.send(frame(0, IDENTIFY)) is not None
     emu.unplug()
     assert emu.wait(1.0)
@@ -799,3 +808,41 @@ def test_pulses_due_is_the_exact_rational_formula() -> None:
                                                                                 rng.randint(1, 9))
         strict = rng.random() < 0.5
         assert _pulses_due(count, period, t, strict=strict) == spec(count, period, t, strict), (count, period, t)
+
+
+# --------------------------------------------------------------------------- answered in line
+
+
+def test_inline_card_answers_in_the_hosts_thread(make) -> None:
+    """`start_inline`: no server thread; the reply to a write is on the pty by the time the write returns
+    (the card read the request off the pty and answered it inside the host's write)."""
+    threads = threading.active_count()
+    emu, host = ready(make, n_axes=2, inline=True)
+    assert not emu.running and emu.inline and threading.active_count() == threads
+    host.ser.write(frame(7, MOVE, move(20_000, 40, -25)))
+    host.ser.timeout = 0.05  # bytes already written by the card: only the tty layer's hop is left
+    reply = host.read_reply(0.05)
+    assert reply is not None and parse_frame(reply)[:2] == (7, MOVE | 0x80)
+    assert [a["position"] for a in host.status()["axes"]] == [40, -25]
+
+
+def test_inline_late_reply_comes_late(make) -> None:
+    """An injected late reply is not written inside the host's write: it comes `delay_s` after."""
+    _emu, host = make(n_axes=1, inline=True, faults=FaultPlan(delay_tx=1.0, delay_s=0.15))
+    t0 = time.monotonic()
+    host.ser.write(frame(1, IDENTIFY))
+    assert host.read_reply(0.05) is None  # not there within 50 ms
+    reply = host.read_reply(1.0)
+    assert reply is not None and parse_frame(reply)[1] == IDENTIFY | 0x80
+    assert time.monotonic() - t0 >= 0.15
+
+
+def test_inline_url_without_its_device_is_a_clear_error() -> None:
+    emu = PulseCardEmulator(n_axes=1)  # created, never served in line
+    try:
+        with pytest.raises(serial.SerialException, match="no emulated device answers in line on /dev/"):
+            serial.serial_for_url(emu.inline_url, 1_000_000)
+    finally:
+        emu.stop()
+    with pytest.raises(RuntimeError, match="already served by its thread"), PulseCardEmulator(n_axes=1) as running:
+        running.start_inline()

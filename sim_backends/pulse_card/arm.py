@@ -100,8 +100,8 @@ class EmulatedPulseCardArm(EmulatedArm):
     # --- the contract --------------------------------------------------------------------------
     @property
     def device(self) -> str:
-        """The card's pty slave path."""
-        return self.emulator.device_path
+        """What the driver opens: the card's pty slave, by its in-line URL in lockstep (`start`)."""
+        return self.emulator.inline_url if self.emulator.inline else self.emulator.device_path
 
     @property
     def lock(self) -> threading.RLock:
@@ -114,8 +114,12 @@ class EmulatedPulseCardArm(EmulatedArm):
         return self._names
 
     def start(self) -> Self:
-        """Serve the card on its pty."""
-        self.emulator.start()
+        """Serve the card on its pty: in lockstep in line (in the driver's thread, sim_backends/pty_server.py),
+        in real time by its server thread."""
+        if self.emulator.mode == "lockstep":
+            self.emulator.start_inline()
+        else:
+            self.emulator.start()
         return self
 
     def stop(self) -> None:

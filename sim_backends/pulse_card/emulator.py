@@ -157,10 +157,13 @@ class PulseCardEmulator(PtyServer[FaultPlan]):
         replies = self._process(data, now)
         with self._lock:
             delay = self._faults.take_delay()
-        if delay:
-            time.sleep(delay)  # an injected late reply
-        for frame in replies:
-            self._port.write(frame)
+        self._send_replies(replies, delay)  # `delay`: an injected late reply
+
+    def _idle_due_s(self) -> float | None:
+        """A partial frame in the receiver: its inter-byte timeout must run out (and the bytes after its SOF be
+        searched again) even if the host writes nothing more."""
+        with self._lock:
+            return None if self._receiver.idle else self._receiver.timeout_s * 1.2
 
     def _process(self, data: bytes, now: float) -> list[bytes]:
         """Feed received bytes to the card; return the reply frames to send."""
