@@ -1,0 +1,183 @@
+"""`hil calibrate camera`: a camera's intrinsics and distortion from a board moved through its view, written into
+the bench file.
+
+Frames come from the bench's camera: on a physical bench its configured `source` (a device, a video file, or
+the twin's MJPEG stream: `hil emulate bench --calibration-board ... --write-bench`), on an emulated bench the
+rendered camera with a scripted person moving the board (`--motion`), through the bench file's intrinsics,
+distortion and mount. Only frames that add coverage are kept (a text map on stderr shows it growing); the
+calibration is refused, naming the missing view, when it would be poorly conditioned. The result goes to a copy
+of the bench file (`--out`, default `<bench>.calibrated.toml`) or, with `--write`, into the file itself; comments
+and every other key are kept.
+
+Exit codes: 0 written, 1 refused, 2 bad input (board spec, bench file, a camera that does not open or a board
+never seen), 130 interrupted.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+from hil.calibration.coverage import Coverage
+
+#: the default board: a 7 x 5 squares ChArUco board, 30 mm squares, 22 mm DICT_4X4_50 markers
+DEFAULT_BOARD = "charuco:7x5:0.03:0.022"
+
+
+def add_parser(sub: Any) -> None:
+    """Register `hil calibrate camera`."""
+    p = sub.add_parser("camera", help="a camera's intrinsics and distortion from a ChArUco board or chessboard moved "
+                                      "through its view, written into the bench file")
+    p.add_argument("--bench", type=Path, metavar="BENCH",
+                   help="bench TOML (default: the built-in emulated 5-DOF pulse-card bench)")
+    p.add_argument("--camera", required=True, choices=["overhead", "gripper"], help="which of the bench's cameras")
+    p.add_argument("--board", default=DEFAULT_BOARD, metavar="SPEC",
+                   help="charuco:COLSxROWS:SQUARE:MARKER[:DICT] (squares; metres) or chessboard:COLSxROWS:SQUARE "
+                        f"(inner corners; metres), e.g. chessboard:9x6:0.025 (default {DEFAULT_BOARD})")
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("--out", type=Path, metavar="OUT.toml",
+                       help="write the calibrated bench file here (default: BENCH's stem + .calibrated.toml next to "
+                            "it; in the current directory for a built-in bench)")
+    where.add_argument("--write", action="store_true", help="write the result into BENCH itself")
+    p.add_argument("--min-views", type=int, default=10, metavar="N",
+                   help="fewest kept views a calibration may use (10)")
+    p.add_argument("--views", type=int, default=30, metavar="N",
+                   help="stop once the coverage is complete and N views are kept (30)")
+    p.add_argument("--max-rms", type=float, default=1.0, metavar="PX",
+                   help="refuse an RMS reprojection error above this [px] (1.0)")
+    p.add_argument("--max-frames", type=int, default=0, metavar="N",
+                   help="stop after N frames (0: no limit; an emulated bench stops at the motion's end)")
+    p.add_argument("--timeout", type=float, default=120.0, metavar="S",
+                   help="physical bench: stop after S seconds of frames (120)")
+    p.add_argument("--motion", choices=["sweep", "flat", "corner"], default="sweep",
+                   help="emulated bench: the scripted board motion (sweep; flat and corner rehearse a refusal)")
+    p.add_argument("--seed", type=int, default=0, metavar="N", help="emulated bench: seed of the motion and noise (0)")
+    p.set_defaults(func=_calibrate_camera)
+
+
+def _fail(message: str) -> int:
+    print(f"hil calibrate camera: {message}", file=sys.stderr)
+    return 2
+
+
+def _physical_frames(source: int | str, where: str, size: tuple[int, int], stack: contextlib.ExitStack,
+                     timeout_s: float) -> Iterator[Any]:
+    """New frames of a physical camera until `timeout_s`; a camera that fails before its first frame is a
+    BenchConfigError (exit 2), one that ends later (a video file's end) ends the frames."""
+    from drivers.cameras import CameraError, LatestFrameCamera
+    from hil.run.config_files import BenchConfigError
+
+    try:
+        camera = stack.enter_context(LatestFrameCamera.open(source))
+        first = camera.read()
+    except CameraError as exc:
+        raise BenchConfigError(f"{where}: {exc}") from None
+    h, w = first.image.shape[:2]
+    if (w, h) != size:
+        raise BenchConfigError(f"{where}: camera {source} delivers {w}x{h} frames, the bench file says "
+                               f"{size[0]}x{size[1]} (the intrinsics belong to that size)")
+
+    def frames() -> Iterator[Any]:
+        deadline, last, frame = time.monotonic() + timeout_s, first.index, first
+        yield first.image
+        while time.monotonic() < deadline:
+            try:
+                frame = camera.read()
+            except CameraError as exc:
+                print(f"hil calibrate camera: {exc}: calibrating with the frames so far", file=sys.stderr)
+                return
+            if frame.index == last:
+                time.sleep(0.002)
+                continue
+            last = frame.index
+            yield frame.image
+
+    return frames()
+
+
+def _progress(coverage: Coverage, frame: int, what: str) -> None:
+    print(f"view {coverage.views} (frame {frame}): {what}", file=sys.stderr)
+    if coverage.views % 5 == 0:
+        print(coverage.text_map(), file=sys.stderr, flush=True)
+
+
+def _out_path(args: Any, bench_path: Path, builtin: bool) -> Path | None:
+    if args.write:
+        return None if builtin else bench_path
+    if args.out is not None:
+        return args.out
+    name = f"{bench_path.stem}.calibrated.toml"
+    return Path.cwd() / name if builtin else bench_path.with_name(name)
+
+
+def _calibrate_camera(args: Any) -> int:
+    import itertools
+
+    from hil.calibration.board import Board, BoardSpecError, parse_board
+    from hil.calibration.camera_intrinsics import calibrate, refusal
+    from hil.calibration.camera_views import collect_views
+    from hil.run.builtin_files import DEFAULT_BENCH_FILE
+    from hil.run.config import load_bench
+    from hil.run.config_files import builtin_config, set_toml_values
+
+    try:
+        board = Board(parse_board(args.board))
+    except BoardSpecError as exc:
+        return _fail(str(exc))
+    for name, value in (("--min-views", args.min_views), ("--views", args.views)):
+        if value < 3:
+            return _fail(f"{name} {value}: at least 3 views")
+    if not args.max_rms > 0 or args.max_frames < 0 or not args.timeout > 0:
+        return _fail("--max-rms and --timeout must be > 0, --max-frames >= 0")
+    bench = load_bench(args.bench)
+    builtin = bench.path.resolve().parent == builtin_config(DEFAULT_BENCH_FILE).resolve().parent
+    out = _out_path(args, bench.path, builtin)
+    if out is None:
+        return _fail(f"--write: {bench.path} is a built-in bench file; write a copy with --out")
+    if not out.parent.is_dir():
+        return _fail(f"--out {out}: no such directory {out.parent}")
+    cfg = bench.overhead if args.camera == "overhead" else bench.gripper
+    size = (cfg.width, cfg.height)
+    with contextlib.ExitStack() as stack:
+        if bench.emulated:
+            from hil.emulated.board_view import emulated_frames
+
+            frames: Iterator[Any] = emulated_frames(bench, args.camera, board, args.motion, seed=args.seed)
+            source = f"emulated {args.camera} camera, {args.motion} motion"
+        else:
+            where = f"{bench.path}: bench.cameras.{args.camera}.source"
+            frames = _physical_frames(cfg.source, where, size, stack, args.timeout)
+            source = f"camera {cfg.source}"
+        if args.max_frames:
+            frames = itertools.islice(frames, args.max_frames)
+        print(f"hil calibrate camera: {args.camera} ({source}), board {board.spec}: move the board through the "
+              "whole view, tilted", file=sys.stderr, flush=True)
+        got = collect_views(frames, board, size, cfg.matrix, cfg.dist_coeffs, min_views=args.min_views,
+                            enough_views=args.views, progress=_progress)
+    print(got.coverage.text_map(), file=sys.stderr)
+    if got.seen == 0:
+        return _fail(f"the board {board.spec} was never seen in {got.frames} frames of the {args.camera} camera "
+                     f"({source}): is it the board printed, and in view?")
+    print(f"{got.coverage.views} views kept of {got.seen} frames showing the board ({got.frames} read)")
+    missing = got.coverage.missing(args.min_views)
+    if missing is not None:
+        print(f"hil calibrate camera: refused: {missing}", file=sys.stderr)
+        return 1
+    result = calibrate(got.views, size)
+    for line in result.lines():
+        print(line)
+    why = refusal(result, max_rms=args.max_rms)
+    if why is not None:
+        print(f"hil calibrate camera: refused: {why}", file=sys.stderr)
+        return 1
+    values = {"fx": round(result.fx, 3), "fy": round(result.fy, 3), "cx": round(result.cx, 3),
+              "cy": round(result.cy, 3), "distortion": [round(float(k), 6) for k in result.distortion]}
+    text = set_toml_values(bench.path.read_text(), {f"bench.cameras.{args.camera}": values})
+    out.write_text(text)
+    load_bench(out)  # what was written is a bench file the bench accepts
+    print(f"bench file written: {out} ([bench.cameras.{args.camera}] fx, fy, cx, cy, distortion)")
+    return 0
