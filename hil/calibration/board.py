@@ -6,8 +6,8 @@ Two kinds, named as on the command line:
   `CharucoBoard` size), square and marker sides in metres, an ArUco dictionary (default DICT_4X4_50).
   Corners are found with `cv2.aruco.CharucoDetector`, so a partly visible board still counts.
 - `chessboard:COLSxROWS:SQUARE`: a chessboard of COLS x ROWS *inner* corners (OpenCV's `patternSize`,
-  e.g. 9x6 for the classic 10 x 7 squares board), found with `cv2.findChessboardCornersSB`; the
-  whole board must be in view.
+  e.g. 9x6 for the classic 10 x 7 squares board), found with `cv2.findChessboardCorners` and refined
+  with `cv2.cornerSubPix`; the whole board must be in view.
 
 Board frame: origin at the board's top-left outer corner, x along the columns, y along the rows, z
 into the board (away from a camera that faces it); corners lie at z = 0, in metres.
@@ -161,8 +161,10 @@ class Board:
             obj, img = self._charuco.matchImagePoints(corners, ids)
             return Detection(ids.ravel().astype(int), obj.reshape(-1, 3).astype(float),
                              img.reshape(-1, 2).astype(float))
-        found, corners = cv2.findChessboardCornersSB(grey, (self.spec.cols, self.spec.rows),
-                                                     flags=cv2.CALIB_CB_EXHAUSTIVE | cv2.CALIB_CB_ACCURACY)
+        flags = cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE | cv2.CALIB_CB_FAST_CHECK
+        found, corners = cv2.findChessboardCorners(grey, (self.spec.cols, self.spec.rows), flags=flags)
         if not found:
             return None
+        criteria = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 40, 0.001)
+        corners = cv2.cornerSubPix(grey, corners, (5, 5), (-1, -1), criteria)
         return Detection(np.arange(len(self.corners)), self.corners.copy(), corners.reshape(-1, 2).astype(float))

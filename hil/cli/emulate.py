@@ -50,6 +50,13 @@ def add_parser(sub: Any) -> None:
                          help="bench: write a physical bench file pointing at the emulated devices")
     emulate.add_argument("--placements", type=Path, metavar="OUT.json",
                          help="bench: on exit, write where each released object really went")
+    emulate.add_argument("--calibration-board", metavar="SPEC",
+                         help="bench: a person moves this board (as `hil calibrate camera --board`, e.g. "
+                              "charuco:7x5:0.03:0.022) in front of --board-camera, to rehearse the calibration")
+    emulate.add_argument("--board-camera", choices=["overhead", "gripper"], default="gripper",
+                         help="bench: the camera the calibration board is held in front of (gripper)")
+    emulate.add_argument("--board-motion", choices=["sweep", "flat", "corner"], default="sweep",
+                         help="bench: how the board moves (sweep; flat and corner rehearse a refused calibration)")
     emulate.set_defaults(func=_emulate)
 
 
@@ -61,10 +68,20 @@ def _emulate(args: Any) -> int:
         from hil.run import load_bench, load_scenario
         from hil.run.fault_plan import load_fault_plan
 
+        board = None
+        if args.calibration_board is not None:
+            from hil.calibration.board import Board, BoardSpecError, parse_board
+            from hil.run.config_files import BenchConfigError
+
+            try:
+                board = Board(parse_board(args.calibration_board))
+            except BoardSpecError as exc:
+                raise BenchConfigError(str(exc).replace("--board", "--calibration-board", 1)) from None
         bench_cfg, scenario = load_bench(args.bench_file), load_scenario(args.scenario)
         return serve_bench(bench_cfg, scenario, seed=args.seed, fps=args.fps, write_bench=args.write_bench,
                            placements=args.placements, corrupt=args.corrupt, drop=args.drop,
-                           plan=None if args.faults is None else load_fault_plan(args.faults))
+                           plan=None if args.faults is None else load_fault_plan(args.faults), board=board,
+                           board_camera=args.board_camera, board_motion=args.board_motion)
     if args.device == "dynamixel":
         from hil.emulated.serve import serve_dynamixel
 

@@ -16,6 +16,7 @@ import contextlib
 import json
 import sys
 import threading
+import time
 from collections.abc import Callable
 from pathlib import Path
 from types import TracebackType
@@ -25,6 +26,8 @@ import numpy as np
 
 from control.controllers import UnknownController, controller_class
 from control.kinematics import forward, yaw_of
+from hil.calibration.board import Board
+from hil.emulated.board_view import BoardView
 from hil.emulated.exported import export_device
 from hil.emulated.serve import until_signal
 from hil.run.cameras import DEFAULT_OBJECT_TOP, gripper_mount, pinhole_model
@@ -44,9 +47,12 @@ class BenchTwin:
 
     def __init__(self, bench: BenchConfig, scenario: ScenarioConfig, *, seed: int | None = None,
                  fps: float = 30.0, world_hz: float = 200.0, port: int = 0, faults: WireFaults | None = None,
-                 plan: FaultPlan | None = None) -> None:
+                 plan: FaultPlan | None = None, board: Board | None = None, board_camera: str = "gripper",
+                 board_motion: str = "sweep") -> None:
         """`plan`'s faults at periods are applied on the twin's clock (period x the bench's period after
-        start); its camera faults are refused (the MJPEG streams have none)."""
+        start); its camera faults are refused (the MJPEG streams have none). With a calibration `board`, a
+        person moves it in front of `board_camera` (`board_motion`, looping on the wall clock from start) for
+        rehearsing `hil calibrate camera`."""
         self.bench, self.scenario = bench, scenario
         self.pending = [] if plan is None else list(plan.at)
         for f in self.pending:
@@ -75,11 +81,18 @@ class BenchTwin:
         rng_over, rng_grip = np.random.default_rng(self.seed), np.random.default_rng(self.seed + 1)
         over_cam, grip_cam = pinhole_model(bench.overhead), pinhole_model(bench.gripper)
         self._tool = forward(self.arm, np.zeros(len(self.arm.links)))
-        self.cameras = MjpegCameraServer(
-            {"overhead": lambda: render(self._scene(), self.overhead_pose, over_cam, rng=rng_over),
-             "gripper": lambda: render(self._scene(), self.mount.camera_pose(self._tool_pose()), grip_cam,
-                                       rng=rng_grip)},
-            fps=fps, port=port)
+        renderers: dict[str, Callable[[], np.ndarray]] = {
+            "overhead": lambda: render(self._scene(), self.overhead_pose, over_cam, rng=rng_over),
+            "gripper": lambda: render(self._scene(), self.mount.camera_pose(self._tool_pose()), grip_cam,
+                                      rng=rng_grip)}
+        self._started = time.monotonic()
+        self.board_note = "" if board is None else (f"calibration board {board.spec} moving in front of the "
+                                                    f"{board_camera} camera ({board_motion})")
+        if board is not None:
+            view = BoardView(bench, board_camera, board, board_motion, seed=self.seed, loop=True)
+            scene = renderers[board_camera]
+            renderers[board_camera] = lambda: view.frame(time.monotonic() - self._started, scene())
+        self.cameras = MjpegCameraServer(renderers, fps=fps, port=port)
         self.world_period = 1.0 / world_hz
         self._stop = threading.Event()
         self._world_thread = threading.Thread(target=self._world_loop, name="twin world", daemon=True)
@@ -112,6 +125,7 @@ class BenchTwin:
     # --- lifecycle -----------------------------------------------------------------------------
     def start(self) -> BenchTwin:
         """Start the card, the world and the camera streams."""
+        self._started = time.monotonic()
         self.emulator.start()
         self._device, self._unexport = export_device(self.emulator)
         self._step_world()
@@ -168,10 +182,11 @@ class BenchTwin:
 
 def serve_bench(bench: BenchConfig, scenario: ScenarioConfig, *, seed: int | None, fps: float,
                 write_bench: Path | None, placements: Path | None, corrupt: float = 0.0, drop: float = 0.0,
-                plan: FaultPlan | None = None) -> int:
+                plan: FaultPlan | None = None, board: Board | None = None, board_camera: str = "gripper",
+                board_motion: str = "sweep") -> int:
     """`hil emulate bench`: print the device and camera URLs, serve until SIGINT/SIGTERM, report placements.
     `plan` (`--faults PLAN.toml`) adds its wire faults to `corrupt`/`drop` (the larger of each) and its
-    faults at periods on the twin's clock."""
+    faults at periods on the twin's clock; `board` (`--calibration-board`) is moved in front of `board_camera`."""
     wire = plan.wire(seed or 0) if plan is not None else None
     faults = WireFaults(corrupt=max(corrupt, wire.corrupt if wire else 0.0), drop=max(drop, wire.drop if wire else 0.0),
                         seed=wire.seed if wire else seed or 0, delay=wire.delay if wire else 0.0,
@@ -179,7 +194,8 @@ def serve_bench(bench: BenchConfig, scenario: ScenarioConfig, *, seed: int | Non
     with contextlib.ExitStack() as stack:
         # the stand-in for hardware answers like hardware: on the real-time scheduler where allowed
         print(f"emulated bench: {stack.enter_context(realtime_priority())}", file=sys.stderr, flush=True)
-        twin = BenchTwin(bench, scenario, seed=seed, fps=fps, faults=faults, plan=plan)
+        twin = BenchTwin(bench, scenario, seed=seed, fps=fps, faults=faults, plan=plan, board=board,
+                         board_camera=board_camera, board_motion=board_motion)
         return _serve(twin, fps, write_bench, placements)
 
 
@@ -193,6 +209,8 @@ def _serve(twin: BenchTwin, fps: float, write_bench: Path | None, placements: Pa
         if write_bench is not None:
             write_bench.write_text(twin.physical_bench_text())
             print(f"bench file: {write_bench}")
+        if twin.board_note:
+            print(twin.board_note)
         targets = f", {len(twin.cell.targets)} targets" if twin.cell.targets else ""
         print(f"emulated bench: {len(twin.cell.objects)} objects{targets}, seed {twin.seed}, cameras at {fps:g} fps; "
               "Ctrl-C stops it", flush=True)
