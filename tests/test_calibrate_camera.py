@@ -8,6 +8,7 @@ import difflib
 import itertools
 import math
 import re
+import socket
 from pathlib import Path
 
 import numpy as np
@@ -218,7 +219,15 @@ def test_a_camera_that_cannot_be_opened_is_one_line_and_exit_2(tmp_path: Path,
                                {"overhead": "0", "gripper": str(missing)}))
     assert main(["calibrate", "camera", "--bench", str(bench), "--camera", "gripper"]) == 2
     assert capsys.readouterr().err.strip().splitlines() == [
-        f"hil calibrate: {bench}: bench.cameras.gripper.source: camera {missing}: cannot open (no such file)"]
+        f"hil calibrate camera: {bench}: bench.cameras.gripper.source: camera {missing}: cannot open (no such file)"]
+    with socket.socket() as s:  # a port nothing listens on
+        s.bind(("127.0.0.1", 0))
+        url = f"http://127.0.0.1:{s.getsockname()[1]}/gripper.mjpg"
+    bench.write_text(_physical(builtin_config("pulse_card_5dof.toml").read_text(), {"overhead": "0", "gripper": url}))
+    assert main(["calibrate", "camera", "--bench", str(bench), "--camera", "gripper"]) == 2
+    assert capsys.readouterr().err.strip().splitlines() == [
+        f"hil calibrate camera: {bench}: bench.cameras.gripper.source: camera {url}: cannot open (cannot decode or "
+        "connect)"]
 
 
 def test_a_board_never_seen_is_one_line_and_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -233,6 +242,13 @@ def test_a_board_never_seen_is_one_line_and_exit_2(tmp_path: Path, capsys: pytes
     assert [line for line in err.splitlines() if line.startswith("hil calibrate")][-1] == (
         "hil calibrate camera: the board charuco:7x5:0.03:0.022:DICT_4X4_50 was never seen in 12 frames of the "
         f"gripper camera (camera {server.url('gripper')}): is it the board printed, and in view?")
+
+
+def test_a_bad_calibration_board_for_the_twin_is_exit_2(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["emulate", "bench", "--calibration-board", "charuco:7x5:0.03:0.05"]) == 2
+    assert capsys.readouterr().err.strip().splitlines() == [
+        "hil emulate: --calibration-board charuco:7x5:0.03:0.05: the marker (0.05 m) must be smaller than the "
+        "square (0.03 m)"]
 
 
 # --- on the twin, through its MJPEG stream -------------------------------------------------------------------

@@ -64,6 +64,27 @@ def _fail(message: str) -> int:
     return 2
 
 
+@contextlib.contextmanager
+def _quiet_native_logs() -> Iterator[None]:
+    """OpenCV's and FFmpeg's own warnings off while a physical camera is read (a camera that does not open is
+    then our one line, not three native ones)."""
+    import os
+
+    import cv2
+
+    level = cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_ERROR)
+    env = os.environ.get("OPENCV_FFMPEG_LOGLEVEL")
+    os.environ["OPENCV_FFMPEG_LOGLEVEL"] = "-8"  # AV_LOG_QUIET, read when FFmpeg's backend starts
+    try:
+        yield
+    finally:
+        cv2.utils.logging.setLogLevel(level)
+        if env is None:
+            os.environ.pop("OPENCV_FFMPEG_LOGLEVEL", None)
+        else:
+            os.environ["OPENCV_FFMPEG_LOGLEVEL"] = env
+
+
 def _physical_frames(source: int | str, where: str, size: tuple[int, int], stack: contextlib.ExitStack,
                      timeout_s: float) -> Iterator[Any]:
     """New frames of a physical camera until `timeout_s`; a camera that fails before its first frame is a
@@ -115,6 +136,15 @@ def _out_path(args: Any, bench_path: Path, builtin: bool) -> Path | None:
 
 
 def _calibrate_camera(args: Any) -> int:
+    from hil.run.config_files import BenchConfigError
+
+    try:
+        return _calibrate(args)
+    except BenchConfigError as exc:  # one line naming this command, exit 2
+        return _fail(str(exc))
+
+
+def _calibrate(args: Any) -> int:
     import itertools
 
     from hil.calibration.board import Board, BoardSpecError, parse_board
@@ -150,6 +180,7 @@ def _calibrate_camera(args: Any) -> int:
             source = f"emulated {args.camera} camera, {args.motion} motion"
         else:
             where = f"{bench.path}: bench.cameras.{args.camera}.source"
+            stack.enter_context(_quiet_native_logs())
             frames = _physical_frames(cfg.source, where, size, stack, args.timeout)
             source = f"camera {cfg.source}"
         if args.max_frames:
