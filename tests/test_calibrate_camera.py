@@ -14,7 +14,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hil.calibration.board import Board, BoardSpecError, parse_board
+from hil.calibration.board import Board, BoardSpecError, Detection, parse_board
+from hil.calibration.coverage import Coverage, Gain
 from hil.cli import main
 from hil.emulated.twin import BenchTwin
 from hil.run.config import load_bench, load_scenario
@@ -112,6 +113,28 @@ def test_the_scripted_person_moves_the_board_continuously_and_reproducibly() -> 
     np.testing.assert_allclose(looped.pose_at(looped.move_s * len(looped.keys)), looped.keys[0], atol=1e-12)
     flat = scripted_motion(camera, size, "flat", seed=1)
     assert all(abs(k[2, 2] - 1.0) < 1e-12 for k in flat.keys)  # the board's normal along the optical axis
+
+
+def test_a_view_is_kept_only_when_it_adds_image_cells_or_a_tilt() -> None:
+    def view(u0: float, v0: float) -> Detection:
+        uv = np.array([[u0, v0], [u0 + 30, v0], [u0, v0 + 30], [u0 + 30, v0 + 30]])
+        return Detection(np.arange(4), np.zeros((4, 3)), uv)
+
+    coverage = Coverage((640, 480))
+    centre, tilted = view(300, 220), (math.radians(30), 0.0)
+    assert coverage.gain(centre, (0.0, 0.0)) == Gain(cells=4, new_tilt=True)
+    coverage.add(centre, (0.0, 0.0))
+    assert not coverage.gain(centre, (0.0, 0.0))  # the same view again adds nothing
+    assert coverage.gain(centre, tilted) == Gain(cells=0, new_tilt=True)
+    assert coverage.gain(view(5, 5), (0.0, 0.0)) == Gain(cells=1, new_tilt=False)
+    coverage.add(centre, tilted)
+    rows = coverage.text_map().splitlines()
+    assert rows[3] == "       |...22...|" and rows[4] == "       |...22...|"  # both views over 4 cells
+    assert rows[8] == "tilt x -60 ......|1..1.. +60 deg" and rows[9] == "tilt y -60 ......|2..... +60 deg"
+    assert coverage.missing(3) == ("only 2 views added coverage, at least 3 are needed: keep moving the board "
+                                   "through the whole view")
+    assert coverage.missing(2) == ("no view covers the image's left edge: hold the board so that it reaches the "
+                                   "left edge")
 
 
 # --- on the emulated bench ---------------------------------------------------------------------------------

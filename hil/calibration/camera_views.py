@@ -33,7 +33,8 @@ def collect_views(frames: Iterable[np.ndarray], board: Board, size: tuple[int, i
     """Read `frames` until the coverage lacks nothing and `enough_views` are kept (or the frames end).
 
     `matrix`, `dist`: the camera's intrinsics so far (the bench file's), used only to judge each view's tilt.
-    At most `max_views` are kept (the calibration's cost grows with them; coverage is full long before).
+    Past `max_views` kept views (the calibration's cost grows with them) only a view covering new image cells is
+    kept.
     """
     out = Collected(Coverage(size))
     for image in frames:
@@ -44,7 +45,7 @@ def collect_views(frames: Iterable[np.ndarray], board: Board, size: tuple[int, i
         out.seen += 1
         tilt = board_tilt(found, matrix, dist)
         gain = out.coverage.gain(found, tilt)
-        if not gain or out.coverage.views >= max_views:
+        if not gain or (out.coverage.views >= max_views and not gain.cells):
             continue
         out.coverage.add(found, tilt)
         out.views.append(found)
