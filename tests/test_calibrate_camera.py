@@ -181,6 +181,7 @@ def test_the_bench_file_written_keeps_its_comments_and_every_other_key(
             assert i > gripper_table and old.split("=")[0] == new.split("=")[0]
     assert "# from the lens data sheet" in after[before.index(next(x for x in before if x.startswith("fx = 610.0")))]
     assert load_bench(written).overhead == load_bench(bench).overhead
+    assert sorted(p.name for p in written.parent.iterdir()) == ["bench.calibrated.toml", "bench.toml"]  # no leftovers
 
 
 def test_with_write_the_bench_file_is_calibrated_in_place(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -262,7 +263,9 @@ def test_a_board_never_seen_is_one_line_and_exit_2(tmp_path: Path, capsys: pytes
         code = main(["calibrate", "camera", "--bench", str(bench), "--camera", "gripper", "--max-frames", "12"])
     err = capsys.readouterr().err
     assert code == 2
-    assert [line for line in err.splitlines() if line.startswith("hil calibrate")][-1] == (
+    banner, error = err.strip().splitlines()  # what the command does, then why it stopped
+    assert banner.startswith("hil calibrate camera: gripper (camera http://127.0.0.1:")
+    assert error == (
         "hil calibrate camera: the board charuco:7x5:0.03:0.022:DICT_4X4_50 was never seen in 12 frames of the "
         f"gripper camera (camera {server.url('gripper')}): is it the board printed, and in view?")
 

@@ -103,7 +103,7 @@ def _physical_frames(source: int | str, where: str, size: tuple[int, int], stack
                                f"{size[0]}x{size[1]} (the intrinsics belong to that size)")
 
     def frames() -> Iterator[Any]:
-        deadline, last, frame = time.monotonic() + timeout_s, first.index, first
+        deadline, last = time.monotonic() + timeout_s, first.index
         yield first.image
         while time.monotonic() < deadline:
             try:
@@ -152,7 +152,7 @@ def _calibrate(args: Any) -> int:
     from hil.calibration.camera_views import collect_views
     from hil.run.builtin_files import DEFAULT_BENCH_FILE
     from hil.run.config import load_bench
-    from hil.run.config_files import builtin_config, set_toml_values
+    from hil.run.config_files import BenchConfigError, builtin_config, set_toml_values
 
     try:
         board = Board(parse_board(args.board))
@@ -189,10 +189,10 @@ def _calibrate(args: Any) -> int:
               "whole view, tilted", file=sys.stderr, flush=True)
         got = collect_views(frames, board, size, cfg.matrix, cfg.dist_coeffs, min_views=args.min_views,
                             enough_views=args.views, progress=_progress)
-    print(got.coverage.text_map(), file=sys.stderr)
     if got.seen == 0:
         return _fail(f"the board {board.spec} was never seen in {got.frames} frames of the {args.camera} camera "
                      f"({source}): is it the board printed, and in view?")
+    print(got.coverage.text_map(), file=sys.stderr)
     print(f"{got.coverage.views} views kept of {got.seen} frames showing the board ({got.frames} read)")
     missing = got.coverage.missing(args.min_views)
     if missing is not None:
@@ -208,7 +208,14 @@ def _calibrate(args: Any) -> int:
     values = {"fx": round(result.fx, 3), "fy": round(result.fy, 3), "cx": round(result.cx, 3),
               "cy": round(result.cy, 3), "distortion": [round(float(k), 6) for k in result.distortion]}
     text = set_toml_values(bench.path.read_text(), {f"bench.cameras.{args.camera}": values})
-    out.write_text(text)
-    load_bench(out)  # what was written is a bench file the bench accepts
+    staged = out.with_name(f".{out.name}.tmp")
+    staged.write_text(text)
+    try:  # only a bench file the bench accepts replaces anything
+        load_bench(staged)
+    except BenchConfigError as exc:
+        staged.unlink()
+        print(f"hil calibrate camera: refused: the bench does not accept the result: {exc}", file=sys.stderr)
+        return 1
+    staged.replace(out)
     print(f"bench file written: {out} ([bench.cameras.{args.camera}] fx, fy, cx, cy, distortion)")
     return 0
