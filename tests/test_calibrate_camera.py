@@ -4,6 +4,7 @@ one line and exit 2; the bench file written keeps every other byte."""
 
 from __future__ import annotations
 
+import dataclasses
 import difflib
 import itertools
 import math
@@ -15,6 +16,7 @@ import numpy as np
 import pytest
 
 from hil.calibration.board import Board, BoardSpecError, Detection, parse_board
+from hil.calibration.camera_intrinsics import Intrinsics, refusal
 from hil.calibration.coverage import Coverage, Gain
 from hil.cli import main
 from hil.emulated.twin import BenchTwin
@@ -135,6 +137,20 @@ def test_a_view_is_kept_only_when_it_adds_image_cells_or_a_tilt() -> None:
                                    "through the whole view")
     assert coverage.missing(2) == ("no view covers the image's left edge: hold the board so that it reaches the "
                                    "left edge")
+
+
+def test_a_result_with_a_large_rms_or_an_uncertain_focal_length_is_refused() -> None:
+    std = {"fx": 0.3, "fy": 0.3, "cx": 0.2, "cy": 0.2, "k1": 0.001, "k2": 0.003}
+    good = Intrinsics(610.0, 598.0, 331.0, 236.0, (-0.12, 0.05, 0.0, 0.0, 0.0), std, 0.08, 40, 960)
+    assert refusal(good) is None
+    assert good.lines()[0] == "fx 610.00 ± 0.30 px" and good.lines()[4] == "k1 -0.1200 ± 0.0010"
+    blurred = dataclasses.replace(good, rms=1.7)
+    assert refusal(blurred) == ("the RMS reprojection error is 1.70 px, above 1 px: the corners do not fit one camera "
+                                "model (a blurred or bent board, or frames from a moving board)")
+    assert refusal(blurred, max_rms=2.0) is None
+    vague = dataclasses.replace(good, std={**std, "fy": 9.0})
+    assert refusal(vague) == ("fy is 598.0 ± 9.0 px, more than 1 % uncertain: add views with the board tilted more "
+                              "steeply and nearer the image's edges")
 
 
 # --- on the emulated bench ---------------------------------------------------------------------------------
