@@ -20,6 +20,7 @@ import numpy as np
 from control.controllers import ControllerSetup, UnknownController, controller_class
 from drivers import ArmDriver
 from drivers.errors import BenchFault
+from hil.run.cameras import DEFAULT_OBJECT_TOP, gripper_mount
 from hil.run.clocks import LockstepClock, RealtimeClock
 from hil.run.config import BenchConfig, ScenarioConfig
 from hil.run.detector import target_detector
@@ -39,11 +40,14 @@ from hil.run.tasks import RunError, make_workcell
 from hil.run.telemetry import Telemetry
 from hil.run.vision_worker import VisionWorker
 from recordings import Recorder
+from sim_backends.pinhole import GripperCameraMount
+from sim_backends.workcell import WorkCell
 
 
 def run_bench(bench: BenchConfig, scenario: ScenarioConfig, out: Path, *, seed: int | None = None,
               realtime: bool | None = None, faults: Any = None, inject: Injector | None = None,
-              progress: TextIO | None = None, plan: FaultPlan | None = None) -> RunResult:
+              progress: TextIO | None = None, plan: FaultPlan | None = None,
+              twin: BenchConfig | None = None) -> RunResult:
     """Assemble the bench, run the scenario's tasks, tear everything down; the run's result.
 
     An emulated bench starts its emulated arm and renders its cameras from the simulated world; a
@@ -55,6 +59,10 @@ def run_bench(bench: BenchConfig, scenario: ScenarioConfig, out: Path, *, seed: 
     `plan` (default: the scenario's [faults]) is what goes wrong, applied by the emulated arm and the
     plant (hil/run/fault_plan.py); a fault the arm cannot produce is refused before the arm moves.
     `faults` (an arm's own wire-fault object) and `inject` (a per-period hook) are the test hooks.
+
+    `twin` (a plant that renders its world only: an emulated bench) is the bench file the world is built
+    from instead of `bench`: its arm, its cameras' intrinsics and distortion, its gripper camera's mount,
+    the known truth a calibrated `bench` is rehearsed against.
     """
     try:
         controller_cls = controller_class(scenario.controller)
@@ -65,6 +73,7 @@ def run_bench(bench: BenchConfig, scenario: ScenarioConfig, out: Path, *, seed: 
     if plan is not None and faults is None:
         faults = plan.wire(seed)
     plant_cls = plant_class(bench.kind)
+    check_twin(bench, twin, plant_cls)
     if plan is not None and not plant_cls.takes_fault_plans:
         raise RunError(f"{bench.path}: a {bench.kind} bench takes no fault plan ({plan.source})")
     use_realtime = (bench.clock == "realtime" if realtime is None else realtime) or plant_cls.wall_clock_only
@@ -80,7 +89,7 @@ def run_bench(bench: BenchConfig, scenario: ScenarioConfig, out: Path, *, seed: 
         if use_realtime:  # before any thread starts: they all inherit it
             scheduling = f" ({stack.enter_context(realtime_priority())})"
             stack.enter_context(switch_interval(REALTIME_SWITCH_INTERVAL_S))
-        plant = plant_cls(bench, cell, stack, seed=seed, now=clock.now)  # opens the cameras, not the arm
+        plant = plant_cls(twin or bench, cell, stack, seed=seed, now=clock.now)  # opens the cameras, not the arm
         run_info = {"clock": clock.name, "seed": seed, "driver": bench.driver.get("driver", ""),
                     "device": plant.device, "bench_kind": bench.kind, "scenario": str(scenario.path),
                     "bench": str(bench.path), "controller": scenario.controller, "job": scenario.job}
@@ -114,11 +123,12 @@ def run_bench(bench: BenchConfig, scenario: ScenarioConfig, out: Path, *, seed: 
             # a detection never delays a period on the wall clock; lockstep keeps it in the period
             vision = stack.enter_context(contextlib.closing(VisionWorker(plant.gripper, tracked).start()))
         parts = BenchParts(
-            plant=plant, driver=driver, controller=controller, arm=bench.arm, supervisor=_supervisor(bench, driver),
+            plant=plant, driver=driver, controller=controller, arm=bench.arm,
+            supervisor=bench_supervisor(bench, driver),
             telemetry=Telemetry(recorder, clock, driver.joint_names, bench.record_every), clock=clock,
             mount=job.mount, gripper_matrix=bench.gripper.matrix,
             gripper_dist=bench.gripper.dist_coeffs, tool_from_camera=hand_eye, target_detector=tracked,
-            vision=vision)
+            vision=vision, true_mount=None if twin is None else twin_mount(twin, controller_cls.travel_height, cell))
         if plan is not None:
             plan.check(plant.fault_names(), driver.joint_names)
         loop = BenchLoop(parts, period_s=bench.period_s, max_periods=scenario.max_periods,
@@ -134,10 +144,10 @@ def run_bench(bench: BenchConfig, scenario: ScenarioConfig, out: Path, *, seed: 
             loop.log("INFO", "bench", f"run end: {job.end_line(result)}")
         except BenchFault as exc:
             result.faults.append(Fault(exc.device, exc.cause, clock.periods))
-            action = _stop(driver)
+            action = stop_arm(driver)
             loop.log("ERROR", exc.device, f"{exc.cause}; {action}")
         except KeyboardInterrupt:
-            action = _stop(driver)
+            action = stop_arm(driver)
             result.faults.append(Fault("operator", "interrupted (Ctrl-C)", clock.periods))
             loop.log("ERROR", "operator", f"interrupted (Ctrl-C); {action}")
             raise
@@ -200,14 +210,33 @@ def _controller_setup(bench: BenchConfig, scenario: ScenarioConfig, driver: ArmD
                            camera_matrix=bench.gripper.matrix, tool_from_camera=tool_from_camera)
 
 
-def _supervisor(bench: BenchConfig, driver: ArmDriver) -> Supervisor:
+def check_twin(bench: BenchConfig, twin: BenchConfig | None, plant_cls: type[Plant]) -> None:
+    """Refuse (`RunError`, one line) a twin the bench cannot be rehearsed on: a plant that does not render its
+    world, another driver or other joints."""
+    if twin is None:
+        return
+    if not plant_cls.ground_truth:
+        raise RunError(f"{bench.path}: a {bench.kind} bench has no twin (only a bench that renders its world does)")
+    if twin.driver.get("driver") != bench.driver.get("driver") or twin.arm.joint_names != bench.arm.joint_names:
+        raise RunError(f"{twin.path}: the twin's driver {twin.driver.get('driver')!r} and joints "
+                       f"{', '.join(twin.arm.joint_names)} are not the bench's ({bench.driver.get('driver')!r}, "
+                       f"{', '.join(bench.arm.joint_names)})")
+
+
+def twin_mount(twin: BenchConfig, travel_height: float, cell: WorkCell) -> GripperCameraMount:
+    """Where a twin's gripper camera really is on the tool, as a job places it (`gripper_mount`)."""
+    top = max((o.visible_height for o in cell.objects), default=DEFAULT_OBJECT_TOP)
+    return gripper_mount(twin, travel_height, top)
+
+
+def bench_supervisor(bench: BenchConfig, driver: ArmDriver) -> Supervisor:
     """The safety supervisor on the driver's joint limits and the bench file's [bench.limits]."""
     joints = driver.joints
     return Supervisor(driver.joint_names, np.array([j.lower for j in joints]), np.array([j.upper for j in joints]),
                       bench.max_joint_step, bench.arm.dh, bench.table_margin, bench.stale_after_s)
 
 
-def _stop(driver: ArmDriver) -> str:
+def stop_arm(driver: ArmDriver) -> str:
     """Controlled stop when the driver is still ACTIVE, else an emergency stop; what was done (and why)."""
     try:
         driver.stop()

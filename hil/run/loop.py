@@ -56,7 +56,8 @@ class BenchParts:
 
     plant: Plant
     driver: ArmDriver
-    controller: Controller
+    controller: Controller | None
+    """What decides each period of a task (None: a routine that only moves the arm, a calibration)."""
     arm: ArmModel
     supervisor: Supervisor
     telemetry: Telemetry
@@ -69,6 +70,9 @@ class BenchParts:
     """The gripper camera's detector of one object (tracked, hil/run/detector.py); None without vision."""
     vision: VisionWorker | None = None
     """On the real-time clock: the detector in its own thread (hil/run/vision_worker.py); lockstep: None."""
+    true_mount: GripperCameraMount | None = None
+    """Where the gripper camera really is on the tool when the plant knows it better than the bench file
+    (a twin rendered from known truth: a rehearsal of the calibration); None: `mount`."""
 
 
 class BenchLoop:
@@ -80,6 +84,7 @@ class BenchLoop:
         self.plant, self.driver, self.controller, self.arm = parts.plant, parts.driver, parts.controller, parts.arm
         self.supervisor, self.telemetry, self.clock, self.mount = parts.supervisor, parts.telemetry, parts.clock, \
             parts.mount
+        self.true_mount = parts.true_mount or parts.mount
         self.period_s, self.max_periods, self.inject, self.progress = period_s, max_periods, inject, progress
         self.cameras = {"overhead": self.plant.overhead, "gripper": self.plant.gripper}
         self.stages = StageTimes()
@@ -96,8 +101,8 @@ class BenchLoop:
             maxlen=max(8, round(2.0 / period_s)))
 
     def gripper_pose(self) -> np.ndarray:
-        """The gripper camera's world pose from FK of the TRUE joint angles."""
-        return self.mount.camera_pose(forward(self.arm.dh, self.plant.true_joints(self.state)))
+        """The gripper camera's world pose from FK of the TRUE joint angles and its true mount."""
+        return self.true_mount.camera_pose(forward(self.arm.dh, self.plant.true_joints(self.state)))
 
     def log(self, level: str, source: str, message: str) -> None:
         """An /events entry stamped with the current period."""
@@ -136,7 +141,7 @@ class BenchLoop:
         true = forward(self.arm.dh, self.plant.true_joints(self.state))
         self.plant.advance(true)
         t3 = now()
-        frames = [("world", "tool", true), ("world", "camera_gripper", self.mount.camera_pose(true))]
+        frames = [("world", "tool", true), ("world", "camera_gripper", self.true_mount.camera_pose(true))]
         if self.overhead_pose is not None:
             frames.append(("world", "camera_overhead", self.overhead_pose))
         self.telemetry.period(q_target, q_cmd, self.state, self.jaw_target, frames)
@@ -152,23 +157,29 @@ class BenchLoop:
 
     def move_to(self, pose: ToolPose, duration: float = 2.0, near: np.ndarray | None = None) -> None:
         """Joint-space minimum-jerk move (the approach to the ready pose); the IK solution nearest
-        `near` (default: where the arm is). It holds the goal for `SETTLE_PERIODS`, and longer (up to
-        `duration` more) until the measured joints are within `ARRIVED_RAD` of it: an arm slowed on
-        the way (late periods of a lossy link) still starts its task from the pose it was sent to; one that
-        has not arrived `ARRIVE_TIMEOUT_S` after the trajectory ended is a SafetyStop."""
+        `near` (default: where the arm is), then as `move_joints`."""
         ik = self.arm.solve(pose, self.state.positions if near is None else near)
         if not ik.ok or ik.q is None:
             raise SafetyStop("controller", f"ready pose unreachable: {ik.reason}")
-        for q in min_jerk(self.state.positions, ik.q, duration, self.period_s):
+        self.move_joints(ik.q, duration)
+
+    def move_joints(self, goal: np.ndarray, duration: float = 2.0) -> None:
+        """Joint-space minimum-jerk move to `goal` [rad] over `duration` [s]. It holds the goal for
+        `SETTLE_PERIODS`, and longer (up to `duration` more) until the measured joints are within
+        `ARRIVED_RAD` of it: an arm slowed on the way (late periods of a lossy link) still starts its task
+        from the pose it was sent to; one that has not arrived `ARRIVE_TIMEOUT_S` after the trajectory ended
+        is a SafetyStop."""
+        goal = np.asarray(goal, dtype=float)
+        for q in min_jerk(self.state.positions, goal, duration, self.period_s):
             self.act(q)
         for _ in range(SETTLE_PERIODS):
-            self.act(ik.q)
+            self.act(goal)
         for _ in range(round(ARRIVE_TIMEOUT_S / self.period_s)):
-            if np.max(np.abs(self.state.positions - ik.q)) <= ARRIVED_RAD:
+            if np.max(np.abs(self.state.positions - goal)) <= ARRIVED_RAD:
                 return
-            self.act(ik.q)
-        off = float(np.max(np.abs(self.state.positions - ik.q)))
-        raise SafetyStop("controller", f"ready pose not reached: a joint {np.degrees(off):.2f} deg off "
+            self.act(goal)
+        off = float(np.max(np.abs(self.state.positions - goal)))
+        raise SafetyStop("controller", f"pose not reached: a joint {np.degrees(off):.2f} deg off "
                          f"{ARRIVE_TIMEOUT_S:.0f} s after the move ended")
 
     def hold_while(self, work: Callable[[], T]) -> T:
@@ -259,6 +270,7 @@ class BenchLoop:
     def pick_and_place(self, obj: SceneObject, task: PickPlaceTask) -> ControllerOutput:
         """One object, one task of the controller, to its end (done or failed); the last output."""
         name = obj.name
+        assert self.controller is not None, "a pick-and-place bench has a controller"
         self.controller.begin(task)
         if self.vision is not None:
             self.vision.want(None)  # a new object: the worker drops its track when it is next asked
