@@ -23,11 +23,15 @@ def add_parser(sub: Any) -> None:
     run.add_argument("--faults", type=Path, metavar="PLAN.toml",
                      help="a fault plan (a [faults] table: wire faults, device and camera faults at periods); "
                           "replaces the scenario's [faults]")
-    run.set_defaults(func=lambda a: run_cli(a.scenario, a.bench, a.out, a.seed, a.realtime, a.summary, a.faults))
+    run.add_argument("--twin", type=Path, metavar="TRUTH.toml",
+                     help="emulated bench only: build the world from this bench file instead (its arm, cameras and "
+                          "gripper camera mount: the truth a calibrated bench file is rehearsed against)")
+    run.set_defaults(func=lambda a: run_cli(a.scenario, a.bench, a.out, a.seed, a.realtime, a.summary, a.faults,
+                                            a.twin))
 
 
 def run_cli(scenario: Path | None, bench_path: Path | None, out: Path | None, seed: int | None, realtime: bool,
-            summary: Path | None, faults: Path | None = None) -> int:
+            summary: Path | None, faults: Path | None = None, twin: Path | None = None) -> int:
     """`hil run`: exit 0 on success, 1 on a fault or unmet success criteria, 2 on bad input."""
     from control.vision.classifier import ModelError
     from hil.run import load_bench, load_scenario, run_bench
@@ -36,6 +40,7 @@ def run_cli(scenario: Path | None, bench_path: Path | None, out: Path | None, se
     bench = load_bench(bench_path)
     sc = load_scenario(scenario)
     plan = None if faults is None else load_fault_plan(faults)
+    truth = None if twin is None else load_bench(twin)
     if seed is not None and seed < 0:
         raise BenchConfigError(f"--seed must be >= 0, got {seed}")
     out = out or Path("run.mcap")
@@ -44,7 +49,8 @@ def run_cli(scenario: Path | None, bench_path: Path | None, out: Path | None, se
     if summary is not None and not summary.parent.is_dir():
         raise BenchConfigError(f"--summary {summary}: no such directory {summary.parent}")
     try:
-        result = run_bench(bench, sc, out, seed=seed, realtime=realtime or None, progress=sys.stderr, plan=plan)
+        result = run_bench(bench, sc, out, seed=seed, realtime=realtime or None, progress=sys.stderr, plan=plan,
+                           twin=truth)
     except ModelError as exc:
         print(f"hil run: {exc}", file=sys.stderr)
         return 2

@@ -78,6 +78,10 @@ class GripperCamera(Camera):
     mount_above: float = Field(0.05, gt=0)
     mount_behind: float | None = None
     """None: the offset that puts a point under the jaws at Z_move on reference_pixel's row."""
+    mount_residual_mm: float | None = Field(None, ge=0)
+    """What `hil calibrate hand-eye` left: the board's rms scatter over its views [mm] (informational)."""
+    mount_residual_deg: float | None = Field(None, ge=0)
+    """... and of the board's rotation [deg]."""
     reference_pixel: Pair = (float(TABLE_V_X_REF[0]), float(TABLE_V_X_REF[1]))
 
     @field_validator("reference_pixel")

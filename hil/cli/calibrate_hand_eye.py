@@ -1,0 +1,93 @@
+"""`hil calibrate hand-eye`: the gripper camera's mount on the tool, from views of a board on the table.
+
+Exit codes: 0 written, 1 refused or failed (too few usable views, a residual too high, a camera tilted
+on the tool, a device fault), 2 bad input (a bench file, a camera that cannot be opened, a board never
+seen), 130 interrupted (the arm stopped).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from typing import Any
+
+
+def add_parser(sub: Any) -> None:
+    """Register `hil calibrate hand-eye`."""
+    from hil.calibration.bench_file import add_common_arguments
+
+    parser = sub.add_parser("hand-eye", help="the gripper camera's mount on the tool (cv2.calibrateHandEye): the "
+                                             "arm views a board on the table from safe poses at reduced speed")
+    add_common_arguments(parser)
+    parser.add_argument("--views", type=int, metavar="N", help="visit at most N of the safe views (default: all)")
+    parser.add_argument("--speed", type=float, default=0.25, metavar="F",
+                        help="the fraction of each joint's max_velocity the arm moves at (0.25)")
+    parser.add_argument("--board-at", type=float, nargs=2, metavar=("X", "Y"),
+                        help="where the board's centre lies on the table [m] (default 0.20 0.0)")
+    parser.set_defaults(func=run_cli)
+
+
+def run_cli(args: argparse.Namespace) -> int:
+    """Calibrate, print the result, write it; the exit code."""
+    from drivers.errors import BenchFault
+    from hil.calibration.bench_file import (
+        GRIPPER_TABLE,
+        confirm,
+        load_twin,
+        output_path,
+        travel_height,
+        write_values,
+    )
+    from hil.calibration.hand_eye import MIN_VIEWS, HandEyeError
+    from hil.calibration.hand_eye_run import BOARD_CENTRE, judge, run_hand_eye
+    from hil.calibration.session import PoseRefused
+    from hil.calibration.table_board import TableBoard
+    from hil.run.config import load_bench
+    from hil.run.config_files import BenchConfigError
+
+    if args.views is not None and args.views < MIN_VIEWS:
+        raise BenchConfigError(f"--views must be at least {MIN_VIEWS}, got {args.views}")
+    if not 0.01 <= args.speed <= 1.0:
+        raise BenchConfigError(f"--speed must be in [0.01, 1], got {args.speed}")
+    bench = load_bench(args.bench)
+    twin = load_twin(bench, args.twin)
+    controller, z_move = travel_height(args.controller)
+    target = output_path(args.bench, args.out, args.write)
+    recording = args.recording or target.with_name(f"{target.stem}.hand-eye.mcap")
+    if not recording.parent.is_dir():
+        raise BenchConfigError(f"--recording {recording}: no such directory {recording.parent}")
+    board = TableBoard(centre=tuple(args.board_at) if args.board_at else BOARD_CENTRE)  # type: ignore[arg-type]
+    w, h = board.extent
+    confirm([f"hand-eye: clear the table and lay the board flat on it, centred at ({board.centre[0]:.3f}, "
+             f"{board.centre[1]:.3f}) m, rows along the arm's y axis: a {board.size[0]}x{board.size[1]} grid of "
+             f"DICT_4X4_50 markers, ids {board.ids[0]}-{board.ids[-1]}, {board.side * 1e3:.0f} mm with "
+             f"{board.gap * 1e3:.0f} mm gaps ({w * 1e3:.0f} x {h * 1e3:.0f} mm).",
+             f"hand-eye: the arm then moves by itself through safe views above it at {args.speed:.0%} of each "
+             "joint's max velocity; keep clear of it."], args.yes or bench.emulated)
+    try:
+        result = run_hand_eye(bench, recording, travel_height=z_move, twin=twin, board=board, views=args.views,
+                              speed=args.speed, say=lambda line: print(line, file=sys.stderr))
+        for s in result.solutions:
+            print(f"method {s.method}: board scatter {s.scatter_m * 1e3:.3f} mm, {math.degrees(s.scatter_rad):.3f} deg"
+                  f"{'  <- chosen' if s is result.best else ''}")
+        m = result.mount
+        print(f"mount_above = {m.above:.5f} m, mount_behind = {m.behind:.5f} m (sideways {m.sideways * 1e3:+.2f} mm)")
+        print(f"rotation vs the assumed straight-down mount: tilt {math.degrees(m.tilt):.3f} deg, "
+              f"twist {math.degrees(m.twist):+.3f} deg")
+        print(f"residual: {result.best.scatter_m * 1e3:.3f} mm, {math.degrees(result.best.scatter_rad):.3f} deg over "
+              f"{result.views} views ({len(result.skipped)} skipped), controller {controller} at Z_move {z_move:.3f} m")
+        judge(result)
+    except (HandEyeError, PoseRefused) as exc:
+        print(f"hil calibrate hand-eye: refused: {exc}", file=sys.stderr)
+        return 1
+    except BenchFault as exc:
+        print(f"hil calibrate hand-eye: stopped: {exc.device}: {exc.cause}", file=sys.stderr)
+        return 1
+    write_values(args.bench, target, {GRIPPER_TABLE: {
+        "mount_above": round(m.above, 5), "mount_behind": round(m.behind, 5),
+        "mount_residual_mm": round(result.best.scatter_m * 1e3, 3),
+        "mount_residual_deg": round(math.degrees(result.best.scatter_rad), 3)}})
+    print(f"written: {target} [{GRIPPER_TABLE}] mount_above, mount_behind, mount_residual_mm, mount_residual_deg "
+          f"(recording {recording})")
+    return 0
