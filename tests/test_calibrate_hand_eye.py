@@ -35,25 +35,7 @@ from hil.run.cameras import DEFAULT_OBJECT_TOP, gripper_mount, pinhole_model
 from hil.run.config import load_bench
 from hil.run.config_files import builtin_config
 from sim_backends.workcell.render import render
-
-TRUE_ABOVE, TRUE_BEHIND = 0.055, 0.030
-DISTORTION = "distortion = [-0.04, 0.01, 0.0, 0.0, 0.0]\nlatency_s"
-
-
-def bench_pair(tmp: Path, name: str, **truth: str) -> tuple[Path, Path]:
-    """A bench file under calibration (the built-in `name` with a distorted gripper camera) and its truth twin
-    (the same, its camera mounted at TRUE_ABOVE, TRUE_BEHIND; `truth` replaces more lines)."""
-    text = builtin_config(name).read_text()
-    gripper = text.index("[bench.cameras.gripper]")
-    text = text[:gripper] + text[gripper:].replace("distortion = [0.0, 0.0, 0.0, 0.0, 0.0]\nlatency_s", DISTORTION, 1)
-    bench, twin = tmp / f"{Path(name).stem}.toml", tmp / f"{Path(name).stem}.truth.toml"
-    bench.write_text(text)
-    true = text.replace("mount_above = 0.05 ", f"mount_above = {TRUE_ABOVE}").replace(
-        "# mount_behind = 0.0233 ", f"mount_behind = {TRUE_BEHIND}")
-    for old, new in truth.items():
-        true = true.replace(old, new)
-    twin.write_text(true)
-    return bench, twin
+from tests.calibration_benches import TRUE_ABOVE, TRUE_BEHIND, bench_pair
 
 
 def _hand_eye(bench: Path, twin: Path, out: Path, *extra: str) -> int:
