@@ -10,6 +10,7 @@ from typing import TextIO
 
 from benchmarks import (
     bench_run,
+    calibrated_run,
     campaign,
     can_bus,
     controller_step,
@@ -123,6 +124,11 @@ BENCHMARKS: dict[str, tuple[Callable[[bool], dict[str, float]], str]] = {
         lambda quick: twin_run.run(("red_sphere",) if quick else ("red_sphere", "green_cube")),
         "`hil run` on the physical code path against `hil emulate bench` in its own process, real time "
         "(placed by the controller vs judged correct by the twin's world, jitter ms, overruns)",
+    ),
+    "calibrated_run": (
+        lambda quick: calibrated_run.run(("red_sphere", "green_cube") if quick else ()),
+        "`hil calibrate hand-eye` and `reference-pixel` rehearsed on the twin (mount error mm, reference pixel "
+        "error px), then `hil run` on the calibrated bench file vs the uncalibrated one (placed of 8; --quick: 2)",
     ),
 }
 
