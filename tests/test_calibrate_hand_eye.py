@@ -27,13 +27,14 @@ from hil.calibration.hand_eye import (
     solve,
 )
 from hil.calibration.hand_eye_poses import SafetyChecks, candidates, plan_views
-from hil.calibration.hand_eye_run import BOARD_CENTRE, calibration_cell
+from hil.calibration.hand_eye_run import BOARD_CENTRE, calibration_cell, run_hand_eye
 from hil.calibration.session import PoseRefused, open_calibration_bench
 from hil.calibration.table_board import TableBoard
 from hil.cli import main
 from hil.run.cameras import DEFAULT_OBJECT_TOP, gripper_mount, pinhole_model
 from hil.run.config import load_bench
 from hil.run.config_files import builtin_config
+from recordings import read_recording
 from sim_backends.workcell.render import render
 from tests.calibration_benches import TRUE_ABOVE, TRUE_BEHIND, bench_pair
 
@@ -137,6 +138,32 @@ def test_a_twin_on_a_physical_bench_and_bad_options_are_refused_with_exit_2(
     assert "--views must be at least 6" in capsys.readouterr().err
     assert _hand_eye(bench, twin, tmp_path / "nowhere" / "o.toml") == 2
     assert "no such directory" in capsys.readouterr().err
+    other, _ = bench_pair(tmp_path, "dynamixel_5dof.toml")  # another driver: not this bench's twin
+    assert _hand_eye(bench, other, tmp_path / "o.toml") == 2
+    assert re.search(r"the twin's driver 'dynamixel' .* not the bench's \('pulse_card'", capsys.readouterr().err)
+    physical = tmp_path / "physical.toml"
+    physical.write_text(bench.read_text().replace('kind = "emulated" ', 'kind = "physical" ')
+                        .replace('device = "" ', 'device = "/dev/null-arm" ')
+                        .replace('clock = "lockstep"', 'clock = "realtime"').replace('source = ""', 'source = 0'))
+    assert _hand_eye(physical, twin, tmp_path / "o.toml") == 2
+    assert "only an emulated bench has a twin" in capsys.readouterr().err
+    assert not (tmp_path / "o.toml").exists()
+
+
+def test_an_interrupted_calibration_stops_the_arm_and_says_so(tmp_path: Path) -> None:
+    """Ctrl-C in the middle of the views: the arm is stopped (a controlled stop), the recording closed and
+    saying so, nothing written; the CLI turns the KeyboardInterrupt into exit code 130."""
+    bench, twin = bench_pair(tmp_path, "pulse_card_5dof.toml")
+
+    def operator(line: str) -> None:
+        if "view 2/" in line:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        run_hand_eye(load_bench(bench), tmp_path / "cut.mcap", travel_height=0.30, twin=load_bench(twin),
+                     say=operator)
+    events = [m.message.message for m in read_recording(tmp_path / "cut.mcap").messages["/events"]]
+    assert any(e == "interrupted (Ctrl-C); controlled stop" for e in events), events
 
 
 # --- the poses: never an unreachable or table-colliding one -----------------------------------------------------

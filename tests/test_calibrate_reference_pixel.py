@@ -3,6 +3,7 @@ real transports), and `hil run` on the calibrated bench file placing objects on 
 
 from __future__ import annotations
 
+import json
 import re
 import tomllib
 from pathlib import Path
@@ -67,11 +68,13 @@ def test_hil_run_on_the_calibrated_bench_places_objects_on_the_twin(tmp_path: Pa
                  "--recording", str(tmp_path / "ref.mcap")]) == 0
     scenario = tmp_path / "scenario.toml"
     scenario.write_text('[scenario]\nworkcell = "default"\nseed = 0\ntasks = ["red_sphere", "green_cube"]\n')
-    truth = load_bench(twin)
-    calibrated = run_bench(load_bench(ref), load_scenario(scenario), tmp_path / "run.mcap", twin=truth)
-    assert calibrated.objects_placed == 2 and not calibrated.faults
-    assert [p["correct"] and p["judged_by"] == "world" for p in calibrated.placements] == [True, True]
-    nominal = run_bench(load_bench(bench), load_scenario(scenario), tmp_path / "nominal.mcap", twin=truth)
+    summary = tmp_path / "run.json"
+    assert main(["run", str(scenario), "--bench", str(ref), "--twin", str(twin), "--out", str(tmp_path / "run.mcap"),
+                 "--summary", str(summary)]) == 0
+    calibrated = json.loads(summary.read_text())
+    assert calibrated["objects_placed"] == 2 and not calibrated["faults"]
+    assert [p["correct"] and p["judged_by"] == "world" for p in calibrated["placements"]] == [True, True]
+    nominal = run_bench(load_bench(bench), load_scenario(scenario), tmp_path / "nominal.mcap", twin=load_bench(twin))
     assert nominal.objects_placed < 2
 
 
