@@ -83,10 +83,13 @@ class GripperCameraMount:
 
     Mounted behind the tool axis, the camera sees the point under the gripper jaws below its
     image centre: at `standoff` [m] below the tool point that pixel is v = cy + fy*behind/(above+standoff).
+    `tilt` (a rotation vector [rad] in the camera's own frame) turns the camera away from looking
+    straight down the tool axis: a real mount's error, which an emulated twin renders (0: none).
     """
 
     behind: float
     above: float
+    tilt: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     @classmethod
     def for_reference_pixel(cls, camera: PinholeCamera, v_ref: float, above: float,
@@ -98,8 +101,20 @@ class GripperCameraMount:
         """World pose (4x4) of the camera for a tool pose."""
         pose = np.eye(4)
         pose[:3, :3] = world_from_tool[:3, :3] @ _TOOL_TO_CAMERA_ROTATION
+        if any(self.tilt):
+            pose[:3, :3] = pose[:3, :3] @ _rotation(np.asarray(self.tilt, dtype=float))
         pose[:3, 3] = world_from_tool[:3, :3] @ np.array([-self.behind, 0.0, -self.above]) + world_from_tool[:3, 3]
         return pose
+
+
+def _rotation(vector: np.ndarray) -> np.ndarray:
+    """The rotation matrix of a rotation vector [rad] (Rodrigues' formula)."""
+    angle = float(np.linalg.norm(vector))
+    if angle == 0.0:
+        return np.eye(3)
+    k = vector / angle
+    cross = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+    return np.eye(3) + math.sin(angle) * cross + (1.0 - math.cos(angle)) * cross @ cross
 
 
 def image_angle_of_square(object_yaw: float, camera_pose: np.ndarray) -> float:

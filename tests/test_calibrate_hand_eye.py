@@ -166,6 +166,23 @@ def test_an_interrupted_calibration_stops_the_arm_and_says_so(tmp_path: Path) ->
     assert any(e == "interrupted (Ctrl-C); controlled stop" for e in events), events
 
 
+def test_a_camera_tilted_on_the_tool_is_found_and_refused_with_exit_1(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """The twin's camera turned 4 deg about its x axis: hand-eye measures the tilt and refuses the mount (the
+    bench's model looks straight down the tool axis); nothing is written."""
+    bench, twin = bench_pair(tmp_path, "pulse_card_5dof.toml")
+    twin.write_text(twin.read_text().replace(f"mount_behind = {TRUE_BEHIND}",
+                                             f"mount_behind = {TRUE_BEHIND}\nemulated_tilt_deg = [4.0, 0.0, 0.0]"))
+    out = tmp_path / "out.toml"
+    assert _hand_eye(bench, twin, out, "--views", "8") == 1
+    captured = capsys.readouterr()
+    tilt, _twist = _rotation_line(captured.out)
+    assert abs(tilt - 4.0) < 0.2
+    assert re.search(r"hil calibrate hand-eye: refused: the camera is tilted 4\.\d deg .*(at most 3 deg each).*"
+                     r"looks straight along the tool axis", captured.err.strip().splitlines()[-1])
+    assert not out.exists()
+
+
 # --- the poses: never an unreachable or table-colliding one -----------------------------------------------------
 
 def test_the_plan_refuses_unreachable_and_low_views_and_keeps_only_checked_ones() -> None:

@@ -26,7 +26,7 @@ from drivers.cameras import Frame
 from drivers.errors import BenchFault
 from hil.calibration.hand_eye_poses import MIN_CLEARANCE, SafetyChecks
 from hil.run.assembly import bench_supervisor, check_twin, stop_arm
-from hil.run.cameras import DEFAULT_OBJECT_TOP, gripper_mount
+from hil.run.cameras import DEFAULT_OBJECT_TOP, gripper_mount, twin_gripper_mount
 from hil.run.clocks import LockstepClock, RealtimeClock
 from hil.run.config import BenchConfig
 from hil.run.loop import BenchLoop, BenchParts
@@ -131,7 +131,7 @@ def open_calibration_bench(bench: BenchConfig, cell: WorkCell, recording: Path, 
     realtime = bench.clock == "realtime" or plant_cls.wall_clock_only
     clock: LockstepClock = RealtimeClock(bench.period_s) if realtime else LockstepClock(bench.period_s)
     nominal = gripper_mount(bench, travel_height, DEFAULT_OBJECT_TOP)
-    true_mount = None if twin is None else gripper_mount(twin, travel_height, DEFAULT_OBJECT_TOP)
+    true_mount = None if twin is None else twin_gripper_mount(twin, travel_height, DEFAULT_OBJECT_TOP)
     with contextlib.ExitStack() as stack:
         plant = plant_cls(twin or bench, cell, stack, seed=seed, now=clock.now)
         run_info = {"clock": clock.name, "seed": seed, "driver": bench.driver.get("driver", ""),

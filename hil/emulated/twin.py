@@ -27,7 +27,7 @@ from control.controllers import UnknownController, controller_class
 from control.kinematics import forward, yaw_of
 from hil.emulated.exported import export_device
 from hil.emulated.serve import until_signal
-from hil.run.cameras import DEFAULT_OBJECT_TOP, gripper_mount, pinhole_model
+from hil.run.cameras import DEFAULT_OBJECT_TOP, pinhole_model, twin_gripper_mount
 from hil.run.config import BenchConfig, ScenarioConfig
 from hil.run.config_files import BenchConfigError, set_toml_values
 from hil.run.fault_plan import CAMERA_FAULTS, UNPLUG, WIRE_FAULTS, FaultPlan
@@ -70,7 +70,7 @@ class BenchTwin:
             travel = controller_class(scenario.controller).travel_height
         except UnknownController as exc:
             raise BenchConfigError(f"{scenario.path}: scenario.controller: {exc}") from None
-        self.mount = gripper_mount(bench, travel, top)
+        self.mount = twin_gripper_mount(bench, travel, top)
         self.overhead_pose = overhead_camera_pose(bench.overhead_height, bench.overhead_above)
         rng_over, rng_grip = np.random.default_rng(self.seed), np.random.default_rng(self.seed + 1)
         over_cam, grip_cam = pinhole_model(bench.overhead), pinhole_model(bench.gripper)

@@ -20,7 +20,7 @@ import numpy as np
 from control.controllers import ControllerSetup, UnknownController, controller_class
 from drivers import ArmDriver
 from drivers.errors import BenchFault
-from hil.run.cameras import DEFAULT_OBJECT_TOP, gripper_mount
+from hil.run.cameras import DEFAULT_OBJECT_TOP, twin_gripper_mount
 from hil.run.clocks import LockstepClock, RealtimeClock
 from hil.run.config import BenchConfig, ScenarioConfig
 from hil.run.detector import target_detector
@@ -226,7 +226,7 @@ def check_twin(bench: BenchConfig, twin: BenchConfig | None, plant_cls: type[Pla
 def twin_mount(twin: BenchConfig, travel_height: float, cell: WorkCell) -> GripperCameraMount:
     """Where a twin's gripper camera really is on the tool, as a job places it (`gripper_mount`)."""
     top = max((o.visible_height for o in cell.objects), default=DEFAULT_OBJECT_TOP)
-    return gripper_mount(twin, travel_height, top)
+    return twin_gripper_mount(twin, travel_height, top)
 
 
 def bench_supervisor(bench: BenchConfig, driver: ArmDriver) -> Supervisor:

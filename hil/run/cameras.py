@@ -9,6 +9,7 @@ them with (`camera_clock`).
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import time
 from collections.abc import Callable
 
@@ -40,6 +41,11 @@ def gripper_mount(bench: BenchConfig, z_move: float, object_top: float = DEFAULT
         return GripperCameraMount(behind=bench.gripper_behind, above=bench.gripper_above)
     return GripperCameraMount.for_reference_pixel(pinhole_model(bench.gripper), bench.reference_pixel[1],
                                                   bench.gripper_above, z_move - object_top)
+
+
+def twin_gripper_mount(twin: BenchConfig, z_move: float, object_top: float = DEFAULT_OBJECT_TOP) -> GripperCameraMount:
+    """Where a twin's gripper camera really is: `gripper_mount`, turned by its `emulated_tilt_deg`."""
+    return dataclasses.replace(gripper_mount(twin, z_move, object_top), tilt=twin.gripper_twin_tilt)
 
 
 def _exposure_clock(latency_s: float) -> Callable[[], float]:

@@ -8,6 +8,7 @@ problem is one line naming the file, the key and what was expected (`ConfigFileE
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -97,6 +98,8 @@ class BenchConfig:
     max_joint_step: float
     table_margin: float
     model: Path | None
+    gripper_twin_tilt: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    """A twin's gripper camera turned from the straight-down mount: a rotation vector [rad] (emulated_tilt_deg)."""
 
     @property
     def emulated(self) -> bool:
@@ -139,6 +142,7 @@ def load_bench(path: str | Path | None = None) -> BenchConfig:
     except ArmModelError as exc:
         raise ConfigFileError(f"{p}: {exc}") from None
     bench, cams = file.bench, file.bench.cameras
+    tx, ty, tz = cams.gripper.emulated_tilt_deg
     return BenchConfig(
         path=p, driver=file.driver, arm=arm, kind=bench.kind, device=bench.device, clock=bench.clock,
         period_s=bench.period_s, overhead=_camera("overhead", cams.overhead), gripper=_camera("gripper", cams.gripper),
@@ -148,6 +152,7 @@ def load_bench(path: str | Path | None = None) -> BenchConfig:
         stale_after_s=cams.stale_after_s, max_joint_step=bench.limits.max_joint_step,
         table_margin=bench.limits.table_margin,
         model=Path(bench.vision.model).expanduser() if bench.vision.model else None,
+        gripper_twin_tilt=(math.radians(tx), math.radians(ty), math.radians(tz)),
     )
 
 

@@ -78,6 +78,9 @@ class GripperCamera(Camera):
     mount_above: float = Field(0.05, gt=0)
     mount_behind: float | None = None
     """None: the offset that puts a point under the jaws at Z_move on reference_pixel's row."""
+    emulated_tilt_deg: Annotated[tuple[float, float, float], Strict(False)] = (0.0, 0.0, 0.0)
+    """A twin only (`--twin TRUTH.toml`): its camera turned by this rotation vector [deg] (the camera's own
+    frame) from looking straight down the tool axis, the mount error a calibration rehearses finding."""
     mount_residual_mm: float | None = Field(None, ge=0)
     """What `hil calibrate hand-eye` left: the board's rms scatter over its views [mm] (informational)."""
     mount_residual_deg: float | None = Field(None, ge=0)
