@@ -63,7 +63,7 @@ def test_hil_run_on_the_calibrated_bench_places_objects_on_the_twin(tmp_path: Pa
     bench, twin = bench_pair(tmp_path)
     eye, ref = tmp_path / "hand_eye.toml", tmp_path / "calibrated.toml"
     assert main(["calibrate", "hand-eye", "--bench", str(bench), "--twin", str(twin), "--out", str(eye),
-                 "--recording", str(tmp_path / "eye.mcap")]) == 0
+                 "--views", "8", "--recording", str(tmp_path / "eye.mcap")]) == 0
     assert main(["calibrate", "reference-pixel", "--bench", str(eye), "--twin", str(twin), "--out", str(ref),
                  "--recording", str(tmp_path / "ref.mcap")]) == 0
     scenario = tmp_path / "scenario.toml"

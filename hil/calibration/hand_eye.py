@@ -118,7 +118,7 @@ def board_scatter(views: Sequence[View], tool_from_camera: np.ndarray,
 def solve(views: Sequence[View], board_points: np.ndarray) -> list[Solution]:
     """Every method's solution, the most consistent first (smallest board scatter; a failed method last)."""
     if len(views) < 3:
-        raise HandEyeError(f"{len(views)} usable views; hand-eye needs at least 3 (here {MIN_VIEWS})")
+        raise HandEyeError(f"{len(views)} usable views, at least {MIN_VIEWS} needed")
     r_g = [v.base_from_tool[:3, :3] for v in views]
     t_g = [v.base_from_tool[:3, 3].reshape(3, 1) for v in views]
     r_t = [v.camera_from_board[:3, :3] for v in views]

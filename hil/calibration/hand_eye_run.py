@@ -96,7 +96,9 @@ def run_hand_eye(bench: BenchConfig, recording: Path, *, travel_height: float, t
             reasons = "; ".join(f"{n}: {r}" for n, r in plan.refused[:3])
             raise HandEyeError(f"{len(plan.views)} safe views of the board at ({board.centre[0]:.3f}, "
                                f"{board.centre[1]:.3f}) m, at least {MIN_VIEWS} needed ({reasons})")
-        say(f"hand-eye: {len(plan.views)} views planned ({len(plan.refused)} candidates refused), "
+        for name, why in plan.refused:
+            say(f"hand-eye: candidate view {name} left out: {why}")
+        say(f"hand-eye: {len(plan.views)} views planned ({len(plan.refused)} candidates left out), "
             f"moving at {speed:.0%} of each joint's max velocity")
         for i, (name, q) in enumerate(plan.views, 1):
             cal.move(q)

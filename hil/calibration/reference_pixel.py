@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 import sys
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -21,7 +22,7 @@ import numpy as np
 from control.controllers import controller_class
 from control.kinematics import ToolPose
 from control.vision.pipeline import Detection
-from hil.calibration.session import SPEED_FRACTION, open_calibration_bench
+from hil.calibration.session import HOLD_S, SPEED_FRACTION, open_calibration_bench
 from hil.run.cameras import pinhole_model
 from hil.run.config import BenchConfig
 from hil.run.config_files import BenchConfigError
@@ -69,9 +70,11 @@ def _nearest(detections: list[Detection], prior: tuple[float, float]) -> Detecti
 
 
 def run_reference_pixel(bench: BenchConfig, recording: Path, *, controller: str, twin: BenchConfig | None = None,
-                        speed: float = SPEED_FRACTION) -> ReferencePixel:
+                        speed: float = SPEED_FRACTION, in_place: Callable[[], None] = lambda: None) -> ReferencePixel:
     """Find the reference pixel of `bench` with `controller`'s travel height and shape detector (on a twin,
-    a sphere centred under the jaws at the ready pose's x, y). `ObjectNotSeen` when no frame shows an object."""
+    a sphere centred under the jaws at the ready pose's x, y). `in_place()` is called once the arm holds at
+    Z_move with its jaws open (the operator centres the object then; the arm keeps holding on the wall
+    clock meanwhile). `ObjectNotSeen` when no frame shows an object."""
     cls = controller_class(controller)
     ready = bench.arm.ready
     pose = ToolPose(ready.x, ready.y, float(cls.travel_height), ready.yaw)
@@ -87,6 +90,8 @@ def run_reference_pixel(bench: BenchConfig, recording: Path, *, controller: str,
         if "gripper" in bench.driver:
             cal.loop.act(cal.loop.q_cmd.copy(), "open")
             cal.hold(0.5)
+        cal.loop.hold_while(in_place)
+        cal.hold(HOLD_S)
         for frame in cal.frames(FRAMES):
             det = _nearest(detector(frame.image), bench.reference_pixel)
             if det is not None:

@@ -24,6 +24,7 @@ def add_parser(sub: Any) -> None:
 
 def run_cli(args: argparse.Namespace) -> int:
     """Find the reference pixel, print it, write it; the exit code."""
+    from control.vision.classifier import ModelError
     from drivers.errors import BenchFault
     from hil.calibration.bench_file import (
         GRIPPER_TABLE,
@@ -46,12 +47,19 @@ def run_cli(args: argparse.Namespace) -> int:
     if not recording.parent.is_dir():
         raise BenchConfigError(f"--recording {recording}: no such directory {recording.parent}")
     ready = bench.arm.ready
-    confirm([f"reference-pixel: the arm moves to ({ready.x:.3f}, {ready.y:.3f}) m at Z_move {z_move:.3f} m "
-             "and opens its jaws.",
-             "reference-pixel: centre an object on the table between the open jaws (below the tool point), "
-             "nothing else in view."], args.yes or bench.emulated)
+    skip = args.yes or bench.emulated
+    confirm([f"reference-pixel: the arm moves to ({ready.x:.3f}, {ready.y:.3f}) m at Z_move {z_move:.3f} m at "
+             "25% of each joint's max velocity and opens its jaws; keep clear of it."], skip)
+
+    def in_place() -> None:
+        confirm(["reference-pixel: centre an object on the table between the open jaws (below the tool point), "
+                 "nothing else in view."], skip)
+
     try:
-        found = run_reference_pixel(bench, recording, controller=controller, twin=twin)
+        found = run_reference_pixel(bench, recording, controller=controller, twin=twin, in_place=in_place)
+    except ModelError as exc:
+        print(f"hil calibrate reference-pixel: {exc}", file=sys.stderr)
+        return 2
     except PoseRefused as exc:
         print(f"hil calibrate reference-pixel: refused: {exc}", file=sys.stderr)
         return 1
