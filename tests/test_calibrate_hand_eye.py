@@ -10,6 +10,9 @@ from __future__ import annotations
 
 import math
 import re
+import signal
+import subprocess
+import sys
 import tomllib
 from pathlib import Path
 
@@ -32,9 +35,10 @@ from hil.calibration.session import PoseRefused, open_calibration_bench
 from hil.calibration.table_board import TableBoard
 from hil.cli import main
 from hil.run.cameras import DEFAULT_OBJECT_TOP, gripper_mount, pinhole_model
-from hil.run.config import load_bench
-from hil.run.config_files import builtin_config
+from hil.run.config import load_bench, load_scenario
+from hil.run.config_files import builtin_config, set_toml_values
 from recordings import read_recording
+from sim_backends.workcell import dump_workcell
 from sim_backends.workcell.render import render
 from tests.calibration_benches import TRUE_ABOVE, TRUE_BEHIND, bench_pair
 
@@ -181,6 +185,54 @@ def test_a_camera_tilted_on_the_tool_is_found_and_refused_with_exit_1(
     assert re.search(r"hil calibrate hand-eye: refused: the camera is tilted 4\.\d deg .*(at most 3 deg each).*"
                      r"looks straight along the tool axis", captured.err.strip().splitlines()[-1])
     assert not out.exists()
+
+
+def test_hand_eye_through_the_twins_real_transports(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """`hil emulate bench`'s twin built from the truth (the card on a pty, MJPEG cameras, the world on the wall
+    clock) with the board on its table (a work-cell file's [[markers]]); the uncalibrated bench file made
+    physical points at it. A short run: 8 views at full speed."""
+    from hil.emulated.twin import BenchTwin
+
+    bench, twin_file = bench_pair(tmp_path, "pulse_card_5dof.toml")
+    cell, scenario = tmp_path / "cell.toml", tmp_path / "scenario.toml"
+    cell.write_text(dump_workcell(calibration_cell(TableBoard(centre=BOARD_CENTRE))))
+    scenario.write_text(f'[scenario]\nworkcell = "{cell}"\n')
+    out = tmp_path / "calibrated.toml"
+    with BenchTwin(load_bench(twin_file), load_scenario(scenario)) as twin:
+        physical = tmp_path / "physical.toml"
+        physical.write_text(set_toml_values(bench.read_text(), {
+            "bench": {"kind": "physical", "device": twin.device_path, "clock": "realtime"},
+            **{f"bench.cameras.{name}": {"source": twin.camera_url(name)} for name in ("overhead", "gripper")}}))
+        code = main(["calibrate", "hand-eye", "--bench", str(physical), "--yes", "--out", str(out), "--views", "8",
+                     "--speed", "1.0", "--recording", str(tmp_path / "eye.mcap")])
+    assert code == 0, capsys.readouterr().err
+    calibrated = load_bench(out)
+    assert calibrated.gripper_behind is not None
+    assert abs(calibrated.gripper_above - TRUE_ABOVE) < 0.001
+    assert abs(calibrated.gripper_behind - TRUE_BEHIND) < 0.001
+    assert calibrated.kind == "physical"  # the file calibrated is the physical one, its other keys kept
+
+
+def test_ctrl_c_stops_the_arm_and_exits_130(tmp_path: Path) -> None:
+    """SIGINT to `hil calibrate hand-eye` in the middle of its views: exit code 130, one line, nothing written."""
+    bench, twin = bench_pair(tmp_path, "pulse_card_5dof.toml")
+    out = tmp_path / "out.toml"
+    proc = subprocess.Popen([sys.executable, "-m", "hil", "calibrate", "hand-eye", "--bench", str(bench), "--twin",
+                             str(twin), "--out", str(out), "--recording", str(tmp_path / "cut.mcap")],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    assert proc.stderr is not None
+    lines = []
+    for line in proc.stderr:
+        lines.append(line)
+        if "view 2/" in line:
+            proc.send_signal(signal.SIGINT)
+            break
+    rest = proc.communicate(timeout=60)[1]
+    assert proc.returncode == 130, "".join(lines) + rest
+    assert rest.strip().splitlines()[-1] == "hil calibrate: interrupted"
+    assert not out.exists()
+    events = [m.message.message for m in read_recording(tmp_path / "cut.mcap").messages["/events"]]
+    assert any(e.startswith("interrupted (Ctrl-C); ") for e in events), events
 
 
 # --- the poses: never an unreachable or table-colliding one -----------------------------------------------------
