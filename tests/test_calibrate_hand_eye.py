@@ -70,6 +70,8 @@ def test_hand_eye_on_the_twin_recovers_the_mount_within_1_mm_and_0_2_deg(
     for method in ("TSAI", "PARK", "HORAUD", "ANDREFF", "DANIILIDIS"):
         assert f"method {method}: board scatter" in printed
     assert "<- chosen" in printed
+    errors = re.search(r"twin truth: .* error ([\d.]+) mm above, ([\d.]+) mm behind", printed)
+    assert errors and float(errors.group(1)) < 1.0 and float(errors.group(2)) < 1.0, printed
     values = tomllib.loads(out.read_text())["bench"]["cameras"]["gripper"]
     assert 0 <= values["mount_residual_mm"] < 1.0 and 0 <= values["mount_residual_deg"] < 0.5
 

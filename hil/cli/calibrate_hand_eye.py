@@ -43,6 +43,7 @@ def run_cli(args: argparse.Namespace) -> int:
     from hil.calibration.hand_eye_run import BOARD_CENTRE, judge, run_hand_eye
     from hil.calibration.session import PoseRefused
     from hil.calibration.table_board import TableBoard
+    from hil.run.cameras import twin_gripper_mount
     from hil.run.config import load_bench
     from hil.run.config_files import BenchConfigError
 
@@ -77,6 +78,12 @@ def run_cli(args: argparse.Namespace) -> int:
               f"twist {math.degrees(m.twist):+.3f} deg")
         print(f"residual: {result.best.scatter_m * 1e3:.3f} mm, {math.degrees(result.best.scatter_rad):.3f} deg over "
               f"{result.views} views ({len(result.skipped)} skipped), controller {controller} at Z_move {z_move:.3f} m")
+        if twin is not None:
+            true = twin_gripper_mount(twin, z_move)
+            tilt = math.degrees(math.hypot(*true.tilt))
+            print(f"twin truth: mount_above = {true.above:.5f} m, mount_behind = {true.behind:.5f} m, tilt "
+                  f"{tilt:.3f} deg: error {abs(m.above - true.above) * 1e3:.2f} mm above, "
+                  f"{abs(m.behind - true.behind) * 1e3:.2f} mm behind, {abs(math.degrees(m.tilt) - tilt):.3f} deg tilt")
         judge(result)
     except (HandEyeError, PoseRefused) as exc:
         print(f"hil calibrate hand-eye: refused: {exc}", file=sys.stderr)
