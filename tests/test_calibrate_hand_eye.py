@@ -30,7 +30,7 @@ from hil.calibration.hand_eye import (
     solve,
 )
 from hil.calibration.hand_eye_poses import SafetyChecks, candidates, plan_views
-from hil.calibration.hand_eye_run import BOARD_CENTRE, calibration_cell, run_hand_eye
+from hil.calibration.hand_eye_run import BOARD_CENTRE, calibration_cell, default_board_centre, run_hand_eye
 from hil.calibration.session import PoseRefused, open_calibration_bench
 from hil.calibration.table_board import TableBoard
 from hil.cli import main
@@ -40,7 +40,7 @@ from hil.run.config_files import builtin_config, set_toml_values
 from recordings import read_recording
 from sim_backends.workcell import dump_workcell
 from sim_backends.workcell.render import render
-from tests.calibration_benches import TRUE_ABOVE, TRUE_BEHIND, bench_pair
+from tests.calibration_benches import DISTORTION, TRUE_ABOVE, TRUE_BEHIND, bench_pair
 
 
 def _hand_eye(bench: Path, twin: Path, out: Path, *extra: str) -> int:
@@ -76,9 +76,12 @@ def test_hand_eye_on_the_twin_recovers_the_mount_within_1_mm_and_0_2_deg(
     assert 0 <= values["mount_residual_mm"] < 1.0 and 0 <= values["mount_residual_deg"] < 0.5
 
 
-def test_hand_eye_on_the_can_arm(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    """The CAN arm (CiA 402 drives over the emulated bus), a short run: the fewest views accepted."""
-    bench, twin = bench_pair(tmp_path, "can_5dof.toml")
+@pytest.mark.parametrize("name", ["can_5dof.toml", "can_ra605.toml"])
+def test_hand_eye_on_the_can_arms(tmp_path: Path, name: str) -> None:
+    """The CAN arms (CiA 402 drives over the emulated bus: the 5-DOF arm and the 6-DOF RA605, whose board lies
+    farther out with its ready pose), a short run of 8 views."""
+    bench, twin = bench_pair(tmp_path, name)
+    assert DISTORTION.split("\n")[0] in bench.read_text()
     out = tmp_path / "calibrated.toml"
     assert _hand_eye(bench, twin, out, "--views", "8") == 0
     calibrated = load_bench(out)
@@ -246,6 +249,8 @@ def test_the_plan_refuses_unreachable_and_low_views_and_keeps_only_checked_ones(
     checks = SafetyChecks(np.array([k.lower for k in links]), np.array([k.upper for k in links]), 0.21)
     mount = gripper_mount(bench, 0.30, DEFAULT_OBJECT_TOP)
     camera = pinhole_model(bench.gripper)
+    assert default_board_centre(bench) == BOARD_CENTRE  # 10 cm nearer the base than the ready pose
+    assert default_board_centre(load_bench(builtin_config("can_ra605.toml"))) == (0.30, 0.0)
     board = TableBoard(centre=BOARD_CENTRE)
     ready = arm.solve(arm.ready, np.zeros(5)).q
     plan = plan_views(arm, mount, camera, board, checks, ready, candidates(arm, mount, camera, board, ready), 99)

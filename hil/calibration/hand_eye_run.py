@@ -36,8 +36,20 @@ from hil.run.config_files import BenchConfigError
 from sim_backends.workcell import WorkCell
 from sim_backends.workcell.layout import DEFAULT_MARKERS
 
-#: the board's place on the table the views are planned for [m] (in front of the arm, in reach of every view)
+#: how much nearer the base [m] than the ready pose the board lies by default (every view then in reach)
+BOARD_BEFORE_READY = 0.10
+#: the built-in 5-DOF arms' board centre [m] (their ready pose is 0.30 m out)
 BOARD_CENTRE = (0.20, 0.0)
+
+
+def default_board_centre(bench: BenchConfig) -> tuple[float, float]:
+    """Where the board lies unless told [m]: `BOARD_BEFORE_READY` nearer the base than the ready pose."""
+    ready = bench.arm.ready
+    reach = math.hypot(ready.x, ready.y)
+    if reach <= BOARD_BEFORE_READY:
+        return (ready.x, ready.y)
+    scale = (reach - BOARD_BEFORE_READY) / reach
+    return (round(ready.x * scale, 4), round(ready.y * scale, 4))
 
 
 class BoardNeverSeen(BenchConfigError):
@@ -83,7 +95,7 @@ def run_hand_eye(bench: BenchConfig, recording: Path, *, travel_height: float, t
     """Calibrate the gripper camera's mount on `bench` (the board expected at `board`; on a twin it lies at
     `twin_board`, default the same). Raises `HandEyeError` when refused, `BoardNeverSeen` when no view
     shows the board, `BenchConfigError` on bad input, a `BenchFault` when a device fails."""
-    board = board or TableBoard(centre=BOARD_CENTRE)
+    board = board or TableBoard(centre=default_board_centre(bench))
     cell = calibration_cell(twin_board or board)
     matrix, dist = bench.gripper.matrix, bench.gripper.dist_coeffs
     found: list[View] = []

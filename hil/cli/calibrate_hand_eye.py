@@ -24,7 +24,8 @@ def add_parser(sub: Any) -> None:
     parser.add_argument("--speed", type=float, default=0.25, metavar="F",
                         help="the fraction of each joint's max_velocity the arm moves at (0.25)")
     parser.add_argument("--board-at", type=float, nargs=2, metavar=("X", "Y"),
-                        help="where the board's centre lies on the table [m] (default 0.20 0.0)")
+                        help="where the board's centre lies on the table [m] (default: 0.10 m nearer the base than "
+                             "[arm] ready, 0.20 0.0 on the built-in 5-DOF benches)")
     parser.set_defaults(func=run_cli)
 
 
@@ -40,7 +41,7 @@ def run_cli(args: argparse.Namespace) -> int:
         write_values,
     )
     from hil.calibration.hand_eye import MIN_VIEWS, HandEyeError
-    from hil.calibration.hand_eye_run import BOARD_CENTRE, judge, run_hand_eye
+    from hil.calibration.hand_eye_run import default_board_centre, judge, run_hand_eye
     from hil.calibration.session import PoseRefused
     from hil.calibration.table_board import TableBoard
     from hil.run.cameras import twin_gripper_mount
@@ -58,7 +59,8 @@ def run_cli(args: argparse.Namespace) -> int:
     recording = args.recording or target.with_name(f"{target.stem}.hand-eye.mcap")
     if not recording.parent.is_dir():
         raise BenchConfigError(f"--recording {recording}: no such directory {recording.parent}")
-    board = TableBoard(centre=tuple(args.board_at) if args.board_at else BOARD_CENTRE)  # type: ignore[arg-type]
+    centre = (args.board_at[0], args.board_at[1]) if args.board_at else default_board_centre(bench)
+    board = TableBoard(centre=centre)
     w, h = board.extent
     confirm([f"hand-eye: clear the table and lay the board flat on it, centred at ({board.centre[0]:.3f}, "
              f"{board.centre[1]:.3f}) m, rows along the arm's y axis: a {board.size[0]}x{board.size[1]} grid of "
