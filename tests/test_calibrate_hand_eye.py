@@ -265,6 +265,10 @@ def test_the_plan_refuses_unreachable_and_low_views_and_keeps_only_checked_ones(
         assert checks.problem(arm, mount, q) == "" and checks.path_problem(arm, mount, here, q) == ""
         assert forward(arm.dh, q)[2, 3] >= 0.21
         here = q
+    short = plan_views(arm, mount, camera, board, checks, ready, candidates(arm, mount, camera, board, ready), 6)
+    assert len(short.views) == 6 and sum("not needed" in r for _n, r in short.refused) == len(plan.views) - 6
+    for (_a, qa), (_b, qb) in zip([("ready", ready), *short.views], short.views, strict=False):
+        assert checks.path_problem(arm, mount, qa, qb) == ""  # the paths of the views kept, not of the full plan
     far = TableBoard(centre=(0.9, 0.0))  # out of reach: every candidate refused, nothing to visit
     pool = candidates(arm, mount, camera, far, ready)
     assert plan_views(arm, mount, camera, far, checks, ready, pool, 99).views == []

@@ -171,9 +171,11 @@ def candidates(arm: ArmModel, mount: GripperCameraMount, camera: PinholeCamera, 
 
 
 def plan_views(arm: ArmModel, mount: GripperCameraMount, camera: PinholeCamera, board: TableBoard,
-               checks: SafetyChecks, start: np.ndarray, pool: Sequence[Candidate], count: int) -> ViewPlan:
-    """Up to `count` views of `pool` that pass every check, in visiting order from joints `start` (each next
-    view the nearest in joint space whose path there is safe); the refused ones with their reasons."""
+               checks: SafetyChecks, start: np.ndarray, pool: Sequence[Candidate],
+               count: int | None = None) -> ViewPlan:
+    """The views of `pool` that pass every check (at most `count`, spread evenly over the pool's order; None:
+    all), in visiting order from joints `start` (each next view the nearest in joint space whose path there is
+    safe); the refused ones with their reasons."""
     plan = ViewPlan()
     usable: list[tuple[str, np.ndarray]] = []
     for c in pool:
@@ -185,8 +187,13 @@ def plan_views(arm: ArmModel, mount: GripperCameraMount, camera: PinholeCamera, 
             plan.refused.append((c.name, why))
         else:
             usable.append((c.name, c.q))
+    if count is not None and count < len(usable):
+        keep = set(np.linspace(0, len(usable) - 1, count).round().astype(int).tolist())
+        plan.refused += [(name, f"not needed (at most {count} views)") for i, (name, _q) in enumerate(usable)
+                         if i not in keep]
+        usable = [v for i, v in enumerate(usable) if i in keep]
     here = np.asarray(start, dtype=float)
-    while usable and len(plan.views) < count:
+    while usable:
         usable.sort(key=lambda v: float(np.max(np.abs(v[1] - here))))
         for i, (name, q) in enumerate(usable):
             why = checks.path_problem(arm, mount, here, q)

@@ -81,12 +81,7 @@ def plan_for(bench: BenchConfig, board: TableBoard, travel_height: float, start:
     mount = gripper_mount(bench, travel_height, DEFAULT_OBJECT_TOP)
     camera = pinhole_model(bench.gripper)
     pool = candidates(bench.arm, mount, camera, board, start)
-    plan = plan_views(bench.arm, mount, camera, board, checks, start, pool, len(pool))
-    if count is not None and count < len(plan.views):  # spread over the usable ones, visited in the plan's order
-        keep = set(np.linspace(0, len(plan.views) - 1, count).round().astype(int).tolist())
-        plan.refused += [(n, "not needed (--views)") for i, (n, _q) in enumerate(plan.views) if i not in keep]
-        plan.views = [v for i, v in enumerate(plan.views) if i in keep]
-    return plan
+    return plan_views(bench.arm, mount, camera, board, checks, start, pool, count)
 
 
 def run_hand_eye(bench: BenchConfig, recording: Path, *, travel_height: float, twin: BenchConfig | None = None,
