@@ -17,7 +17,6 @@ import contextlib
 import math
 from collections.abc import Iterator
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
@@ -29,7 +28,7 @@ from hil.run.assembly import bench_supervisor, check_twin, stop_arm
 from hil.run.cameras import DEFAULT_OBJECT_TOP, gripper_mount, twin_gripper_mount
 from hil.run.clocks import LockstepClock, RealtimeClock
 from hil.run.config import BenchConfig
-from hil.run.loop import BenchLoop, BenchParts
+from hil.run.loop import BenchLoop, BenchParts, Injector
 from hil.run.plant import Plant, plant_class
 from hil.run.telemetry import Telemetry
 from recordings import Recorder
@@ -58,7 +57,7 @@ class CalibrationBench:
         self.bench, self.loop, self.plant, self.nominal, self.checks, self.speed = \
             bench, loop, plant, nominal, checks, speed
         self.commanded_min_z = math.inf
-        """The lowest tool point [m] over every command sent (what the supervisor let through)."""
+        """The lowest tool point [m] over the commands sent (each period's, as the supervisor let it through)."""
 
     @property
     def joints(self) -> np.ndarray:
@@ -109,7 +108,7 @@ class CalibrationBench:
         raise BenchFault("camera/gripper", f"{len(out)} fresh frames of {count} while the arm held still")
 
 
-def _act_hook(cal: list[CalibrationBench]) -> Any:
+def _act_hook(cal: list[CalibrationBench]) -> Injector:
     """A per-period hook that records the lowest tool point commanded (the calibration's safety record)."""
     def hook(_period: int, _plant: Plant) -> None:
         if cal:
