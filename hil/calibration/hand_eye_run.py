@@ -98,7 +98,8 @@ def run_hand_eye(bench: BenchConfig, recording: Path, *, travel_height: float, t
     with open_calibration_bench(bench, cell, recording, "hand-eye", travel_height=travel_height, twin=twin,
                                 speed=speed) as cal:
         cal.move_to(bench.arm.ready)
-        plan = plan_for(bench, board, travel_height, cal.joints, cal.checks, views)
+        start = cal.joints  # planning and detecting while the arm holds (on the wall clock, every period commanded)
+        plan = cal.loop.hold_while(lambda: plan_for(bench, board, travel_height, start, cal.checks, views))
         if len(plan.views) < MIN_VIEWS:
             reasons = "; ".join(f"{n}: {r}" for n, r in plan.refused[:3])
             raise HandEyeError(f"{len(plan.views)} safe views of the board at ({board.centre[0]:.3f}, "
@@ -112,7 +113,7 @@ def run_hand_eye(bench: BenchConfig, recording: Path, *, travel_height: float, t
             frame = cal.frames(1)[0]
             tool = forward(bench.arm.dh, cal.joints)  # the measured joints, settled
             try:
-                pose = board.detect_pose(frame.image, matrix, dist)
+                pose = cal.loop.hold_while(lambda image=frame.image: board.detect_pose(image, matrix, dist))
             except BoardNotSeen as exc:
                 skipped.append((name, str(exc)))
                 say(f"hand-eye: view {i}/{len(plan.views)} ({name}): skipped, {exc}")

@@ -93,7 +93,7 @@ def run_reference_pixel(bench: BenchConfig, recording: Path, *, controller: str,
         cal.loop.hold_while(in_place)
         cal.hold(HOLD_S)
         for frame in cal.frames(FRAMES):
-            det = _nearest(detector(frame.image), bench.reference_pixel)
+            det = _nearest(cal.loop.hold_while(lambda image=frame.image: detector(image)), bench.reference_pixel)
             if det is not None:
                 found.append(det)
         if cal.plant.ground_truth:
