@@ -338,6 +338,19 @@ def test_the_solver_recovers_an_exact_mount_and_refuses_a_tilted_camera() -> Non
         check_mount(mount)
 
 
+def test_too_few_views_or_a_residual_too_high_are_refused() -> None:
+    views, points = _synthetic_views(_tilted(0.0))
+    with pytest.raises(HandEyeError, match="5 usable views, at least 6 needed"):
+        check_solution(solve(views[:5], points)[0], views[:5])
+    bumped = list(views)
+    moved = bumped[3].camera_from_board.copy()
+    moved[:3, 3] += (0.01, 0.0, 0.0)  # one view's board 1 cm off (a bumped board, a bad detection)
+    bumped[3] = View(bumped[3].base_from_tool, moved)
+    best = solve(bumped, points)[0]
+    with pytest.raises(HandEyeError, match=r"residual too high: the board scatters \d+\.\d+ mm"):
+        check_solution(best, bumped)
+
+
 def test_views_turning_about_one_axis_only_are_refused() -> None:
     views, points = _synthetic_views(_tilted(0.0), only_yaw=True)
     best = solve(views, points)[0]
