@@ -5,6 +5,9 @@ from __future__ import annotations
 
 import json
 import re
+import signal
+import subprocess
+import sys
 import tomllib
 from pathlib import Path
 
@@ -18,8 +21,7 @@ from hil.cli import main
 from hil.run.assembly import run_bench
 from hil.run.cameras import DEFAULT_OBJECT_TOP, gripper_mount, pinhole_model
 from hil.run.config import load_bench, load_scenario
-from hil.run.config_files import set_toml_values
-from sim_backends.workcell import SceneObject, WorkCell, dump_workcell
+from sim_backends.workcell import SceneObject, WorkCell
 from sim_backends.workcell.render import project_centroids
 from tests.calibration_benches import bench_pair
 
@@ -79,26 +81,28 @@ def test_hil_run_on_the_calibrated_bench_places_objects_on_the_twin(tmp_path: Pa
 
 
 def test_reference_pixel_through_the_twins_real_transports(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    """`hil emulate bench`'s twin (the card on a pty, MJPEG cameras, the world on the wall clock) built from the
-    truth, with a sphere under the ready pose; the physical bench file of the uncalibrated bench points at it."""
-    from hil.emulated.twin import BenchTwin
-
-    bench, twin_file = bench_pair(tmp_path)
-    ready = load_bench(bench).arm.ready
-    cell = tmp_path / "cell.toml"
-    cell.write_text(dump_workcell(WorkCell(objects=(SceneObject(TWIN_OBJECT.name, "sphere", "red",
-                                                                (ready.x, ready.y, 0.0), TWIN_OBJECT.size),))))
-    scenario = tmp_path / "scenario.toml"
-    scenario.write_text(f'[scenario]\nworkcell = "{cell}"\n')
-    with BenchTwin(load_bench(twin_file), load_scenario(scenario)) as twin:
-        physical = tmp_path / "physical.toml"
-        physical.write_text(set_toml_values(bench.read_text(), {
-            "bench": {"kind": "physical", "device": twin.device_path, "clock": "realtime"},
-            **{f"bench.cameras.{name}": {"source": twin.camera_url(name)} for name in ("overhead", "gripper")}}))
+    """`hil emulate bench --calibration reference-pixel` in its own process (the card on a pty, MJPEG cameras,
+    the world on the wall clock, a sphere under the ready pose), built from the truth; the physical bench
+    file it writes is calibrated through those transports."""
+    _bench, twin_file = bench_pair(tmp_path)
+    physical = tmp_path / "physical.toml"
+    twin = subprocess.Popen([sys.executable, "-m", "hil", "emulate", "bench", "--bench", str(twin_file),
+                             "--calibration", "reference-pixel", "--write-bench", str(physical)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert twin.stdout is not None
+        lines = [twin.stdout.readline() for _ in range(5)]
+        assert lines[3] == f"bench file: {physical}\n" and lines[4].startswith("emulated bench: 1 objects"), lines
         out = tmp_path / "calibrated.toml"
         code = main(["calibrate", "reference-pixel", "--bench", str(physical), "--yes", "--out", str(out),
                      "--recording", str(tmp_path / "ref.mcap")])
+        twin.send_signal(signal.SIGINT)
+        twin.communicate(timeout=20)
+    finally:
+        if twin.poll() is None:
+            twin.kill()
     assert code == 0, capsys.readouterr().err
     found, truth = _written_pixel(out), true_reference_pixel(twin_file)
     assert np.hypot(found[0] - truth[0], found[1] - truth[1]) < 1.0, (found, truth)
     assert "twin truth" not in capsys.readouterr().out  # a physical bench knows no truth
+    assert load_bench(out).kind == "physical"

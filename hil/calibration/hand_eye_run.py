@@ -75,6 +75,11 @@ def calibration_cell(board: TableBoard) -> WorkCell:
     return WorkCell(markers=(*DEFAULT_MARKERS, *board.markers()))
 
 
+def hand_eye_cell(bench: BenchConfig) -> WorkCell:
+    """The twin's table for `bench`'s hand-eye calibration: the board at its default place."""
+    return calibration_cell(TableBoard(centre=default_board_centre(bench)))
+
+
 def plan_for(bench: BenchConfig, board: TableBoard, travel_height: float, start: np.ndarray,
              checks: SafetyChecks, count: int | None) -> ViewPlan:
     """The views of `board` the bench may visit from `start` (at most `count`: every usable one for None)."""

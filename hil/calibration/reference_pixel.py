@@ -69,6 +69,13 @@ def _nearest(detections: list[Detection], prior: tuple[float, float]) -> Detecti
     return min(objects, key=lambda d: math.hypot(d.centroid[0] - prior[0], d.centroid[1] - prior[1]))
 
 
+def reference_cell(bench: BenchConfig) -> WorkCell:
+    """The twin's table for the reference pixel: `TWIN_OBJECT` centred under the ready pose, nothing else."""
+    ready = bench.arm.ready
+    return WorkCell(objects=(SceneObject(TWIN_OBJECT.name, TWIN_OBJECT.kind, TWIN_OBJECT.colour,
+                                         (ready.x, ready.y, 0.0), TWIN_OBJECT.size),))
+
+
 def run_reference_pixel(bench: BenchConfig, recording: Path, *, controller: str, twin: BenchConfig | None = None,
                         speed: float = SPEED_FRACTION, in_place: Callable[[], None] = lambda: None) -> ReferencePixel:
     """Find the reference pixel of `bench` with `controller`'s travel height and shape detector (on a twin,
@@ -78,9 +85,8 @@ def run_reference_pixel(bench: BenchConfig, recording: Path, *, controller: str,
     cls = controller_class(controller)
     ready = bench.arm.ready
     pose = ToolPose(ready.x, ready.y, float(cls.travel_height), ready.yaw)
-    obj = SceneObject(TWIN_OBJECT.name, TWIN_OBJECT.kind, TWIN_OBJECT.colour, (ready.x, ready.y, 0.0),
-                      TWIN_OBJECT.size)
-    cell = WorkCell(objects=(obj,))
+    cell = reference_cell(bench)
+    obj = cell.objects[0]
     detector = load_detector(bench, cls, sys.stderr, plant_class(bench.kind).trains_missing_model)
     found: list[Detection] = []
     truth = None

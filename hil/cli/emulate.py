@@ -45,6 +45,10 @@ def add_parser(sub: Any) -> None:
     emulate.add_argument("--faults", type=Path, metavar="PLAN.toml",
                          help="bench: a fault plan (a [faults] table, as `hil run --faults`): its wire faults and its "
                               "faults at periods on the twin's clock")
+    emulate.add_argument("--calibration", choices=["hand-eye", "reference-pixel"],
+                         help="bench: set the table for a calibration rehearsal instead of the scenario's work cell "
+                              "(hand-eye: the ArUco board at its default place; reference-pixel: a sphere under the "
+                              "ready pose)")
     emulate.add_argument("--fps", type=arguments.fps, default=30.0, help="bench: camera frame rate (30)")
     emulate.add_argument("--write-bench", type=Path, metavar="OUT.toml",
                          help="bench: write a physical bench file pointing at the emulated devices")
@@ -64,7 +68,8 @@ def _emulate(args: Any) -> int:
         bench_cfg, scenario = load_bench(args.bench_file), load_scenario(args.scenario)
         return serve_bench(bench_cfg, scenario, seed=args.seed, fps=args.fps, write_bench=args.write_bench,
                            placements=args.placements, corrupt=args.corrupt, drop=args.drop,
-                           plan=None if args.faults is None else load_fault_plan(args.faults))
+                           plan=None if args.faults is None else load_fault_plan(args.faults),
+                           cell=_calibration_cell(args.calibration, bench_cfg))
     if args.device == "dynamixel":
         from hil.emulated.serve import serve_dynamixel
 
@@ -72,6 +77,19 @@ def _emulate(args: Any) -> int:
     from hil.emulated.serve import serve_pulse_card
 
     return serve_pulse_card(args.axes, args.mode, args.seed or 0, args.corrupt, args.drop)
+
+
+def _calibration_cell(procedure: str | None, bench: Any) -> Any:
+    """The table a calibration rehearsal needs (None: the scenario's work cell)."""
+    if procedure == "hand-eye":
+        from hil.calibration.hand_eye_run import hand_eye_cell
+
+        return hand_eye_cell(bench)
+    if procedure == "reference-pixel":
+        from hil.calibration.reference_pixel import reference_cell
+
+        return reference_cell(bench)
+    return None
 
 
 def _emulate_can(args: Any) -> int:

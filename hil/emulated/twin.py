@@ -36,6 +36,7 @@ from hil.run.tasks import make_workcell
 from sim_backends.emulated_arm import EmulatedArmError, EmulatorOptions, WireFaults, make_emulated_arm
 from sim_backends.mjpeg_camera import MjpegCameraServer
 from sim_backends.workcell import WorkCell
+from sim_backends.workcell.layout import DEFAULT_MARKERS
 from sim_backends.workcell.render import overhead_camera_pose, render
 
 
@@ -44,9 +45,10 @@ class BenchTwin:
 
     def __init__(self, bench: BenchConfig, scenario: ScenarioConfig, *, seed: int | None = None,
                  fps: float = 30.0, world_hz: float = 200.0, port: int = 0, faults: WireFaults | None = None,
-                 plan: FaultPlan | None = None) -> None:
+                 plan: FaultPlan | None = None, cell: WorkCell | None = None) -> None:
         """`plan`'s faults at periods are applied on the twin's clock (period x the bench's period after
-        start); its camera faults are refused (the MJPEG streams have none)."""
+        start); its camera faults are refused (the MJPEG streams have none). `cell`: the world's table
+        instead of the scenario's work cell (a calibration's: hil/calibration/)."""
         self.bench, self.scenario = bench, scenario
         self.pending = [] if plan is None else list(plan.at)
         for f in self.pending:
@@ -61,7 +63,7 @@ class BenchTwin:
             raise BenchConfigError(f"{bench.path}: {exc}") from None
         if plan is not None:
             plan.check(self.emulator.FAULTS, self.emulator.joint_names)
-        self.cell = make_workcell(scenario, self.seed)
+        self.cell = cell if cell is not None else make_workcell(scenario, self.seed)
         self.world = self.cell.to_point_world()
         self.lock = threading.Lock()
         self.arm = bench.arm.dh
@@ -168,7 +170,7 @@ class BenchTwin:
 
 def serve_bench(bench: BenchConfig, scenario: ScenarioConfig, *, seed: int | None, fps: float,
                 write_bench: Path | None, placements: Path | None, corrupt: float = 0.0, drop: float = 0.0,
-                plan: FaultPlan | None = None) -> int:
+                plan: FaultPlan | None = None, cell: WorkCell | None = None) -> int:
     """`hil emulate bench`: print the device and camera URLs, serve until SIGINT/SIGTERM, report placements.
     `plan` (`--faults PLAN.toml`) adds its wire faults to `corrupt`/`drop` (the larger of each) and its
     faults at periods on the twin's clock."""
@@ -179,7 +181,7 @@ def serve_bench(bench: BenchConfig, scenario: ScenarioConfig, *, seed: int | Non
     with contextlib.ExitStack() as stack:
         # the stand-in for hardware answers like hardware: on the real-time scheduler where allowed
         print(f"emulated bench: {stack.enter_context(realtime_priority())}", file=sys.stderr, flush=True)
-        twin = BenchTwin(bench, scenario, seed=seed, fps=fps, faults=faults, plan=plan)
+        twin = BenchTwin(bench, scenario, seed=seed, fps=fps, faults=faults, plan=plan, cell=cell)
         return _serve(twin, fps, write_bench, placements)
 
 
@@ -194,6 +196,8 @@ def _serve(twin: BenchTwin, fps: float, write_bench: Path | None, placements: Pa
             write_bench.write_text(twin.physical_bench_text())
             print(f"bench file: {write_bench}")
         targets = f", {len(twin.cell.targets)} targets" if twin.cell.targets else ""
+        markers = len(twin.cell.markers) - len(DEFAULT_MARKERS)
+        targets += f", {markers} board markers" if markers > 0 else ""
         print(f"emulated bench: {len(twin.cell.objects)} objects{targets}, seed {twin.seed}, cameras at {fps:g} fps; "
               "Ctrl-C stops it", flush=True)
         stopped.wait()
