@@ -62,7 +62,7 @@ def _assert_recovers_truth(gripper: object) -> None:
 def test_board_specs_parse_and_bad_ones_say_what_is_wrong() -> None:
     charuco = parse_board("charuco:7x5:0.03:0.022")
     assert (charuco.kind, charuco.squares, charuco.square, charuco.marker, charuco.dictionary) == \
-        ("charuco", (7, 5), 0.03, 0.022, "DICT_4X4_50")
+        ("charuco", (7, 5), 0.03, 0.022, "DICT_5X5_100")
     chess = parse_board("chessboard:9x6:0.025")
     assert chess.squares == (10, 7) and chess.size == pytest.approx((0.25, 0.175))
     assert len(Board(charuco).corners) == 6 * 4 and len(Board(chess).corners) == 9 * 6
@@ -282,14 +282,14 @@ def test_a_board_never_seen_is_one_line_and_exit_2(tmp_path: Path, capsys: pytes
     banner, error = err.strip().splitlines()  # what the command does, then why it stopped
     assert banner.startswith("hil calibrate camera: gripper (camera http://127.0.0.1:")
     assert error == (
-        "hil calibrate camera: the board charuco:7x5:0.03:0.022:DICT_4X4_50 was never seen in 12 frames of the "
+        "hil calibrate camera: the board charuco:7x5:0.03:0.022:DICT_5X5_100 was never seen in 12 frames of the "
         f"gripper camera (camera {server.url('gripper')}): is it the board printed, and in view?")
 
 
 def test_a_bad_calibration_board_for_the_twin_is_exit_2(capsys: pytest.CaptureFixture[str]) -> None:
-    assert main(["emulate", "bench", "--calibration-board", "charuco:7x5:0.03:0.05"]) == 2
+    assert main(["emulate", "bench", "--calibration", "camera", "--board", "charuco:7x5:0.03:0.05"]) == 2
     assert capsys.readouterr().err.strip().splitlines() == [
-        "hil emulate: --calibration-board charuco:7x5:0.03:0.05: the marker (0.05 m) must be smaller than the "
+        "hil emulate: --board charuco:7x5:0.03:0.05: the marker (0.05 m) must be smaller than the "
         "square (0.03 m)"]
 
 

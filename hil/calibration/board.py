@@ -3,7 +3,8 @@
 Two kinds, named as on the command line:
 
 - `charuco:COLSxROWS:SQUARE:MARKER[:DICT]`: a ChArUco board of COLS x ROWS squares (OpenCV's
-  `CharucoBoard` size), square and marker sides in metres, an ArUco dictionary (default DICT_4X4_50).
+  `CharucoBoard` size), square and marker sides in metres, an ArUco dictionary (default DICT_5X5_100: not the
+  table markers' DICT_4X4_50, whose ids 0-3 in the overhead camera's view would be taken for the board's).
   Corners are found with `cv2.aruco.CharucoDetector`, so a partly visible board still counts.
 - `chessboard:COLSxROWS:SQUARE`: a chessboard of COLS x ROWS *inner* corners (OpenCV's `patternSize`,
   e.g. 9x6 for the classic 10 x 7 squares board), found with `cv2.findChessboardCorners` and refined
@@ -29,6 +30,10 @@ class BoardSpecError(ValueError):
 _FORMS = "charuco:COLSxROWS:SQUARE:MARKER[:DICT] or chessboard:COLSxROWS:SQUARE (sizes in metres)"
 
 
+DEFAULT_DICTIONARY = "DICT_5X5_100"
+"""The ChArUco board's markers unless the spec names a dictionary: not the table markers' DICT_4X4_50 (ids 0-3
+lie in the overhead camera's view, and CharucoDetector would take them for the board's own ids 0-3)."""
+
 @dataclass(frozen=True)
 class BoardSpec:
     """A calibration board: its kind, size (squares for ChArUco, inner corners for a chessboard), square and
@@ -39,7 +44,7 @@ class BoardSpec:
     rows: int
     square: float
     marker: float = 0.0
-    dictionary: str = "DICT_4X4_50"
+    dictionary: str = "DICT_5X5_100"
 
     def __str__(self) -> str:
         if self.kind == "charuco":
@@ -95,7 +100,7 @@ def parse_board(spec: str) -> BoardSpec:
     if marker >= square:
         raise BoardSpecError(f"--board {spec}: the marker ({marker:g} m) must be smaller than the square "
                              f"({square:g} m)")
-    dictionary = parts[4].upper() if len(parts) == 5 else "DICT_4X4_50"
+    dictionary = parts[4].upper() if len(parts) == 5 else DEFAULT_DICTIONARY
     if not dictionary.startswith("DICT_") or not hasattr(cv2.aruco, dictionary):
         raise BoardSpecError(f"--board {spec}: unknown ArUco dictionary {dictionary!r} (e.g. DICT_4X4_50)")
     size = cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, dictionary)).bytesList.shape[0]

@@ -2,7 +2,7 @@
 the bench file.
 
 Frames come from the bench's camera: on a physical bench its configured `source` (a device, a video file, or
-the twin's MJPEG stream: `hil emulate bench --calibration-board ... --write-bench`), on an emulated bench the
+the twin's MJPEG stream: `hil emulate bench --calibration camera --board ... --write-bench`), on an emulated bench the
 rendered camera with a scripted person moving the board (`--motion`), through the bench file's intrinsics,
 distortion and mount. Only frames that add coverage are kept (a text map on stderr shows it growing); the
 calibration is refused, naming the missing view, when it would be poorly conditioned. The result goes to a copy
@@ -24,7 +24,7 @@ from typing import Any
 
 from hil.calibration.coverage import Coverage
 
-#: the default board: a 7 x 5 squares ChArUco board, 30 mm squares, 22 mm DICT_4X4_50 markers
+#: the default board: a 7 x 5 squares ChArUco board, 30 mm squares, 22 mm DICT_5X5_100 markers
 DEFAULT_BOARD = "charuco:7x5:0.03:0.022"
 
 

@@ -45,14 +45,18 @@ def add_parser(sub: Any) -> None:
     emulate.add_argument("--faults", type=Path, metavar="PLAN.toml",
                          help="bench: a fault plan (a [faults] table, as `hil run --faults`): its wire faults and its "
                               "faults at periods on the twin's clock")
+    emulate.add_argument("--calibration", choices=["camera", "hand-eye", "reference-pixel"],
+                         help="bench: set the twin up to rehearse a calibration (`hil calibrate ...`): camera: a "
+                              "person moves --board in front of --board-camera; hand-eye: the ArUco board on the "
+                              "table; reference-pixel: a sphere under the ready pose")
     emulate.add_argument("--fps", type=arguments.fps, default=30.0, help="bench: camera frame rate (30)")
     emulate.add_argument("--write-bench", type=Path, metavar="OUT.toml",
                          help="bench: write a physical bench file pointing at the emulated devices")
     emulate.add_argument("--placements", type=Path, metavar="OUT.json",
                          help="bench: on exit, write where each released object really went")
-    emulate.add_argument("--calibration-board", metavar="SPEC",
-                         help="bench: a person moves this board (as `hil calibrate camera --board`, e.g. "
-                              "charuco:7x5:0.03:0.022) in front of --board-camera, to rehearse the calibration")
+    emulate.add_argument("--board", metavar="SPEC",
+                         help="bench, --calibration camera: the board the person holds, as `hil calibrate camera "
+                              "--board` (default charuco:7x5:0.03:0.022)")
     emulate.add_argument("--board-camera", choices=["overhead", "gripper"], default="gripper",
                          help="bench: the camera the calibration board is held in front of (gripper)")
     emulate.add_argument("--board-motion", choices=["sweep", "flat", "corner"], default="sweep",
@@ -66,22 +70,26 @@ def _emulate(args: Any) -> int:
     if args.device == "bench":
         from hil.emulated.twin import serve_bench
         from hil.run import load_bench, load_scenario
+        from hil.run.config_files import BenchConfigError
         from hil.run.fault_plan import load_fault_plan
 
         board = None
-        if args.calibration_board is not None:
+        if args.board is not None and args.calibration != "camera":
+            raise BenchConfigError("--board is the board of a camera calibration's rehearsal: add --calibration camera")
+        if args.calibration == "camera":
             from hil.calibration.board import Board, BoardSpecError, parse_board
-            from hil.run.config_files import BenchConfigError
+            from hil.cli.calibrate_camera import DEFAULT_BOARD
 
             try:
-                board = Board(parse_board(args.calibration_board))
+                board = Board(parse_board(args.board or DEFAULT_BOARD))
             except BoardSpecError as exc:
-                raise BenchConfigError(str(exc).replace("--board", "--calibration-board", 1)) from None
+                raise BenchConfigError(str(exc)) from None
         bench_cfg, scenario = load_bench(args.bench_file), load_scenario(args.scenario)
         return serve_bench(bench_cfg, scenario, seed=args.seed, fps=args.fps, write_bench=args.write_bench,
                            placements=args.placements, corrupt=args.corrupt, drop=args.drop,
                            plan=None if args.faults is None else load_fault_plan(args.faults), board=board,
-                           board_camera=args.board_camera, board_motion=args.board_motion)
+                           board_camera=args.board_camera, board_motion=args.board_motion,
+                           cell=_calibration_cell(args.calibration, bench_cfg))
     if args.device == "dynamixel":
         from hil.emulated.serve import serve_dynamixel
 
@@ -89,6 +97,19 @@ def _emulate(args: Any) -> int:
     from hil.emulated.serve import serve_pulse_card
 
     return serve_pulse_card(args.axes, args.mode, args.seed or 0, args.corrupt, args.drop)
+
+
+def _calibration_cell(procedure: str | None, bench: Any) -> Any:
+    """The table a calibration rehearsal needs (None: the scenario's work cell)."""
+    if procedure == "hand-eye":
+        from hil.calibration.hand_eye_run import hand_eye_cell
+
+        return hand_eye_cell(bench)
+    if procedure == "reference-pixel":
+        from hil.calibration.reference_pixel import reference_cell
+
+        return reference_cell(bench)
+    return None
 
 
 def _emulate_can(args: Any) -> int:

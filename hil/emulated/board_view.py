@@ -5,7 +5,7 @@ The board moves by a scripted, seeded motion (sim_backends/workcell/board_motion
 through the bench file's intrinsics and distortion (sim_backends/workcell/board_render.py) over what the
 camera sees of the work cell from where the bench mounts it. In process (an emulated bench) the frames
 follow the motion at the camera's frame rate on simulated time; in the twin (`hil emulate bench
---calibration-board`) the motion loops on the wall clock in the camera's MJPEG stream.
+--calibration camera`) the motion loops on the wall clock in the camera's MJPEG stream.
 """
 
 from __future__ import annotations

@@ -30,7 +30,7 @@ from hil.calibration.board import Board
 from hil.emulated.board_view import BoardView
 from hil.emulated.exported import export_device
 from hil.emulated.serve import until_signal
-from hil.run.cameras import DEFAULT_OBJECT_TOP, gripper_mount, pinhole_model
+from hil.run.cameras import DEFAULT_OBJECT_TOP, pinhole_model, twin_gripper_mount
 from hil.run.config import BenchConfig, ScenarioConfig
 from hil.run.config_files import BenchConfigError, set_toml_values
 from hil.run.fault_plan import CAMERA_FAULTS, UNPLUG, WIRE_FAULTS, FaultPlan
@@ -39,6 +39,7 @@ from hil.run.tasks import make_workcell
 from sim_backends.emulated_arm import EmulatedArmError, EmulatorOptions, WireFaults, make_emulated_arm
 from sim_backends.mjpeg_camera import MjpegCameraServer
 from sim_backends.workcell import WorkCell
+from sim_backends.workcell.layout import DEFAULT_MARKERS
 from sim_backends.workcell.render import overhead_camera_pose, render
 
 
@@ -48,11 +49,12 @@ class BenchTwin:
     def __init__(self, bench: BenchConfig, scenario: ScenarioConfig, *, seed: int | None = None,
                  fps: float = 30.0, world_hz: float = 200.0, port: int = 0, faults: WireFaults | None = None,
                  plan: FaultPlan | None = None, board: Board | None = None, board_camera: str = "gripper",
-                 board_motion: str = "sweep") -> None:
+                 board_motion: str = "sweep", cell: WorkCell | None = None) -> None:
         """`plan`'s faults at periods are applied on the twin's clock (period x the bench's period after
         start); its camera faults are refused (the MJPEG streams have none). With a calibration `board`, a
         person moves it in front of `board_camera` (`board_motion`, looping on the wall clock from start) for
-        rehearsing `hil calibrate camera`."""
+        rehearsing `hil calibrate camera`. `cell`: the world's table instead of the scenario's work cell (a
+        calibration's: hil/calibration/)."""
         self.bench, self.scenario = bench, scenario
         self.pending = [] if plan is None else list(plan.at)
         for f in self.pending:
@@ -67,7 +69,7 @@ class BenchTwin:
             raise BenchConfigError(f"{bench.path}: {exc}") from None
         if plan is not None:
             plan.check(self.emulator.FAULTS, self.emulator.joint_names)
-        self.cell = make_workcell(scenario, self.seed)
+        self.cell = cell if cell is not None else make_workcell(scenario, self.seed)
         self.world = self.cell.to_point_world()
         self.lock = threading.Lock()
         self.arm = bench.arm.dh
@@ -76,7 +78,7 @@ class BenchTwin:
             travel = controller_class(scenario.controller).travel_height
         except UnknownController as exc:
             raise BenchConfigError(f"{scenario.path}: scenario.controller: {exc}") from None
-        self.mount = gripper_mount(bench, travel, top)
+        self.mount = twin_gripper_mount(bench, travel, top)
         self.overhead_pose = overhead_camera_pose(bench.overhead_height, bench.overhead_above)
         rng_over, rng_grip = np.random.default_rng(self.seed), np.random.default_rng(self.seed + 1)
         over_cam, grip_cam = pinhole_model(bench.overhead), pinhole_model(bench.gripper)
@@ -183,10 +185,11 @@ class BenchTwin:
 def serve_bench(bench: BenchConfig, scenario: ScenarioConfig, *, seed: int | None, fps: float,
                 write_bench: Path | None, placements: Path | None, corrupt: float = 0.0, drop: float = 0.0,
                 plan: FaultPlan | None = None, board: Board | None = None, board_camera: str = "gripper",
-                board_motion: str = "sweep") -> int:
+                board_motion: str = "sweep", cell: WorkCell | None = None) -> int:
     """`hil emulate bench`: print the device and camera URLs, serve until SIGINT/SIGTERM, report placements.
     `plan` (`--faults PLAN.toml`) adds its wire faults to `corrupt`/`drop` (the larger of each) and its
-    faults at periods on the twin's clock; `board` (`--calibration-board`) is moved in front of `board_camera`."""
+    faults at periods on the twin's clock; `board` (`--calibration camera --board`) is moved in front of
+    `board_camera`."""
     wire = plan.wire(seed or 0) if plan is not None else None
     faults = WireFaults(corrupt=max(corrupt, wire.corrupt if wire else 0.0), drop=max(drop, wire.drop if wire else 0.0),
                         seed=wire.seed if wire else seed or 0, delay=wire.delay if wire else 0.0,
@@ -195,7 +198,7 @@ def serve_bench(bench: BenchConfig, scenario: ScenarioConfig, *, seed: int | Non
         # the stand-in for hardware answers like hardware: on the real-time scheduler where allowed
         print(f"emulated bench: {stack.enter_context(realtime_priority())}", file=sys.stderr, flush=True)
         twin = BenchTwin(bench, scenario, seed=seed, fps=fps, faults=faults, plan=plan, board=board,
-                         board_camera=board_camera, board_motion=board_motion)
+                         board_camera=board_camera, board_motion=board_motion, cell=cell)
         return _serve(twin, fps, write_bench, placements)
 
 
@@ -212,6 +215,8 @@ def _serve(twin: BenchTwin, fps: float, write_bench: Path | None, placements: Pa
         if twin.board_note:
             print(twin.board_note)
         targets = f", {len(twin.cell.targets)} targets" if twin.cell.targets else ""
+        markers = len(twin.cell.markers) - len(DEFAULT_MARKERS)
+        targets += f", {markers} board markers" if markers > 0 else ""
         print(f"emulated bench: {len(twin.cell.objects)} objects{targets}, seed {twin.seed}, cameras at {fps:g} fps; "
               "Ctrl-C stops it", flush=True)
         stopped.wait()

@@ -8,6 +8,7 @@ problem is one line naming the file, the key and what was expected (`ConfigFileE
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -20,7 +21,7 @@ from drivers import ConfigError, make_driver
 from drivers.config_schema import error_line
 from hil.run.arm_model import ArmModel, ArmModelError, arm_model
 from hil.run.builtin_files import DEFAULT_BENCH_FILE, DEFAULT_SCENARIO_FILE
-from hil.run.config_files import BenchConfigError, builtin_config, load_toml
+from hil.run.config_files import BenchConfigError, builtin_config, config_path, load_toml
 from hil.run.fault_plan import FaultPlan
 from hil.run.file_schemas import BUILTIN_WORKCELLS, BenchFile, Camera, ScenarioFile, Servo
 from sim_backends.workcell import WorkCellError, load_workcell
@@ -97,6 +98,8 @@ class BenchConfig:
     max_joint_step: float
     table_margin: float
     model: Path | None
+    gripper_twin_tilt: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    """A twin's gripper camera turned from the straight-down mount: a rotation vector [rad] (emulated_tilt_deg)."""
 
     @property
     def emulated(self) -> bool:
@@ -125,7 +128,7 @@ class ScenarioConfig:
 
 def load_bench(path: str | Path | None = None) -> BenchConfig:
     """Read and validate a bench file (None: the built-in default, `builtin_files.DEFAULT_BENCH_FILE`)."""
-    p = Path(path) if path is not None else builtin_config(DEFAULT_BENCH_FILE)
+    p = config_path(path) if path is not None else builtin_config(DEFAULT_BENCH_FILE)
     try:
         file = BenchFile.model_validate(load_toml(p))
     except ValidationError as exc:
@@ -139,6 +142,7 @@ def load_bench(path: str | Path | None = None) -> BenchConfig:
     except ArmModelError as exc:
         raise ConfigFileError(f"{p}: {exc}") from None
     bench, cams = file.bench, file.bench.cameras
+    tx, ty, tz = cams.gripper.emulated_tilt_deg
     return BenchConfig(
         path=p, driver=file.driver, arm=arm, kind=bench.kind, device=bench.device, clock=bench.clock,
         period_s=bench.period_s, overhead=_camera("overhead", cams.overhead), gripper=_camera("gripper", cams.gripper),
@@ -148,12 +152,13 @@ def load_bench(path: str | Path | None = None) -> BenchConfig:
         stale_after_s=cams.stale_after_s, max_joint_step=bench.limits.max_joint_step,
         table_margin=bench.limits.table_margin,
         model=Path(bench.vision.model).expanduser() if bench.vision.model else None,
+        gripper_twin_tilt=(math.radians(tx), math.radians(ty), math.radians(tz)),
     )
 
 
 def load_scenario(path: str | Path | None = None) -> ScenarioConfig:
     """Read and validate a scenario file (None: the built-in pick-and-place of the 8 objects)."""
-    p = Path(path) if path is not None else builtin_config(DEFAULT_SCENARIO_FILE)
+    p = config_path(path) if path is not None else builtin_config(DEFAULT_SCENARIO_FILE)
     context = {"controllers": _known_controllers(), "directory": p.parent}
     try:
         file = ScenarioFile.model_validate(load_toml(p), context=context)

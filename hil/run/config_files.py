@@ -20,6 +20,15 @@ def builtin_config(name: str) -> Path:
     return Path(str(resources.files("hil") / "configs" / name))
 
 
+def config_path(path: str | Path) -> Path:
+    """`path` as given, or, when no such file exists and it is a bare file name, the built-in file of that
+    name (`--bench dynamixel_5dof.toml` anywhere)."""
+    p = Path(path)
+    if not p.exists() and p.name == str(path) and builtin_config(p.name).is_file():
+        return builtin_config(p.name)
+    return p
+
+
 def load_toml(path: str | Path) -> dict[str, Any]:
     """Parse a TOML file; errors name the file and, for syntax errors, the line."""
     p = Path(path)
