@@ -65,9 +65,9 @@ def test_hil_run_on_the_calibrated_bench_places_objects_on_the_twin(tmp_path: Pa
     bench, twin = bench_pair(tmp_path)
     eye, ref = tmp_path / "hand_eye.toml", tmp_path / "calibrated.toml"
     assert main(["calibrate", "hand-eye", "--bench", str(bench), "--twin", str(twin), "--out", str(eye),
-                 "--views", "8", "--recording", str(tmp_path / "eye.mcap")]) == 0
+                 "--views", "8", "--speed", "1.0", "--recording", str(tmp_path / "eye.mcap")]) == 0
     assert main(["calibrate", "reference-pixel", "--bench", str(eye), "--twin", str(twin), "--out", str(ref),
-                 "--recording", str(tmp_path / "ref.mcap")]) == 0
+                 "--speed", "1.0", "--recording", str(tmp_path / "ref.mcap")]) == 0
     scenario = tmp_path / "scenario.toml"
     scenario.write_text('[scenario]\nworkcell = "default"\nseed = 0\ntasks = ["red_sphere", "green_cube"]\n')
     summary = tmp_path / "run.json"
@@ -94,8 +94,8 @@ def test_reference_pixel_through_the_twins_real_transports(tmp_path: Path, capsy
         lines = [twin.stdout.readline() for _ in range(5)]
         assert lines[3] == f"bench file: {physical}\n" and lines[4].startswith("emulated bench: 1 objects"), lines
         out = tmp_path / "calibrated.toml"
-        code = main(["calibrate", "reference-pixel", "--bench", str(physical), "--yes", "--out", str(out),
-                     "--recording", str(tmp_path / "ref.mcap")])
+        code = main(["calibrate", "reference-pixel", "--bench", str(physical), "--yes", "--speed", "1.0",
+                     "--out", str(out), "--recording", str(tmp_path / "ref.mcap")])
         twin.send_signal(signal.SIGINT)
         twin.communicate(timeout=20)
     finally:

@@ -281,3 +281,19 @@ def test_hil_run_with_a_bad_scenario_exits_2_with_one_line(tmp_path: Path,
     code, err = _run(["run", str(with_cell), "--out", str(out)], capsys)  # its work cell is checked up front
     assert code == 2 and err == [f"hil run: {cell}: boxes[0].incline: expected a number, got 'steep'"], err
     assert not out.exists()
+
+
+def test_a_built_in_bench_or_scenario_is_found_by_its_name_from_any_directory(tmp_path: Path,
+                                                                              monkeypatch: pytest.MonkeyPatch) -> None:
+    """`--bench dynamixel_5dof.toml` works outside the repository; a file of that name here wins; a name that is
+    neither stays a missing file."""
+    from hil.run.config_files import BenchConfigError
+
+    monkeypatch.chdir(tmp_path)
+    assert load_bench("dynamixel_5dof.toml").path == builtin_config("dynamixel_5dof.toml")
+    assert load_scenario("pick_place_default.toml") == load_scenario(None)
+    local = tmp_path / "dynamixel_5dof.toml"
+    local.write_text(builtin_config("pulse_card_5dof.toml").read_text())
+    assert load_bench("dynamixel_5dof.toml").path == Path("dynamixel_5dof.toml")
+    with pytest.raises(BenchConfigError, match=r"no_such_bench\.toml: no such file"):
+        load_bench("no_such_bench.toml")

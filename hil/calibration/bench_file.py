@@ -1,13 +1,14 @@
 """Writing a calibration's result into the bench file: comments and keys kept (tomlkit), re-validated.
 
 The result goes to a copy (`--out PATH`, default `<bench stem>.calibrated.toml` next to the bench
-file) or into the bench file itself (`--write`). The text written is read back through the bench
-file's schema before it replaces anything, so a calibration never leaves a file `hil run` refuses.
+file, in the working directory for a built-in one) or into the bench file itself (`--write`). The
+text written is read back through the bench file's schema before it replaces anything, so a
+calibration never leaves a file `hil run` refuses. The command-line options the procedures share
+are in hil/cli/calibrate.py.
 """
 
 from __future__ import annotations
 
-import argparse
 import os
 import sys
 import tempfile
@@ -22,33 +23,27 @@ from hil.run.config_files import BenchConfigError, set_toml_values
 GRIPPER_TABLE = "bench.cameras.gripper"
 
 
-def add_common_arguments(parser: argparse.ArgumentParser) -> None:
-    """The options every calibration procedure takes: the bench, where to write, the twin, the operator."""
-    parser.add_argument("--bench", type=Path, required=True, metavar="BENCH", help="the bench file to calibrate")
-    where = parser.add_mutually_exclusive_group()
-    where.add_argument("--out", type=Path, metavar="PATH",
-                       help="write the calibrated bench file here (default: <bench stem>.calibrated.toml next to it)")
-    where.add_argument("--write", action="store_true", help="write the result into the bench file itself")
-    parser.add_argument("--twin", type=Path, metavar="TRUTH.toml",
-                        help="emulated bench only: rehearse against a twin built from this bench file (its arm, "
-                             "cameras and mount are the truth the result is compared with)")
-    parser.add_argument("--controller", metavar="NAME",
-                        help="the controller whose travel height Z_move the bench runs at (default: the built-in "
-                             "scenario's)")
-    parser.add_argument("--recording", type=Path, metavar="RUN.mcap",
-                        help="record the calibration's motion and images here (default: next to the output)")
-    parser.add_argument("--yes", action="store_true", help="do not wait for Enter before the arm moves")
+def is_builtin(bench: Path) -> bool:
+    """True for a bench file shipped with the bench (hil/configs/): never written in place."""
+    from hil.run.builtin_files import DEFAULT_BENCH_FILE
+    from hil.run.config_files import builtin_config
+
+    return bench.resolve().parent == builtin_config(DEFAULT_BENCH_FILE).resolve().parent
 
 
 def output_path(bench: Path, out: Path | None, write: bool) -> Path:
-    """Where the result goes: `out`, the bench file itself (`write`) or `<stem>.calibrated.toml` next to it."""
+    """Where the result goes: `out`, the bench file itself (`write`; refused for a built-in one) or
+    `<stem>.calibrated.toml` next to it (in the working directory for a built-in bench file)."""
     if write:
+        if is_builtin(bench):
+            raise BenchConfigError(f"--write: {bench} is a built-in bench file; write a copy with --out")
         return bench
     if out is not None:
         if not out.parent.is_dir():
             raise BenchConfigError(f"--out {out}: no such directory {out.parent}")
         return out
-    return bench.with_name(f"{bench.stem}.calibrated.toml")
+    name = f"{bench.stem}.calibrated.toml"
+    return Path.cwd() / name if is_builtin(bench) else bench.with_name(name)
 
 
 def load_twin(bench: BenchConfig, twin: Path | None) -> BenchConfig | None:

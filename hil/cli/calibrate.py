@@ -3,11 +3,13 @@ reference-pixel), each writing its result into the bench file."""
 
 from __future__ import annotations
 
+import argparse
 from importlib import import_module
+from pathlib import Path
 from typing import Any
 
 #: the procedures' modules, in the order `hil calibrate --help` lists them
-PROCEDURES = ("calibrate_camera", "calibrate_hand_eye", "calibrate_reference_pixel")
+PROCEDURES = ("calibrate_camera", "calibrate_hand_eye", "calibrate_reference_pixel", "calibrate_board")
 
 
 def add_parser(sub: Any) -> None:
@@ -18,3 +20,24 @@ def add_parser(sub: Any) -> None:
                                           parser_class=type(calibrate))
     for name in PROCEDURES:
         import_module(f"hil.cli.{name}").add_parser(procedures)
+
+
+def add_arm_procedure_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of every procedure that moves the arm: the bench, where to write, the twin, the operator, the
+    speed."""
+    parser.add_argument("--bench", type=Path, required=True, metavar="BENCH", help="the bench file to calibrate")
+    where = parser.add_mutually_exclusive_group()
+    where.add_argument("--out", type=Path, metavar="PATH",
+                       help="write the calibrated bench file here (default: <bench stem>.calibrated.toml next to it)")
+    where.add_argument("--write", action="store_true", help="write the result into the bench file itself")
+    parser.add_argument("--twin", type=Path, metavar="TRUTH.toml",
+                        help="emulated bench only: rehearse against a twin built from this bench file (its arm, "
+                             "cameras and mount are the truth the result is compared with)")
+    parser.add_argument("--controller", metavar="NAME",
+                        help="the controller whose travel height Z_move the bench runs at (default: the built-in "
+                             "scenario's)")
+    parser.add_argument("--recording", type=Path, metavar="RUN.mcap",
+                        help="record the calibration's motion and images here (default: next to the output)")
+    parser.add_argument("--yes", action="store_true", help="do not wait for Enter before the arm moves")
+    parser.add_argument("--speed", type=float, default=0.25, metavar="F",
+                        help="the fraction of each joint's max_velocity the arm moves at (0.25)")

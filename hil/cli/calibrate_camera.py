@@ -126,15 +126,6 @@ def _progress(coverage: Coverage, frame: int, what: str) -> None:
         print(coverage.text_map(), file=sys.stderr, flush=True)
 
 
-def _out_path(args: Any, bench_path: Path, builtin: bool) -> Path | None:
-    if args.write:
-        return None if builtin else bench_path
-    if args.out is not None:
-        return args.out
-    name = f"{bench_path.stem}.calibrated.toml"
-    return Path.cwd() / name if builtin else bench_path.with_name(name)
-
-
 def _calibrate_camera(args: Any) -> int:
     from hil.run.config_files import BenchConfigError
 
@@ -150,9 +141,9 @@ def _calibrate(args: Any) -> int:
     from hil.calibration.board import Board, BoardSpecError, parse_board
     from hil.calibration.camera_intrinsics import calibrate, refusal
     from hil.calibration.camera_views import collect_views
-    from hil.run.builtin_files import DEFAULT_BENCH_FILE
+    from hil.calibration.bench_file import output_path, write_values
     from hil.run.config import load_bench
-    from hil.run.config_files import BenchConfigError, builtin_config, set_toml_values
+    from hil.run.config_files import BenchConfigError
 
     try:
         board = Board(parse_board(args.board))
@@ -164,12 +155,7 @@ def _calibrate(args: Any) -> int:
     if not args.max_rms > 0 or args.max_frames < 0 or not args.timeout > 0:
         return _fail("--max-rms and --timeout must be > 0, --max-frames >= 0")
     bench = load_bench(args.bench)
-    builtin = bench.path.resolve().parent == builtin_config(DEFAULT_BENCH_FILE).resolve().parent
-    out = _out_path(args, bench.path, builtin)
-    if out is None:
-        return _fail(f"--write: {bench.path} is a built-in bench file; write a copy with --out")
-    if not out.parent.is_dir():
-        return _fail(f"--out {out}: no such directory {out.parent}")
+    out = output_path(bench.path, args.out, args.write)
     cfg = bench.overhead if args.camera == "overhead" else bench.gripper
     size = (cfg.width, cfg.height)
     with contextlib.ExitStack() as stack:
@@ -207,15 +193,10 @@ def _calibrate(args: Any) -> int:
         return 1
     values = {"fx": round(result.fx, 3), "fy": round(result.fy, 3), "cx": round(result.cx, 3),
               "cy": round(result.cy, 3), "distortion": [round(float(k), 6) for k in result.distortion]}
-    text = set_toml_values(bench.path.read_text(), {f"bench.cameras.{args.camera}": values})
-    staged = out.with_name(f".{out.name}.tmp")
-    staged.write_text(text)
     try:  # only a bench file the bench accepts replaces anything
-        load_bench(staged)
+        write_values(bench.path, out, {f"bench.cameras.{args.camera}": values})
     except BenchConfigError as exc:
-        staged.unlink()
         print(f"hil calibrate camera: refused: the bench does not accept the result: {exc}", file=sys.stderr)
         return 1
-    staged.replace(out)
     print(f"bench file written: {out} ([bench.cameras.{args.camera}] fx, fy, cx, cy, distortion)")
     return 0

@@ -15,14 +15,12 @@ from typing import Any
 
 def add_parser(sub: Any) -> None:
     """Register `hil calibrate hand-eye`."""
-    from hil.calibration.bench_file import add_common_arguments
+    from hil.cli.calibrate import add_arm_procedure_arguments
 
     parser = sub.add_parser("hand-eye", help="the gripper camera's mount on the tool (cv2.calibrateHandEye): the "
                                              "arm views a board on the table from safe poses at reduced speed")
-    add_common_arguments(parser)
+    add_arm_procedure_arguments(parser)
     parser.add_argument("--views", type=int, metavar="N", help="visit at most N of the safe views (default: all)")
-    parser.add_argument("--speed", type=float, default=0.25, metavar="F",
-                        help="the fraction of each joint's max_velocity the arm moves at (0.25)")
     parser.add_argument("--board-at", type=float, nargs=2, metavar=("X", "Y"),
                         help="where the board's centre lies on the table [m] (default: 0.10 m nearer the base than "
                              "[arm] ready, 0.20 0.0 on the built-in 5-DOF benches)")
@@ -55,7 +53,7 @@ def run_cli(args: argparse.Namespace) -> int:
     bench = load_bench(args.bench)
     twin = load_twin(bench, args.twin)
     controller, z_move = travel_height(args.controller)
-    target = output_path(args.bench, args.out, args.write)
+    target = output_path(bench.path, args.out, args.write)
     recording = args.recording or target.with_name(f"{target.stem}.hand-eye.mcap")
     if not recording.parent.is_dir():
         raise BenchConfigError(f"--recording {recording}: no such directory {recording.parent}")
@@ -93,7 +91,7 @@ def run_cli(args: argparse.Namespace) -> int:
     except BenchFault as exc:
         print(f"hil calibrate hand-eye: stopped: {exc.device}: {exc.cause}", file=sys.stderr)
         return 1
-    write_values(args.bench, target, {GRIPPER_TABLE: {
+    write_values(bench.path, target, {GRIPPER_TABLE: {
         "mount_above": round(m.above, 5), "mount_behind": round(m.behind, 5),
         "mount_residual_mm": round(result.best.scatter_m * 1e3, 3),
         "mount_residual_deg": round(math.degrees(result.best.scatter_rad), 3)}})

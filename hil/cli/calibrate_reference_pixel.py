@@ -14,11 +14,11 @@ from typing import Any
 
 def add_parser(sub: Any) -> None:
     """Register `hil calibrate reference-pixel`."""
-    from hil.calibration.bench_file import add_common_arguments
+    from hil.cli.calibrate import add_arm_procedure_arguments
 
     parser = sub.add_parser("reference-pixel", help="the reference pixel X_ref: where an object centred between "
                                                     "the open jaws appears in the gripper camera at Z_move")
-    add_common_arguments(parser)
+    add_arm_procedure_arguments(parser)
     parser.set_defaults(func=run_cli)
 
 
@@ -39,24 +39,27 @@ def run_cli(args: argparse.Namespace) -> int:
     from hil.run.config import load_bench
     from hil.run.config_files import BenchConfigError
 
+    if not 0.01 <= args.speed <= 1.0:
+        raise BenchConfigError(f"--speed must be in [0.01, 1], got {args.speed}")
     bench = load_bench(args.bench)
     twin = load_twin(bench, args.twin)
     controller, z_move = travel_height(args.controller)
-    target = output_path(args.bench, args.out, args.write)
+    target = output_path(bench.path, args.out, args.write)
     recording = args.recording or target.with_name(f"{target.stem}.reference-pixel.mcap")
     if not recording.parent.is_dir():
         raise BenchConfigError(f"--recording {recording}: no such directory {recording.parent}")
     ready = bench.arm.ready
     skip = args.yes or bench.emulated
     confirm([f"reference-pixel: the arm moves to ({ready.x:.3f}, {ready.y:.3f}) m at Z_move {z_move:.3f} m at "
-             "25% of each joint's max velocity and opens its jaws; keep clear of it."], skip)
+             f"{args.speed:.0%} of each joint's max velocity and opens its jaws; keep clear of it."], skip)
 
     def in_place() -> None:
         confirm(["reference-pixel: centre an object on the table between the open jaws (below the tool point), "
                  "nothing else in view."], skip)
 
     try:
-        found = run_reference_pixel(bench, recording, controller=controller, twin=twin, in_place=in_place)
+        found = run_reference_pixel(bench, recording, controller=controller, twin=twin, in_place=in_place,
+                                    speed=args.speed)
     except ModelError as exc:
         print(f"hil calibrate reference-pixel: {exc}", file=sys.stderr)
         return 2
@@ -72,6 +75,6 @@ def run_cli(args: argparse.Namespace) -> int:
           f"Z_move {z_move:.3f} m")
     if found.truth is not None:
         print(f"twin truth: [{found.truth[0]:.2f}, {found.truth[1]:.2f}] px, error {found.error_px:.2f} px")
-    write_values(args.bench, target, {GRIPPER_TABLE: {"reference_pixel": [round(u, 2), round(v, 2)]}})
+    write_values(bench.path, target, {GRIPPER_TABLE: {"reference_pixel": [round(u, 2), round(v, 2)]}})
     print(f"written: {target} [{GRIPPER_TABLE}] reference_pixel (recording {recording})")
     return 0

@@ -22,7 +22,7 @@ def builtin_config(name: str) -> Path:
 
 def config_path(path: str | Path) -> Path:
     """`path` as given, or, when no such file exists and it is a bare file name, the built-in file of that
-    name (`--bench dynamixel_5dof.toml` anywhere)."""
+    name (`--bench NAME.toml` from any directory)."""
     p = Path(path)
     if not p.exists() and p.name == str(path) and builtin_config(p.name).is_file():
         return builtin_config(p.name)

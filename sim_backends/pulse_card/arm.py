@@ -101,7 +101,7 @@ class EmulatedPulseCardArm(EmulatedArm):
     @property
     def device(self) -> str:
         """What the driver opens: the card's pty slave, by its in-line URL in lockstep (`start`)."""
-        return self.emulator.inline_url if self.emulator.inline else self.emulator.device_path
+        return self.emulator.inline_url if self.emulator.mode == "lockstep" else self.emulator.device_path
 
     @property
     def lock(self) -> threading.RLock:
