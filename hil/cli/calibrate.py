@@ -4,6 +4,7 @@ reference-pixel), each writing its result into the bench file."""
 from __future__ import annotations
 
 import argparse
+from dataclasses import dataclass
 from importlib import import_module
 from pathlib import Path
 from typing import Any
@@ -41,3 +42,35 @@ def add_arm_procedure_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--yes", action="store_true", help="do not wait for Enter before the arm moves")
     parser.add_argument("--speed", type=float, default=0.25, metavar="F",
                         help="the fraction of each joint's max_velocity the arm moves at (0.25)")
+
+
+@dataclass(frozen=True)
+class ArmProcedure:
+    """What an arm-moving procedure's options resolve to: the bench, its twin (an in-process rehearsal), the
+    controller and its travel height Z_move [m], the bench file written and the recording of the motion."""
+
+    bench: Any
+    twin: Any
+    controller: str
+    z_move: float
+    target: Path
+    recording: Path
+
+
+def arm_procedure(args: argparse.Namespace, procedure: str) -> ArmProcedure:
+    """Check and resolve the shared options of `procedure` (its name names the default recording); a bad one
+    is a `BenchConfigError` (one line, exit 2)."""
+    from hil.calibration.bench_file import load_twin, output_path, travel_height
+    from hil.run.config import load_bench
+    from hil.run.config_files import BenchConfigError
+
+    if not 0.01 <= args.speed <= 1.0:
+        raise BenchConfigError(f"--speed must be in [0.01, 1], got {args.speed}")
+    bench = load_bench(args.bench)
+    twin = load_twin(bench, args.twin)
+    controller, z_move = travel_height(args.controller)
+    target = output_path(bench.path, args.out, args.write)
+    recording = args.recording or target.with_name(f"{target.stem}.{procedure}.mcap")
+    if not recording.parent.is_dir():
+        raise BenchConfigError(f"--recording {recording}: no such directory {recording.parent}")
+    return ArmProcedure(bench, twin, controller, z_move, target, recording)

@@ -30,33 +30,20 @@ def add_parser(sub: Any) -> None:
 def run_cli(args: argparse.Namespace) -> int:
     """Calibrate, print the result, write it; the exit code."""
     from drivers.errors import BenchFault
-    from hil.calibration.bench_file import (
-        GRIPPER_TABLE,
-        confirm,
-        load_twin,
-        output_path,
-        travel_height,
-        write_values,
-    )
+    from hil.calibration.bench_file import GRIPPER_TABLE, confirm, write_values
     from hil.calibration.hand_eye import MIN_VIEWS, HandEyeError
     from hil.calibration.hand_eye_run import default_board_centre, judge, run_hand_eye
     from hil.calibration.session import PoseRefused
     from hil.calibration.table_board import TableBoard
+    from hil.cli.calibrate import arm_procedure
     from hil.run.cameras import twin_gripper_mount
-    from hil.run.config import load_bench
     from hil.run.config_files import BenchConfigError
 
     if args.views is not None and args.views < MIN_VIEWS:
         raise BenchConfigError(f"--views must be at least {MIN_VIEWS}, got {args.views}")
-    if not 0.01 <= args.speed <= 1.0:
-        raise BenchConfigError(f"--speed must be in [0.01, 1], got {args.speed}")
-    bench = load_bench(args.bench)
-    twin = load_twin(bench, args.twin)
-    controller, z_move = travel_height(args.controller)
-    target = output_path(bench.path, args.out, args.write)
-    recording = args.recording or target.with_name(f"{target.stem}.hand-eye.mcap")
-    if not recording.parent.is_dir():
-        raise BenchConfigError(f"--recording {recording}: no such directory {recording.parent}")
+    setup = arm_procedure(args, "hand-eye")
+    bench, twin, controller, z_move = setup.bench, setup.twin, setup.controller, setup.z_move
+    target, recording = setup.target, setup.recording
     centre = (args.board_at[0], args.board_at[1]) if args.board_at else default_board_centre(bench)
     board = TableBoard(centre=centre)
     w, h = board.extent

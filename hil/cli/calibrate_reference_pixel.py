@@ -26,28 +26,14 @@ def run_cli(args: argparse.Namespace) -> int:
     """Find the reference pixel, print it, write it; the exit code."""
     from control.vision.classifier import ModelError
     from drivers.errors import BenchFault
-    from hil.calibration.bench_file import (
-        GRIPPER_TABLE,
-        confirm,
-        load_twin,
-        output_path,
-        travel_height,
-        write_values,
-    )
+    from hil.calibration.bench_file import GRIPPER_TABLE, confirm, write_values
     from hil.calibration.reference_pixel import run_reference_pixel
     from hil.calibration.session import PoseRefused
-    from hil.run.config import load_bench
-    from hil.run.config_files import BenchConfigError
+    from hil.cli.calibrate import arm_procedure
 
-    if not 0.01 <= args.speed <= 1.0:
-        raise BenchConfigError(f"--speed must be in [0.01, 1], got {args.speed}")
-    bench = load_bench(args.bench)
-    twin = load_twin(bench, args.twin)
-    controller, z_move = travel_height(args.controller)
-    target = output_path(bench.path, args.out, args.write)
-    recording = args.recording or target.with_name(f"{target.stem}.reference-pixel.mcap")
-    if not recording.parent.is_dir():
-        raise BenchConfigError(f"--recording {recording}: no such directory {recording.parent}")
+    setup = arm_procedure(args, "reference-pixel")
+    bench, twin, controller, z_move = setup.bench, setup.twin, setup.controller, setup.z_move
+    target, recording = setup.target, setup.recording
     ready = bench.arm.ready
     skip = args.yes or bench.emulated
     confirm([f"reference-pixel: the arm moves to ({ready.x:.3f}, {ready.y:.3f}) m at Z_move {z_move:.3f} m at "
