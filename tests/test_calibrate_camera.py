@@ -157,19 +157,24 @@ def test_a_result_with_a_large_rms_or_an_uncertain_focal_length_is_refused() -> 
 
 @pytest.fixture(scope="module")
 def calibrated(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, int, str]:
-    """The test bench calibrated once on the emulated bench: (bench, written copy, exit code, stdout)."""
+    """The built-in bench as shipped (a nominal 600 px camera without distortion; a comment on fx that must survive)
+    calibrated once on the emulated bench against a twin with the TRUTH camera: (bench, written copy, exit code,
+    stdout)."""
     import contextlib
     import io
 
     tmp = tmp_path_factory.mktemp("calibrated")
-    bench = _truth_bench(tmp)
+    truth = _truth_bench(tmp).rename(tmp / "truth.toml")
+    bench = tmp / "bench.toml"
+    bench.write_text(builtin_config("pulse_card_5dof.toml").read_text().replace(
+        "fx = 600.0\n", "fx = 600.0             # from the lens data sheet\n"))
     out = io.StringIO()
     with contextlib.redirect_stdout(out):
-        code = main(["calibrate", "camera", "--bench", str(bench), "--camera", "gripper"])
+        code = main(["calibrate", "camera", "--bench", str(bench), "--camera", "gripper", "--twin", str(truth)])
     return bench, tmp / "bench.calibrated.toml", code, out.getvalue()
 
 
-def test_on_the_emulated_bench_the_calibration_recovers_the_configured_camera(
+def test_on_the_emulated_bench_the_calibration_recovers_the_twins_camera_from_a_nominal_one(
         calibrated: tuple[Path, Path, int, str]) -> None:
     bench, written, code, stdout = calibrated
     assert code == 0
@@ -179,7 +184,20 @@ def test_on_the_emulated_bench_the_calibration_recovers_the_configured_camera(
     rms = float(re.search(r"RMS reprojection error (\d+\.\d+) px \((\d+) views", stdout)[1])  # type: ignore[index]
     assert rms < 0.3
     _assert_recovers_truth(load_bench(written).gripper)
-    assert load_bench(bench).gripper.fx == TRUTH["fx"]  # the original is untouched
+    assert re.search(r"^twin truth: fx 610, fy 598, cx 331, cy 236, k1 -0.12, k2 0.05: error at most 0\.\d+% ", stdout,
+                     re.M), stdout
+    assert load_bench(bench).gripper.fx == 600.0  # the original is untouched
+
+
+def test_a_twin_whose_camera_has_another_size_is_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    truth = tmp_path / "truth.toml"
+    small = {"width": 320, "height": 240, "cx": 160.0, "cy": 120.0, "reference_pixel": [160.0, 160.0]}
+    text = builtin_config("pulse_card_5dof.toml").read_text()
+    truth.write_text(set_toml_values(text, {"bench.cameras.gripper": small}))
+    assert main(["calibrate", "camera", "--camera", "gripper", "--twin", str(truth), "--out",
+                 str(tmp_path / "out.toml")]) == 2
+    assert capsys.readouterr().err.strip() == (f"hil calibrate camera: --twin {truth}: its gripper camera is 320x240, "
+                                               "the bench's 640x480")
 
 
 def test_the_bench_file_written_keeps_its_comments_and_every_other_key(
@@ -195,9 +213,9 @@ def test_the_bench_file_written_keeps_its_comments_and_every_other_key(
     for i, (old, new) in enumerate(zip(before, after, strict=True)):  # same lines, in the same places
         if old != new:
             assert i > gripper_table and old.split("=")[0] == new.split("=")[0]
-    assert "# from the lens data sheet" in after[before.index(next(x for x in before if x.startswith("fx = 610.0")))]
+    assert "# from the lens data sheet" in after[before.index(next(x for x in before if x.startswith("fx = 600.0")))]
     assert load_bench(written).overhead == load_bench(bench).overhead
-    assert sorted(p.name for p in written.parent.iterdir()) == ["bench.calibrated.toml", "bench.toml"]  # no leftovers
+    assert sorted(p.name for p in written.parent.iterdir()) == ["bench.calibrated.toml", "bench.toml", "truth.toml"]
 
 
 def test_with_write_the_bench_file_is_calibrated_in_place(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -56,6 +56,9 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--motion", choices=["sweep", "flat", "corner"], default="sweep",
                    help="emulated bench: the scripted board motion (sweep; flat and corner rehearse a refusal)")
     p.add_argument("--seed", type=int, default=0, metavar="N", help="emulated bench: seed of the motion and noise (0)")
+    p.add_argument("--twin", type=Path, metavar="TRUTH.toml",
+                   help="emulated bench only: rehearse against a twin built from this bench file (the board is "
+                        "rendered through its camera, the truth the result is compared with)")
     p.set_defaults(func=_calibrate_camera)
 
 
@@ -141,7 +144,7 @@ def _calibrate(args: Any) -> int:
     from hil.calibration.board import Board, BoardSpecError, parse_board
     from hil.calibration.camera_intrinsics import calibrate, refusal
     from hil.calibration.camera_views import collect_views
-    from hil.calibration.bench_file import output_path, write_values
+    from hil.calibration.bench_file import load_twin, output_path, write_values
     from hil.run.config import load_bench
     from hil.run.config_files import BenchConfigError
 
@@ -155,14 +158,19 @@ def _calibrate(args: Any) -> int:
     if not args.max_rms > 0 or args.max_frames < 0 or not args.timeout > 0:
         return _fail("--max-rms and --timeout must be > 0, --max-frames >= 0")
     bench = load_bench(args.bench)
+    twin = load_twin(bench, args.twin)
     out = output_path(bench.path, args.out, args.write)
     cfg = bench.overhead if args.camera == "overhead" else bench.gripper
     size = (cfg.width, cfg.height)
+    truth = None if twin is None else twin.overhead if args.camera == "overhead" else twin.gripper
+    if truth is not None and (truth.width, truth.height) != size:
+        return _fail(f"--twin {args.twin}: its {args.camera} camera is {truth.width}x{truth.height}, the bench's "
+                     f"{size[0]}x{size[1]}")
     with contextlib.ExitStack() as stack:
         if bench.emulated:
             from hil.emulated.board_view import emulated_frames
 
-            frames: Iterator[Any] = emulated_frames(bench, args.camera, board, args.motion, seed=args.seed)
+            frames: Iterator[Any] = emulated_frames(twin or bench, args.camera, board, args.motion, seed=args.seed)
             source = f"emulated {args.camera} camera, {args.motion} motion"
         else:
             where = f"{bench.path}: bench.cameras.{args.camera}.source"
@@ -187,6 +195,13 @@ def _calibrate(args: Any) -> int:
     result = calibrate(got.views, size)
     for line in result.lines():
         print(line)
+    if truth is not None:
+        k1, k2 = truth.distortion[:2]
+        errors = [abs(result.fx / truth.fx - 1), abs(result.fy / truth.fy - 1), abs(result.cx / truth.cx - 1),
+                  abs(result.cy / truth.cy - 1)]
+        print(f"twin truth: fx {truth.fx:g}, fy {truth.fy:g}, cx {truth.cx:g}, cy {truth.cy:g}, k1 {k1:g}, k2 {k2:g}: "
+              f"error at most {max(errors):.3%} in fx, fy, cx, cy; {abs(result.distortion[0] - k1):.4f} in k1, "
+              f"{abs(result.distortion[1] - k2):.4f} in k2")
     why = refusal(result, max_rms=args.max_rms)
     if why is not None:
         print(f"hil calibrate camera: refused: {why}", file=sys.stderr)
