@@ -231,18 +231,29 @@ class PtyServer(ABC, Generic[Plan]):
             self._done.set()
 
     def _send_replies(self, frames: Sequence[bytes], delay_s: float = 0.0) -> None:
-        """Write reply frames, `delay_s` late (an injected late reply): the server thread sleeps first; a
-        device answering in line leaves them to a timer, so that the host's read finds them late too."""
-        if delay_s <= 0:
-            for frame in frames:
-                self._port.write(frame)
-        elif self.inline:
-            timer = threading.Timer(delay_s, self._send_replies, (frames,))
-            timer.daemon = True
-            timer.start()
-        else:
-            time.sleep(delay_s)
-            self._send_replies(frames)
+        """Write reply frames, all `delay_s` late (an injected late reply): `_send_scheduled`."""
+        self._send_scheduled([(delay_s, frame) for frame in frames])
+
+    def _send_scheduled(self, schedule: Sequence[tuple[float, bytes]]) -> None:
+        """Write each frame of `schedule` its delay [s] after now, in order (the delays do not decrease): the
+        server thread sleeps through them; a device answering in line writes the due ones at once and leaves
+        the rest to a timer thread, so that the host's read finds them as late as the thread would send them."""
+        start = time.monotonic()
+        for k, (delay, frame) in enumerate(schedule):
+            if delay > 0 and self.inline:
+                rest = schedule[k:]
+                timer = threading.Thread(target=self._send_from, args=(start, rest), daemon=True,
+                                         name=f"{self.thread_name} late replies")
+                timer.start()
+                return
+            if delay > 0:
+                time.sleep(max(0.0, start + delay - time.monotonic()))
+            self._port.write(frame)
+
+    def _send_from(self, start: float, schedule: Sequence[tuple[float, bytes]]) -> None:
+        for delay, frame in schedule:
+            time.sleep(max(0.0, start + delay - time.monotonic()))
+            self._port.write(frame)
 
     @abstractmethod
     def _serve_bytes(self, data: bytes) -> None:

@@ -14,6 +14,7 @@ import signal
 import struct
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -724,3 +725,53 @@ def test_cli_rejects_bad_ids_with_one_line(ids: str) -> None:
                           capture_output=True, text=True, timeout=30)
     assert proc.returncode == 2
     assert len(proc.stderr.strip().splitlines()) == 1 and "--ids" in proc.stderr
+
+
+# --------------------------------------------------------------------------- answered in line
+
+PING_1 = bytes.fromhex("FF FF FD 00 01 03 00 01 19 4E")
+
+
+def _inline_bus(**kw) -> DynamixelBusEmulator:
+    return DynamixelBusEmulator([ServoSpec(i) for i in (1, 2, 3)], mode="lockstep", **kw).start_inline()
+
+
+def test_an_inline_bus_answers_the_sdk_in_the_hosts_thread() -> None:
+    """`start_inline`: no server thread; the real SDK (through the bench's URL port handler) pings, writes and
+    sync-reads the servos by the bus's `lockstep://` URL; every byte is executed before the write returns."""
+    from drivers.dynamixel.port import UrlPortHandler
+
+    threads = threading.active_count()
+    bus = _inline_bus()
+    port = UrlPortHandler(bus.inline_url)
+    try:
+        assert port.openPort() and not bus.running and threading.active_count() == threads
+        assert [PH.ping(port, sid) for sid in (1, 2, 3)] == [(1020, COMM_SUCCESS, 0)] * 3
+        assert PH.write1ByteTxRx(port, 2, TORQUE, 1) == (COMM_SUCCESS, 0)
+        assert bus.wait_idle(0.0)  # nothing left to wait for
+        assert PH.read1ByteTxRx(port, 2, TORQUE) == (1, COMM_SUCCESS, 0)
+        assert bus.error is None
+    finally:
+        port.closePort()
+        bus.stop()
+
+
+def test_an_inline_bus_sends_a_late_reply_late_and_times_out_a_partial_packet() -> None:
+    bus = _inline_bus(faults=DynamixelFaultPlan(delay_tx=1.0, delay_s=0.15))
+    ser = serial.serial_for_url(bus.inline_url, 1_000_000, timeout=0.05)
+    try:
+        t0 = time.monotonic()
+        ser.write(PING_1)
+        assert ser.read(14) == b""  # not within 50 ms
+        ser.timeout = 1.0
+        assert len(ser.read(14)) == 14 and time.monotonic() - t0 >= 0.15
+        with bus.lock:
+            bus.faults.delay_tx = 0.0
+        ser.write(PING_1[:5])  # half a packet, then silence: the parser drops it on its inter-byte timeout
+        time.sleep(0.05)
+        ser.write(PING_1)
+        assert len(ser.read(14)) == 14
+        assert bus.stats.timeouts == 1
+    finally:
+        ser.close()
+        bus.stop()

@@ -133,8 +133,8 @@ class EmulatedDynamixelArm(EmulatedArm):
     # --- the contract --------------------------------------------------------------------------
     @property
     def device(self) -> str:
-        """The bus's pty slave path."""
-        return self.bus.device_path
+        """What the driver opens: the bus's pty slave, by its in-line URL in lockstep (`start`)."""
+        return self.bus.inline_url if self.bus.mode == "lockstep" else self.bus.device_path
 
     @property
     def lock(self) -> threading.RLock:
@@ -147,8 +147,12 @@ class EmulatedDynamixelArm(EmulatedArm):
         return tuple(j.name for j in self._joints)
 
     def start(self) -> Self:
-        """Serve the bus on its pty."""
-        self.bus.start()
+        """Serve the bus on its pty: in lockstep in line (in the driver's thread, sim_backends/pty_server.py), in
+        real time by its server thread."""
+        if self.bus.mode == "lockstep":
+            self.bus.start_inline()
+        else:
+            self.bus.start()
         return self
 
     def stop(self) -> None:

@@ -178,9 +178,11 @@ class DynamixelBusEmulator(PtyServer[DynamixelFaultPlan]):
         """Block until every byte the host wrote before this call has been read and executed.
 
         For tests that inspect the servos right after a packet that has no reply (a SYNC_WRITE):
-        returns after the server thread found the line empty twice. False on timeout or when not
-        serving.
+        returns after the server thread found the line empty twice (at once for a bus answering in line).
+        False on timeout or when not serving.
         """
+        if self.inline:
+            return True  # every byte the host wrote was executed before its write returned
         deadline = time.monotonic() + timeout
         with self._idle:
             target = self._idle_reads + 2
@@ -277,15 +279,23 @@ class DynamixelBusEmulator(PtyServer[DynamixelFaultPlan]):
     thread_name = "dynamixel bus"
 
     def _serve_bytes(self, data: bytes) -> None:
+        schedule, due = [], 0.0
         for reply in self._process(data):
-            wait = reply.late_s + (reply.delay_s if self.mode == "realtime" else 0.0)
-            if wait > 0:
-                time.sleep(wait)  # the servo's Return Delay Time (real time only), and an injected late reply
-            self._port.write(reply.data)
+            # each status packet after the one before it: the servo's Return Delay Time (real time only), and an
+            # injected late reply
+            due += reply.late_s + (reply.delay_s if self.mode == "realtime" else 0.0)
+            schedule.append((due, reply.data))
+        self._send_scheduled(schedule)
         if not data:
             with self._idle:
                 self._idle_reads += 1
                 self._idle.notify_all()
+
+    def _idle_due_s(self) -> float | None:
+        """A partial packet in the parser: its inter-byte timeout must run out (and the rest be searched again)
+        even if the host writes nothing more."""
+        with self._lock:
+            return self._parser.timeout_s * 1.2 if self._parser.pending else None
 
     def _process(self, data: bytes) -> list[Reply]:
         """Feed received bytes (or the idle line) to the parser; return the replies to send."""
