@@ -239,16 +239,15 @@ class PtyServer(ABC, Generic[Plan]):
         server thread sleeps through them; a device answering in line writes the due ones at once and leaves
         the rest to a timer thread, so that the host's read finds them as late as the thread would send them."""
         start = time.monotonic()
-        for k, (delay, frame) in enumerate(schedule):
-            if delay > 0 and self.inline:
-                rest = schedule[k:]
-                timer = threading.Thread(target=self._send_from, args=(start, rest), daemon=True,
-                                         name=f"{self.thread_name} late replies")
-                timer.start()
-                return
-            if delay > 0:
-                time.sleep(max(0.0, start + delay - time.monotonic()))
-            self._port.write(frame)
+        now = [frame for delay, frame in schedule if delay <= 0]
+        if now:  # one write for the replies due at once (a serial line carries no frame boundaries)
+            self._port.write(b"".join(now))
+        later = [(delay, frame) for delay, frame in schedule if delay > 0]
+        if later and self.inline:
+            threading.Thread(target=self._send_from, args=(start, later), daemon=True,
+                             name=f"{self.thread_name} late replies").start()
+        elif later:
+            self._send_from(start, later)
 
     def _send_from(self, start: float, schedule: Sequence[tuple[float, bytes]]) -> None:
         for delay, frame in schedule:
