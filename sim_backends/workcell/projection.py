@@ -228,26 +228,53 @@ def _clip_rect_rows(xy: list[list[float]], lo: list[float], hi: list[float]) -> 
     return xy
 
 
-def _clipped(pc: np.ndarray, camera: PinholeCamera, lo: list[float], hi: list[float],
-             step_px: float) -> tuple[np.ndarray, np.ndarray, Bounds | None]:
-    """`_camera_polygon_to_pixels` with the clipping (and, without distortion, the change to pixels and
-    fixed point) done on Python floats: (pixels, fixed-point pixels, bounds)."""
-    rows = _clip_near_rows(pc.tolist())
-    if len(rows) < 3:
-        return _EMPTY, _NO_FIXED, None
-    xy = [[x / z, y / z] for x, y, z in rows]
-    if any(x < lo[0] or y < lo[1] or x > hi[0] or y > hi[1] for x, y in xy):
-        xy = _clip_rect_rows(xy, lo, hi)
-        if len(xy) < 3:
-            return _EMPTY, _NO_FIXED, None
+def _clip_alone(batch: PolygonBatch, pc: np.ndarray, clipped: list[bool], behind: list[bool],
+                wanted: Sequence[bool] | None, camera: PinholeCamera, step_px: float,
+                bounds: list[Bounds | None]) -> dict[int, tuple[np.ndarray, np.ndarray]]:
+    """`_camera_polygon_to_pixels` of every polygon that needs a clip (the `wanted` ones not wholly `behind`
+    the camera): their
+    (pixels, fixed point) outlines by batch index, empty when nothing is left; their `bounds` set in place.
+    The clips run on Python floats per polygon; the change to pixels and fixed point of all the
+    undistorted outlines is one numpy pass."""
+    _, _, lo, hi = _pixel_map(camera)
+    edges = batch.edges
+    done: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+    left: list[tuple[int, list[list[float]]]] = []
+    for i, alone in enumerate(clipped):
+        if not alone:
+            continue
+        done[i], bounds[i] = (_EMPTY, _NO_FIXED), None
+        if behind[i] or (wanted is not None and not wanted[i]):
+            continue
+        rows = _clip_near_rows(pc[edges[i]:edges[i + 1]].tolist())
+        if len(rows) < 3:
+            continue
+        xy = [[x / z, y / z] for x, y, z in rows]
+        if any(x < lo[0] or y < lo[1] or x > hi[0] or y > hi[1] for x, y in xy):
+            xy = _clip_rect_rows(xy, lo, hi)
+            if len(xy) < 3:
+                continue
+        left.append((i, xy))
+    if not left:
+        return done
     if camera.distorted:
-        pts = camera.normalised_to_pixels(_subdivide_one(np.array(xy), step_px / camera.fx))
-        return pts, np.round(pts * SCALE).astype(np.int32), _bounds(pts)
-    cx, cy, fx, fy = camera.cx, camera.cy, camera.fx, camera.fy
-    px = [[cx + fx * x, cy + fy * y] for x, y in xy]  # PinholeCamera.normalised_to_pixels
-    us, vs = [p[0] for p in px], [p[1] for p in px]
-    fixed = np.array([[round(u * SCALE), round(v * SCALE)] for u, v in px], np.int32)  # np.round: half to even
-    return np.array(px), fixed, (min(us), min(vs), max(us), max(vs))
+        for i, xy in left:
+            pts = camera.normalised_to_pixels(_subdivide_one(np.array(xy), step_px / camera.fx))
+            done[i], bounds[i] = (pts, np.round(pts * SCALE).astype(np.int32)), _bounds(pts)
+        return done
+    focal, centre, _, _ = _pixel_map(camera)
+    starts = [0]
+    for _, xy in left:
+        starts.append(starts[-1] + len(xy))
+    pixels = np.array([p for _, xy in left for p in xy]) * focal + centre  # PinholeCamera.normalised_to_pixels
+    fixed = np.round(pixels * SCALE).astype(np.int32)
+    lows = np.minimum.reduceat(pixels, starts[:-1], axis=0).tolist()
+    highs = np.maximum.reduceat(pixels, starts[:-1], axis=0).tolist()
+    for k, (i, _) in enumerate(left):
+        a, b = starts[k], starts[k + 1]
+        done[i] = (pixels[a:b], fixed[a:b])
+        bounds[i] = (lows[k][0], lows[k][1], highs[k][0], highs[k][1])
+    return done
 
 
 @functools.lru_cache(maxsize=16)
@@ -306,7 +333,7 @@ def project_batch(pose: np.ndarray, camera: PinholeCamera, batch: PolygonBatch, 
     """Every polygon of `batch` projected as `project_polygon` does, in one pass for the polygons that
     lie in front of the camera and inside the guard band (the others are clipped one by one; those not
     `wanted` are left empty when they need that)."""
-    focal, centre, lo, hi = _pixel_map(camera)
+    focal, centre, _, _ = _pixel_map(camera)
     pc = (batch.points - pose[:3, 3]) @ pose[:3, :3]
     end = batch.edges[-1]
     n = len(batch)
@@ -327,12 +354,7 @@ def project_batch(pose: np.ndarray, camera: PinholeCamera, batch: PolygonBatch, 
     highs = np.maximum.reduceat(outlines, starts[:-1], axis=0).tolist() if whole else [[0.0, 0.0]] * n
     bounds: list[Bounds | None] = [(low[0], low[1], high[0], high[1]) for low, high in zip(lows, highs, strict=True)]
     done: dict[int, tuple[np.ndarray, np.ndarray]] = {}
-    edges = batch.edges
-    behind = np.logical_and.reduceat(~in_front[:end], batch.starts[:-1]).tolist() if any(clipped) else []
-    for i, alone in enumerate(clipped):
-        if alone:
-            needed = (wanted is None or wanted[i]) and not behind[i]  # wholly behind: nothing is left of it
-            pts, pts_fixed, bounds[i] = _clipped(pc[edges[i]:edges[i + 1]], camera, lo, hi, step_px) if needed \
-                else (_EMPTY, _NO_FIXED, None)
-            done[i] = (pts, pts_fixed)
+    if any(clipped):
+        behind = np.logical_and.reduceat(~in_front[:end], batch.starts[:-1]).tolist()
+        done = _clip_alone(batch, pc[:end], clipped, behind, wanted, camera, step_px, bounds)
     return ProjectedBatch(vertices, in_front, outlines, fixed, tuple(starts.tolist()), bounds, done)
