@@ -335,7 +335,7 @@ def plain_image(camera: PinholeCamera, colour: Colour) -> np.ndarray:
     return _plain(camera.height, camera.width, colour).copy()
 
 
-_MARGIN_PX = 2.0
+MARGIN_PX = 2.0
 """How far outside the image [px] a polygon's edges must stay for its anti-aliased fill to leave the
 image alone (outside) or plain (inside); OpenCV's anti-aliased edges reach about 1 px."""
 
@@ -343,16 +343,16 @@ image alone (outside) or plain (inside); OpenCV's anti-aliased edges reach about
 def on_image(bounds: tuple[float, float, float, float], camera: PinholeCamera) -> bool:
     """False when a polygon's pixel bounds lie wholly outside the image: filling it changes no pixel."""
     x0, y0, x1, y1 = bounds
-    m = _MARGIN_PX
+    m = MARGIN_PX
     return x1 >= -m and y1 >= -m and x0 <= camera.width - 1 + m and y0 <= camera.height - 1 + m
 
 
 def covers_image(pts: np.ndarray, camera: PinholeCamera) -> bool:
-    """True when the convex polygon `pts` (N, 2) contains the image, every edge at least 2 * _MARGIN_PX
+    """True when the convex polygon `pts` (N, 2) contains the image, every edge at least 2 * MARGIN_PX
     from it: then its anti-aliased fill sets every pixel to the plain colour."""
     if len(pts) > 16:  # a curved (distorted) outline: not worth the test
         return False
-    m = _MARGIN_PX
+    m = MARGIN_PX
     corners = ((-m, -m), (camera.width - 1 + m, -m), (camera.width - 1 + m, camera.height - 1 + m),
                (-m, camera.height - 1 + m))
     p = pts.tolist()

@@ -133,6 +133,13 @@ class PolygonBatch:
         points = np.concatenate(parts).reshape(-1, 3).astype(float, copy=False) if parts else np.empty((0, 3))
         return cls(points, starts, tuple(starts.tolist()), sizes)
 
+    @classmethod
+    def laid_out(cls, points: np.ndarray, sizes: tuple[int, ...]) -> PolygonBatch:
+        """The batch of polygons of `sizes` vertices whose rows, in order, are the first of `points` (the
+        rows after them: loose points); the layout is made once per `sizes`."""
+        starts, edges, sizes_array = _layout(sizes)
+        return cls(points, starts, edges, sizes_array)
+
     @functools.cached_property
     def next_rows(self) -> np.ndarray:
         """(rows of the polygons,) the row of each vertex's successor around its polygon."""
@@ -144,22 +151,34 @@ class PolygonBatch:
         return len(self.edges) - 1
 
 
+@functools.lru_cache(maxsize=64)
+def _layout(sizes: tuple[int, ...]) -> tuple[np.ndarray, tuple[int, ...], np.ndarray]:
+    """`PolygonBatch`'s starts, edges and sizes for polygons of `sizes` vertices."""
+    sizes_array = np.array(sizes, np.intp)
+    starts = np.zeros(len(sizes) + 1, np.intp)
+    np.cumsum(sizes_array, out=starts[1:])
+    return starts, tuple(starts.tolist()), sizes_array
+
+
 Bounds = tuple[float, float, float, float]
 
 
 class ProjectedBatch:
     """A projected `PolygonBatch`, per polygon i: `pixels(i)` its pixel outline (N, 2) (empty when
     clipping leaves nothing), `fixed(i)` the same in fixed point (int32, SHIFT fractional bits) for
-    `cv2.fillPoly`, `bounds[i]` its pixel bounds (x0, y0, x1, y1) (None when empty); and, per row of the
+    `cv2.fillPoly`, `bounds[i]` its pixel bounds (x0, y0, x1, y1) (None when empty; `corners` holds them
+    all as an array); and, per row of the
     batch, `pixels_of_vertices` (N, 2), the projection of the row, not clipped nor subdivided (the
     markers' corners), and `in_front` (N,), depth >= NEAR."""
 
     def __init__(self, vertices: np.ndarray, in_front: np.ndarray, outlines: np.ndarray, fixed: np.ndarray,
-                 edges: tuple[int, ...], bounds: list[Bounds | None],
+                 edges: tuple[int, ...], bounds: list[Bounds | None], corners: np.ndarray,
                  clipped: dict[int, tuple[np.ndarray, np.ndarray]]) -> None:
         self.pixels_of_vertices = vertices
         self.in_front = in_front
         self.bounds = bounds
+        self.corners = corners
+        """(polygons, 4) the bounds as an array, NaN where a polygon is empty."""
         self._outlines = outlines
         self._fixed = fixed
         self._edges = edges
@@ -175,13 +194,13 @@ class ProjectedBatch:
         found = self._clipped.get(i)
         return found[1] if found is not None else self._fixed[self._edges[i]:self._edges[i + 1]]
 
-    def leading(self, count: int, size: int) -> np.ndarray:
-        """The outlines (m, size, 2) of the longest run of the first `count` polygons that are whole (not
-        clipped) and have `size` vertices each."""
-        m = 0
-        while m < count and m not in self._clipped and self._edges[m + 1] - self._edges[m] == size:
+    def leading(self, count: int, size: int, first: int = 0) -> np.ndarray:
+        """The outlines (m, size, 2) of the longest run of the `count` polygons from `first` on that are
+        whole (not clipped) and have `size` vertices each."""
+        m, edges = 0, self._edges
+        while m < count and first + m not in self._clipped and edges[first + m + 1] - edges[first + m] == size:
             m += 1
-        return self._outlines[:m * size].reshape(m, size, 2)
+        return self._outlines[edges[first]:edges[first] + m * size].reshape(m, size, 2)
 
 
 _NO_FIXED = np.empty((0, 2), np.int32)
@@ -349,12 +368,16 @@ def project_batch(pose: np.ndarray, camera: PinholeCamera, batch: PolygonBatch, 
         else:
             outlines, starts = vertices[:end], batch.starts
         fixed = np.round(outlines * SCALE).astype(np.int32)
-    whole = not all(clipped)
-    lows = np.minimum.reduceat(outlines, starts[:-1], axis=0).tolist() if whole else [[0.0, 0.0]] * n
-    highs = np.maximum.reduceat(outlines, starts[:-1], axis=0).tolist() if whole else [[0.0, 0.0]] * n
-    bounds: list[Bounds | None] = [(low[0], low[1], high[0], high[1]) for low, high in zip(lows, highs, strict=True)]
+    if not all(clipped):
+        corners = np.concatenate((np.minimum.reduceat(outlines, starts[:-1], axis=0),
+                                  np.maximum.reduceat(outlines, starts[:-1], axis=0)), axis=1)
+    else:
+        corners = np.full((n, 4), np.nan)
+    bounds: list[Bounds | None] = [(x0, y0, x1, y1) for x0, y0, x1, y1 in corners.tolist()]
     done: dict[int, tuple[np.ndarray, np.ndarray]] = {}
     if any(clipped):
         behind = np.logical_and.reduceat(~in_front[:end], batch.starts[:-1]).tolist()
         done = _clip_alone(batch, pc[:end], clipped, behind, wanted, camera, step_px, bounds)
-    return ProjectedBatch(vertices, in_front, outlines, fixed, tuple(starts.tolist()), bounds, done)
+        for i in done:
+            corners[i] = bounds[i] if bounds[i] is not None else np.nan
+    return ProjectedBatch(vertices, in_front, outlines, fixed, tuple(starts.tolist()), bounds, corners, done)

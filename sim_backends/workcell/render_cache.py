@@ -19,8 +19,9 @@ from typing import cast
 import numpy as np
 
 from sim_backends.pinhole import PinholeCamera
-from sim_backends.workcell.frame_ops import ObjectDraw, StaticLayer, StaticScene, object_draws, scene_of, static_layer
+from sim_backends.workcell.frame_ops import StaticLayer, StaticScene, scene_of, static_layer
 from sim_backends.workcell.layout import SceneObject, WorkCell
+from sim_backends.workcell.object_draws import ObjectDraw, object_draws
 from sim_backends.workcell.painter import fill_fixed, overlap
 
 _OBJECT_MEMORY = 64
@@ -105,7 +106,7 @@ class RenderCache:
             self._layers.move_to_end(key)
             self._last_key = key
             return found, True
-        layer = static_layer(self._scene_of(static, cell), pose, camera, shading)
+        layer = static_layer(self._scene_of(static, cell), pose, camera, shading, cell.objects)
         if key not in self._seen:
             self._seen[key] = None
             if len(self._seen) > self._size + 2:

@@ -1,0 +1,237 @@
+"""The objects' part of a frame in a few numpy passes: each object's draw (distance, ops, bounds).
+
+A cube's world polygons and colours depend on the cube alone (`cube_shape`, made once per object);
+a sphere's silhouette and everything projected depend on the pose. `object_polygons` gives the world
+polygons of a frame's objects, to project on their own (`object_draws`) or behind the static
+scene's in one batch (./frame_ops.py's `static_layer`); `draws_of` reads the draws off the
+projection. The ops, their order and their colours are those of ./painter.py's `object_ops`, bit for bit.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from sim_backends.pinhole import PinholeCamera
+from sim_backends.workcell.item_tests import Bounds, FixedOp, distances, facing, grown, row_dots, shown
+from sim_backends.workcell.layout import SceneObject
+from sim_backends.workcell.painter import (
+    CIRCLE_SAMPLES,
+    LAYER_SCALES,
+    LIGHT,
+    TOWARD_LIGHT,
+    Colour,
+    bgr,
+    object_centre,
+    on_image,
+    sphere_colours,
+    sphere_layers,
+    unit_circle,
+)
+from sim_backends.workcell.projection import SCALE, PolygonBatch, ProjectedBatch, project_batch
+
+
+@dataclass
+class ObjectDraw:
+    """An object's part of a frame: its distance from the camera, its ops, their `painter.bbox`."""
+
+    distance: float
+    ops: list[FixedOp]
+    bbox: Bounds | None
+
+
+# --- world geometry ------------------------------------------------------------------------------------
+
+def silhouettes(pose: np.ndarray, spheres: Sequence[SceneObject], samples: int) -> np.ndarray:
+    """`painter.sphere_silhouette` of many spheres at once (spheres, samples, 3), operation for operation:
+    the dot products in numpy (one BLAS dot per sphere), the rest on Python floats (the same IEEE
+    operations; Python's float power, which numpy's squaring does not always match)."""
+    centres = np.array([object_centre(o) for o in spheres])
+    to_cam = pose[:3, 3] - centres
+    lengths = np.sqrt(row_dots(to_cam, to_cam)).tolist()
+    ws = [[c / d for c in row] for row, d in zip(to_cam.tolist(), lengths, strict=True)]
+    e1 = np.array([[0.0, w[2], -w[1]] if abs(w[0]) < 0.9 else [-w[2], 0.0, w[0]] for w in ws])
+    e1 = e1 / np.sqrt(row_dots(e1, e1))[:, None]
+    middles, radii, e2 = [], [], []
+    for o, centre, d, w, (a, b, c) in zip(spheres, centres.tolist(), lengths, ws, e1.tolist(), strict=True):
+        e2.append([w[1] * c - w[2] * b, w[2] * a - w[0] * c, w[0] * b - w[1] * a])
+        rr = min(o.size / 2, 0.999 * d)
+        step = rr * rr / d
+        middles.append([p + step * q for p, q in zip(centre, w, strict=True)])
+        radii.append(rr * math.sqrt(1.0 - (rr / d) ** 2))
+    cos, sin = unit_circle(samples)
+    return np.array(middles)[:, None, :] + np.array(radii)[:, None, None] * (cos * e1[:, None, :]
+                                                                           + sin * np.array(e2)[:, None, :])
+
+
+_CORNER_SIGNS = np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]])
+_NEXT = [1, 2, 3, 0]
+
+
+def cube_geometry(cubes: Sequence[SceneObject]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """`painter.cube_sides` of many cubes at once, operation for operation: tops (cubes, 4, 3), sides
+    (cubes, 4, 4, 3) and their outward normals (cubes, 4, 3)."""
+    half = np.array([o.size / 2 for o in cubes])
+    turns = np.array([[[c, s], [-s, c]] for c, s in ((math.cos(o.yaw), math.sin(o.yaw)) for o in cubes)])
+    local = np.matmul(_CORNER_SIGNS * half[:, None, None], turns)  # one BLAS product per cube
+    top = np.empty((len(cubes), 4, 3))
+    top[:, :, :2] = local + np.array([o.position[:2] for o in cubes], dtype=float)[:, None, :]
+    top[:, :, 2] = np.array([o.position[2] + o.size for o in cubes])[:, None]
+    drop = np.zeros((len(cubes), 1, 3))
+    drop[:, 0, 2] = [o.size for o in cubes]
+    bottom = top - drop
+    edge = top[:, _NEXT] - top
+    flat = np.ascontiguousarray(edge[:, :, :2]).reshape(-1, 2)
+    length = np.sqrt(row_dots(flat, flat)).reshape(len(cubes), 4, 1)
+    normals = np.stack([edge[:, :, 1], -edge[:, :, 0], np.zeros(edge.shape[:2])], axis=2) / length
+    sides = np.stack([bottom, bottom[:, _NEXT], top[:, _NEXT], top], axis=2)
+    return top, sides, normals
+
+
+@dataclass(frozen=True)
+class CubeShape:
+    """A cube's world polygons, its four sides then its top (20, 3) (4 rows each); the sides' outward
+    normals (4, 3) and the points `painter.object_ops` tests their visibility at (4, 3); the five
+    polygons' colours without and with shading."""
+
+    points: np.ndarray
+    normals: np.ndarray
+    face_points: np.ndarray
+    colours: tuple[tuple[Colour, ...], tuple[Colour, ...]]
+
+
+@functools.lru_cache(maxsize=1024)
+def cube_shape(cube: SceneObject) -> CubeShape:
+    """`cube_geometry` and the colours of one cube (`painter.side_factor`: 0.35 + 0.4 * max(0, n . light))."""
+    top, sides, normals = cube_geometry([cube])
+    lit = row_dots(normals[0], np.tile(LIGHT, (4, 1))).tolist()
+    shaded = (*(bgr(cube.colour, 0.35 + 0.4 * max(0.0, dot)) for dot in lit), bgr(cube.colour))
+    flat = (*(bgr(cube.colour, 1.0) for _ in lit), bgr(cube.colour))
+    points = np.concatenate((sides[0].reshape(16, 3), top[0]))
+    return CubeShape(points, normals[0], np.ascontiguousarray(sides[0, :, 3]), (flat, shaded))
+
+
+@dataclass
+class ObjectPolygons:
+    """A frame's objects as world polygons for a `PolygonBatch`: the spheres' silhouettes, then each
+    cube's sides and top; which of them to project (`wanted`: not the sides turned away)."""
+
+    objects: Sequence[SceneObject]
+    spheres: list[SceneObject]
+    shapes: list[CubeShape]
+    parts: list[np.ndarray]
+    """The polygons' rows, in order, in a few arrays."""
+    sizes: tuple[int, ...]
+    wanted: np.ndarray
+    sides_facing: list[bool]
+    """Per cube, whether each of its four sides faces the camera."""
+
+
+def object_polygons(pose: np.ndarray, objects: Sequence[SceneObject]) -> ObjectPolygons:
+    """The world polygons of `objects` seen from `pose`."""
+    spheres = [o for o in objects if o.kind == "sphere"]
+    shapes = [cube_shape(o) for o in objects if o.kind != "sphere"]
+    parts = [silhouettes(pose, spheres, CIRCLE_SAMPLES).reshape(-1, 3)] if spheres else []
+    parts += [shape.points for shape in shapes]
+    wanted = np.ones(len(spheres) + 5 * len(shapes), bool)
+    sides: list[bool] = []
+    if shapes:
+        sides_mask = facing(pose, np.concatenate([s.normals for s in shapes]),
+                            np.concatenate([s.face_points for s in shapes]))
+        wanted[len(spheres):].reshape(-1, 5)[:, :4] = sides_mask.reshape(-1, 4)
+        sides = sides_mask.tolist()
+    sizes = (CIRCLE_SAMPLES,) * len(spheres) + (4,) * (5 * len(shapes))
+    return ObjectPolygons(objects, spheres, shapes, parts, sizes, wanted, sides)
+
+
+# --- draws ---------------------------------------------------------------------------------------------
+
+_LAYER_GROWTH = LAYER_SCALES[None, None, :, :, 0]  # (1, 1, layers, 1)
+_LAYER_SHIFT = 1 - LAYER_SCALES[None, :, :, 0]  # (1, layers, 1)
+_LIGHT_SHIFT = TOWARD_LIGHT[None, :, None, None]  # (1, 2, 1, 1)
+
+
+def _layers(outlines: np.ndarray) -> np.ndarray | None:
+    """`painter.sphere_layers` of many unclipped outlines (spheres, N, 2) at once, x and y as planes:
+    (spheres, 2, layers, N); None when an outline is degenerate (zero area: the per-sphere path decides)."""
+    planes = outlines.transpose(0, 2, 1)  # (spheres, 2, N)
+    following = np.concatenate((planes[:, :, 1:], planes[:, :, :1]), axis=2)  # np.roll(., -1)
+    x, y, xn, yn = planes[:, 0], planes[:, 1], following[:, 0], following[:, 1]
+    cross = x * yn - xn * y
+    area = cross.sum(axis=1) / 2.0
+    if (np.abs(area) < 1e-12).any():
+        return None
+    centre = ((planes + following) * cross[:, None, :]).sum(axis=2) / (6.0 * area)[:, None]  # polygon_centroid
+    d = planes - centre[:, :, None]
+    radius = np.sqrt((d * d).sum(axis=1).max(axis=1))
+    shift = (0.3 * radius)[:, None, None] * _LAYER_SHIFT  # (spheres, layers, 1)
+    return (centre[:, :, None, None] + shift[:, None] * _LIGHT_SHIFT) + _LAYER_GROWTH * d[:, :, None, :]
+
+
+def _shaded_draws(layers: np.ndarray, colours: Sequence[list[Colour]]) -> list[tuple[list[FixedOp], Bounds | None]]:
+    """Ops and bbox of spheres from their shading layers as planes (spheres, 2, layers, N)."""
+    fixed = np.round(layers.transpose(0, 2, 3, 1) * SCALE).astype(np.int32, order="C")
+    flat = layers.reshape(len(layers), 2, -1)
+    bounds = np.concatenate([flat.min(axis=2) - 1, flat.max(axis=2) + 1], axis=1).tolist()
+    return [([(fixed[k, j], c) for j, c in enumerate(cs)], (b[0], b[1], b[2], b[3]))
+            for k, (cs, b) in enumerate(zip(colours, bounds, strict=True))]
+
+
+def _sphere_draws(spheres: Sequence[SceneObject], projected: ProjectedBatch, first: int,
+                  shading: bool) -> list[tuple[list[FixedOp], Bounds | None]]:
+    """Ops and bbox of each sphere, whose outlines are the polygons of `projected` from `first` on."""
+    colours = [sphere_colours(o.colour, shading) for o in spheres]
+    bounds = projected.bounds
+    if not shading:
+        return [([(projected.fixed(first + i), cs[0])] if bounds[first + i] is not None else [],
+                 grown([bounds[first + i]])) for i, cs in enumerate(colours)]
+    whole = projected.leading(len(spheres), CIRCLE_SAMPLES, first)
+    layers = _layers(whole) if len(whole) else None
+    out = _shaded_draws(layers, colours[:len(whole)]) if layers is not None else []
+    for i in range(len(out), len(spheres)):
+        if bounds[first + i] is None:
+            out.append(([], None))
+        else:
+            out += _shaded_draws(sphere_layers(projected.pixels(first + i)).transpose(2, 0, 1)[None], [colours[i]])
+    return out
+
+
+def draws_of(polygons: ObjectPolygons, projected: ProjectedBatch, first: int, pose: np.ndarray,
+             camera: PinholeCamera, shading: bool) -> list[ObjectDraw]:
+    """The objects' draws, in their order, from the projection of their polygons (batch index `first` on)."""
+    spheres = iter(_sphere_draws(polygons.spheres, projected, first, shading))
+    shows = shown(projected.corners[first:], camera)
+    bounds = projected.bounds
+    ranges = iter(distances(pose, np.array([object_centre(o) for o in polygons.objects])))
+    cube = 0
+    base = first + len(polygons.spheres)
+    draws: list[ObjectDraw] = []
+    for obj in polygons.objects:
+        if obj.kind == "sphere":
+            ops, bbox = next(spheres)
+        else:
+            sides = polygons.sides_facing[4 * cube:4 * cube + 4]
+            found = [j for j in range(4) if sides[j]] + [4]
+            colours = polygons.shapes[cube].colours[shading]
+            ops = [(projected.fixed(base + j), colours[j]) for j in found if shows[base + j - first]]
+            bbox = grown([bounds[base + j] for j in found])
+            cube += 1
+            base += 5
+        if bbox is not None and not on_image(bbox, camera):
+            ops = []
+        draws.append(ObjectDraw(next(ranges), ops, bbox))
+    return draws
+
+
+def object_draws(pose: np.ndarray, camera: PinholeCamera, objects: Sequence[SceneObject],
+                 shading: bool) -> list[ObjectDraw]:
+    """The draws of `objects` for a pose, as `painter.object_ops` makes them, in a few passes for all."""
+    if not objects:
+        return []
+    polygons = object_polygons(pose, objects)
+    batch = PolygonBatch.laid_out(np.concatenate(polygons.parts), polygons.sizes)
+    return draws_of(polygons, project_batch(pose, camera, batch, wanted=polygons.wanted), 0, pose, camera, shading)
