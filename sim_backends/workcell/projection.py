@@ -206,94 +206,93 @@ class ProjectedBatch:
 _NO_FIXED = np.empty((0, 2), np.int32)
 
 
-def _bounds(pts: np.ndarray) -> Bounds | None:
-    if len(pts) < 3:
-        return None
-    (x0, y0), (x1, y1) = pts.min(axis=0).tolist(), pts.max(axis=0).tolist()
-    return (x0, y0, x1, y1)
-
-
 # The clips of `_clip_near` and `_clip_rect` on Python floats: the same operations in the same order (so the
-# same bits), without numpy's cost per vertex; a clipped polygon has a few vertices.
+# same bits), without numpy's cost per vertex; a clipped polygon has a few vertices. Index k + 1 - n is the
+# vertex after k around a polygon of n (negative indices wrap).
 
 def _clip_near_rows(rows: list[list[float]]) -> list[list[float]]:
-    if min(r[2] for r in rows) >= NEAR:
+    ins = [r[2] >= NEAR for r in rows]
+    if all(ins):
         return rows
     out = []
-    for a, b in zip(rows, rows[1:] + rows[:1], strict=True):
-        if a[2] >= NEAR:
+    n = len(rows)
+    for k in range(n):
+        a = rows[k]
+        if ins[k]:
             out.append(a)
-        if (a[2] >= NEAR) != (b[2] >= NEAR):
+        if ins[k] != ins[k + 1 - n]:
+            b = rows[k + 1 - n]
             t = (NEAR - a[2]) / (b[2] - a[2])
             out.append([a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1]), a[2] + t * (b[2] - a[2])])
     return out
 
 
+def _cut(xy: list[list[float]], d: list[float]) -> list[list[float]]:
+    """One pass of `_clip_rect`: the vertices with d >= 0, and where an edge crosses d = 0 the point
+    p + d_p / (d_p - d_q) * (q - p)."""
+    out = []
+    n = len(xy)
+    for k in range(n):
+        dp, dq = d[k], d[k + 1 - n]
+        if dp >= 0:
+            out.append(xy[k])
+        if (dp >= 0) != (dq >= 0):
+            p, q = xy[k], xy[k + 1 - n]
+            s = dp / (dp - dq)
+            out.append([p[0] + s * (q[0] - p[0]), p[1] + s * (q[1] - p[1])])
+    return out
+
+
 def _clip_rect_rows(xy: list[list[float]], lo: list[float], hi: list[float]) -> list[list[float]]:
-    for axis, bound, sign in ((0, lo[0], 1.0), (0, hi[0], -1.0), (1, lo[1], 1.0), (1, hi[1], -1.0)):
+    """`_clip_rect`: d = sign * (x - bound) is x - bound for the low bounds and -(x - bound) for the high
+    ones (multiplying by +-1 only sets the sign); a pass whose d are all >= 0 changes nothing."""
+    for axis, bound, low in ((0, lo[0], True), (0, hi[0], False), (1, lo[1], True), (1, hi[1], False)):
         if not xy:
             return xy
-        d = [sign * (p[axis] - bound) for p in xy]
-        if min(d) >= 0:
-            continue
-        out = []
-        for p, dp, q, dq in zip(xy, d, xy[1:] + xy[:1], d[1:] + d[:1], strict=True):
-            if dp >= 0:
-                out.append(p)
-            if (dp >= 0) != (dq >= 0):
-                s = dp / (dp - dq)
-                out.append([p[0] + s * (q[0] - p[0]), p[1] + s * (q[1] - p[1])])
-        xy = out
+        d = [p[axis] - bound for p in xy] if low else [-(p[axis] - bound) for p in xy]
+        if min(d) < 0:
+            xy = _cut(xy, d)
     return xy
 
 
-def _clip_alone(batch: PolygonBatch, pc: np.ndarray, clipped: list[bool], behind: list[bool],
-                wanted: Sequence[bool] | None, camera: PinholeCamera, step_px: float,
-                bounds: list[Bounds | None]) -> dict[int, tuple[np.ndarray, np.ndarray]]:
-    """`_camera_polygon_to_pixels` of every polygon that needs a clip (the `wanted` ones not wholly `behind`
-    the camera): their
-    (pixels, fixed point) outlines by batch index, empty when nothing is left; their `bounds` set in place.
-    The clips run on Python floats per polygon; the change to pixels and fixed point of all the
+def _clip_alone(batch: PolygonBatch, pc: np.ndarray, todo: list[int], camera: PinholeCamera,
+                step_px: float) -> tuple[dict[int, tuple[np.ndarray, np.ndarray]], list[int], np.ndarray]:
+    """`_camera_polygon_to_pixels` of the polygons `todo`: the (pixels, fixed point) outlines of those of
+    which something is left, by batch index; those indices; their bounds (k, 4). The clips run on Python
+    floats per polygon (skipping `_camera_polygon_to_pixels`' test for a vertex outside the guard band:
+    a clip that keeps every vertex changes nothing); the change to pixels and fixed point of all the
     undistorted outlines is one numpy pass."""
     _, _, lo, hi = _pixel_map(camera)
     edges = batch.edges
     done: dict[int, tuple[np.ndarray, np.ndarray]] = {}
     left: list[tuple[int, list[list[float]]]] = []
-    for i, alone in enumerate(clipped):
-        if not alone:
-            continue
-        done[i], bounds[i] = (_EMPTY, _NO_FIXED), None
-        if behind[i] or (wanted is not None and not wanted[i]):
-            continue
+    for i in todo:
         rows = _clip_near_rows(pc[edges[i]:edges[i + 1]].tolist())
         if len(rows) < 3:
             continue
-        xy = [[x / z, y / z] for x, y, z in rows]
-        if any(x < lo[0] or y < lo[1] or x > hi[0] or y > hi[1] for x, y in xy):
-            xy = _clip_rect_rows(xy, lo, hi)
-            if len(xy) < 3:
-                continue
-        left.append((i, xy))
+        xy = _clip_rect_rows([[x / z, y / z] for x, y, z in rows], lo, hi)
+        if len(xy) >= 3:
+            left.append((i, xy))
     if not left:
-        return done
+        return done, [], np.empty((0, 4))
+    ids = [i for i, _ in left]
     if camera.distorted:
+        corners = []
         for i, xy in left:
             pts = camera.normalised_to_pixels(_subdivide_one(np.array(xy), step_px / camera.fx))
-            done[i], bounds[i] = (pts, np.round(pts * SCALE).astype(np.int32)), _bounds(pts)
-        return done
+            done[i] = (pts, np.round(pts * SCALE).astype(np.int32))
+            corners.append([*pts.min(axis=0).tolist(), *pts.max(axis=0).tolist()])
+        return done, ids, np.array(corners)
     focal, centre, _, _ = _pixel_map(camera)
     starts = [0]
     for _, xy in left:
         starts.append(starts[-1] + len(xy))
     pixels = np.array([p for _, xy in left for p in xy]) * focal + centre  # PinholeCamera.normalised_to_pixels
     fixed = np.round(pixels * SCALE).astype(np.int32)
-    lows = np.minimum.reduceat(pixels, starts[:-1], axis=0).tolist()
-    highs = np.maximum.reduceat(pixels, starts[:-1], axis=0).tolist()
-    for k, (i, _) in enumerate(left):
-        a, b = starts[k], starts[k + 1]
-        done[i] = (pixels[a:b], fixed[a:b])
-        bounds[i] = (lows[k][0], lows[k][1], highs[k][0], highs[k][1])
-    return done
+    for k, i in enumerate(ids):
+        done[i] = (pixels[starts[k]:starts[k + 1]], fixed[starts[k]:starts[k + 1]])
+    return done, ids, np.concatenate((np.minimum.reduceat(pixels, starts[:-1], axis=0),
+                                      np.maximum.reduceat(pixels, starts[:-1], axis=0)), axis=1)
 
 
 @functools.lru_cache(maxsize=16)
@@ -303,14 +302,15 @@ def _pixel_map(camera: PinholeCamera) -> tuple[np.ndarray, np.ndarray, list[floa
     return np.array([camera.fx, camera.fy]), np.array([camera.cx, camera.cy]), lo.tolist(), hi.tolist()
 
 
-def _clipped_polygons(batch: PolygonBatch, xy: np.ndarray, in_front: np.ndarray, camera: PinholeCamera) -> list[bool]:
-    """Per polygon: some vertex lies behind the near plane or outside the guard band (clip it alone)."""
+def _clipped_polygons(batch: PolygonBatch, xy: np.ndarray, in_front: np.ndarray,
+                      camera: PinholeCamera) -> np.ndarray:
+    """Per polygon (bool): some vertex lies behind the near plane or outside the guard band (clip it alone)."""
     if not len(batch):
-        return []
+        return np.zeros(0, bool)
     lo, hi = guard_box(camera)
     beyond = (xy < lo) | (xy > hi)
     outside = ~in_front | beyond.view(np.uint16)[:, 0].astype(bool)
-    return np.logical_or.reduceat(outside, batch.starts[:-1]).tolist()
+    return np.logical_or.reduceat(outside, batch.starts[:-1])
 
 
 def _pieces(xy: np.ndarray, d: np.ndarray, step: float) -> np.ndarray:
@@ -334,13 +334,13 @@ def _subdivide_one(xy: np.ndarray, step: float) -> np.ndarray:
     return xy if counts.max() == 1 else _split(xy, d, counts)
 
 
-def _subdivided(batch: PolygonBatch, xy: np.ndarray, clipped: list[bool],
+def _subdivided(batch: PolygonBatch, xy: np.ndarray, clipped: np.ndarray,
                 step: float) -> tuple[np.ndarray, np.ndarray]:
     """`_subdivide` of every polygon not `clipped` at once (normalised outlines, and their starts); the
     clipped ones keep their rows (not used)."""
     d = xy[batch.next_rows] - xy
     counts = _pieces(xy, d, step)
-    counts[np.repeat(np.array(clipped, bool), batch.sizes)] = 1
+    counts[np.repeat(clipped, batch.sizes)] = 1
     sub = _split(xy, d, counts)
     starts = np.zeros(len(batch) + 1, np.intp)
     np.cumsum(np.add.reduceat(counts, batch.starts[:-1]), out=starts[1:])
@@ -348,7 +348,7 @@ def _subdivided(batch: PolygonBatch, xy: np.ndarray, clipped: list[bool],
 
 
 def project_batch(pose: np.ndarray, camera: PinholeCamera, batch: PolygonBatch, step_px: float = 6.0,
-                  wanted: Sequence[bool] | None = None) -> ProjectedBatch:
+                  wanted: np.ndarray | None = None) -> ProjectedBatch:
     """Every polygon of `batch` projected as `project_polygon` does, in one pass for the polygons that
     lie in front of the camera and inside the guard band (the others are clipped one by one; those not
     `wanted` are left empty when they need that)."""
@@ -368,16 +368,19 @@ def project_batch(pose: np.ndarray, camera: PinholeCamera, batch: PolygonBatch, 
         else:
             outlines, starts = vertices[:end], batch.starts
         fixed = np.round(outlines * SCALE).astype(np.int32)
-    if not all(clipped):
+    if not clipped.all():
         corners = np.concatenate((np.minimum.reduceat(outlines, starts[:-1], axis=0),
                                   np.maximum.reduceat(outlines, starts[:-1], axis=0)), axis=1)
     else:
         corners = np.full((n, 4), np.nan)
-    bounds: list[Bounds | None] = [(x0, y0, x1, y1) for x0, y0, x1, y1 in corners.tolist()]
     done: dict[int, tuple[np.ndarray, np.ndarray]] = {}
-    if any(clipped):
-        behind = np.logical_and.reduceat(~in_front[:end], batch.starts[:-1]).tolist()
-        done = _clip_alone(batch, pc[:end], clipped, behind, wanted, camera, step_px, bounds)
-        for i in done:
-            corners[i] = bounds[i] if bounds[i] is not None else np.nan
+    if clipped.any():
+        corners[clipped] = np.nan
+        todo = clipped & ~np.logical_and.reduceat(~in_front[:end], batch.starts[:-1])  # wholly behind: nothing left
+        if wanted is not None:
+            todo &= wanted
+        done, ids, found = _clip_alone(batch, pc[:end], np.flatnonzero(todo).tolist(), camera, step_px)
+        corners[ids] = found
+        done = {**dict.fromkeys(np.flatnonzero(clipped).tolist(), (_EMPTY, _NO_FIXED)), **done}
+    bounds: list[Bounds | None] = [None if x0 != x0 else (x0, y0, x1, y1) for x0, y0, x1, y1 in corners.tolist()]
     return ProjectedBatch(vertices, in_front, outlines, fixed, tuple(starts.tolist()), bounds, corners, done)
