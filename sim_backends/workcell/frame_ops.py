@@ -21,6 +21,7 @@ from sim_backends.workcell.layout import Box, Marker, SceneObject, WorkCell
 from sim_backends.workcell.object_draws import ObjectDraw, draws_of, object_polygons
 from sim_backends.workcell.painter import (
     CIRCLE_SAMPLES,
+    MARGIN_PX,
     Colour,
     bgr,
     box_centre,
@@ -31,6 +32,7 @@ from sim_backends.workcell.painter import (
     flat_polygons,
     floor_image,
     marker_corners,
+    overlap,
     plain_image,
     round_hole,
     square_hole,
@@ -76,6 +78,9 @@ class StaticScene:
     """The markers' corners (4 per marker), the batch's loose rows."""
     sizes: tuple[int, ...]
     """Vertices per polygon of the batch."""
+    deferrable: np.ndarray
+    """(polygons,) bool: the boxes' polygons, whose clip can wait while they lie wholly off the image (only a
+    box's bbox needs them, and only to redraw the box over an object)."""
 
 
 def _box_polygons(box: Box, first: int, first_face: int) -> tuple[list[np.ndarray], list[BoxPolygon]]:
@@ -117,7 +122,7 @@ def _build_scene(cell: WorkCell) -> StaticScene:
         np.array([n for _, _, n in all_faces]).reshape(-1, 3), np.array([c[0] for _, c, _ in all_faces]).reshape(-1, 3),
         np.array([box_centre(b) for b in cell.boxes]).reshape(-1, 3),
         tuple({b.name: k for k, b in enumerate(cell.boxes)}[b.name] for b in cell.boxes),
-        batch.points[:end], batch.points[end:], tuple(batch.sizes.tolist()))
+        batch.points[:end], batch.points[end:], tuple(batch.sizes.tolist()), face_of < faces)
 
 
 _SCENES: dict[tuple[object, ...], StaticScene] = {}
@@ -138,14 +143,49 @@ def scene_of(cell: WorkCell) -> StaticScene:
 
 # --- the static layer of a pose -----------------------------------------------------------------------
 
+_DEFER_MARGIN_PX = MARGIN_PX + 8.0
+"""How far off the image [px] a box's polygon must lie for its clip to wait: beyond `painter.on_image`'s
+margin, with room to spare for rounding."""
+
+
+@dataclass
+class BoxBounds:
+    """Each box's `painter.bbox`, made when first needed: the union of its polygons' bounds known from the
+    projection (`known`), and the polygons that were left unclipped, wholly off the image (`later`), whose
+    bounds only their clip gives. A bbox that only grows can only overlap more: what the known part
+    overlaps, the whole bbox overlaps."""
+
+    parts: list[list[Bounds | None]]
+    """Per box, the known bounds of its polygons."""
+    known: list[Bounds | None]
+    """Per box, `grown(parts)`."""
+    later: list[list[int]]
+    projected: ProjectedBatch | None
+    whole: dict[int, Bounds | None] = field(default_factory=dict)
+
+    def overlaps(self, box: int, drawn: Sequence[Bounds]) -> bool:
+        """Whether the box's bbox exists and overlaps any of `drawn`."""
+        known = self.known[box]
+        if known is not None and any(overlap(known, d) for d in drawn):
+            return True
+        if not self.later[box]:
+            return False
+        if box not in self.whole:
+            assert self.projected is not None
+            late = [self.projected.late_bounds(i) for i in self.later[box]]
+            self.whole[box] = grown([*self.parts[box], *late])
+        whole = self.whole[box]
+        return whole is not None and any(overlap(whole, d) for d in drawn)
+
+
 @dataclass
 class StaticLayer:
-    """The table layer and the boxes painted for one pose; each box's ops and bbox for redrawing it over
+    """The table layer and the boxes painted for one pose; each box's ops and bounds for redrawing it over
     an object; the objects' draws already made for this pose (objects that stood still re-use theirs)."""
 
     image: np.ndarray
     box_ops: list[list[FixedOp]]
-    box_bbox: list[Bounds | None]
+    box_bounds: BoxBounds
     box_distance: list[float]
     objects: dict[SceneObject, ObjectDraw] = field(default_factory=dict)
 
@@ -167,16 +207,21 @@ def _paint_markers(image: np.ndarray, camera: PinholeCamera, scene: StaticScene,
 
 
 def _box_draws(scene: StaticScene, faces_facing: list[bool], projected: ProjectedBatch, shows: list[bool],
-               shading: bool) -> tuple[list[list[FixedOp]], list[Bounds | None]]:
-    """Each box's ops that touch the image, and the bbox of all its ops."""
+               shading: bool) -> tuple[list[list[FixedOp]], BoxBounds]:
+    """Each box's ops that touch the image, and the bounds of all its ops."""
     ops: list[list[FixedOp]] = []
-    bounds: list[Bounds | None] = []
-    found = projected.bounds
+    parts: list[list[Bounds | None]] = []
+    later: list[list[int]] = []
+    found, deferred = projected.bounds, projected.deferred
     for entries in scene.boxes:
         ops.append([(projected.fixed(i), colours[shading]) for i, face, colours in entries
                     if faces_facing[face] and shows[i]])
-        bounds.append(grown([found[i] for i, face, _ in entries if faces_facing[face]]))
-    return ops, bounds
+        parts.append([found[i] for i, face, _ in entries if faces_facing[face]])
+        later.append([i for i, face, _ in entries if faces_facing[face] and i in deferred] if deferred else [])
+    named = scene.named
+    parts = [parts[k] for k in named]
+    return [ops[k] for k in named], BoxBounds(parts, [grown(p) for p in parts], [later[k] for k in named],
+                                              projected if deferred else None)
 
 
 def _table_layer(scene: StaticScene, projected: ProjectedBatch, shows: list[bool], camera: PinholeCamera) -> np.ndarray:
@@ -202,7 +247,9 @@ def static_layer(scene: StaticScene, pose: np.ndarray, camera: PinholeCamera, sh
         points = np.concatenate((scene.polygon_points, *polygons.parts, scene.marker_points))
         batch = PolygonBatch.laid_out(points, scene.sizes + polygons.sizes)
         wanted = np.concatenate((wanted, polygons.wanted))
-    projected = project_batch(pose, camera, batch, wanted=wanted)
+    deferrable = scene.deferrable if polygons is None else np.concatenate((scene.deferrable,
+                                                                           np.zeros(len(polygons.sizes), bool)))
+    projected = project_batch(pose, camera, batch, wanted=wanted, deferrable=deferrable, margin_px=_DEFER_MARGIN_PX)
     shows = shown(projected.corners, camera)
     image = _table_layer(scene, projected, shows, camera)
     white = bgr("white")
@@ -210,7 +257,6 @@ def static_layer(scene: StaticScene, pose: np.ndarray, camera: PinholeCamera, sh
     _paint_markers(image, camera, scene, projected, batch.edges[-1])
     fill_fixed(image, [(projected.fixed(i), colour) for i, colour in scene.flat if shows[i]])
     ops, bounds = _box_draws(scene, faces_facing.tolist(), projected, shows, shading)
-    ops, bounds = [ops[k] for k in scene.named], [bounds[k] for k in scene.named]
     box_distances = distances(pose, scene.centres)
     for i in sorted(range(len(box_distances)), key=box_distances.__getitem__, reverse=True):
         fill_fixed(image, ops[i])

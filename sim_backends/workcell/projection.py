@@ -173,17 +173,30 @@ class ProjectedBatch:
 
     def __init__(self, vertices: np.ndarray, in_front: np.ndarray, outlines: np.ndarray, fixed: np.ndarray,
                  edges: tuple[int, ...], bounds: list[Bounds | None], corners: np.ndarray,
-                 clipped: dict[int, tuple[np.ndarray, np.ndarray]]) -> None:
+                 clipped: dict[int, tuple[np.ndarray, np.ndarray]], deferred: frozenset[int] = frozenset(),
+                 late: tuple[PolygonBatch, np.ndarray, PinholeCamera, float] | None = None) -> None:
         self.pixels_of_vertices = vertices
         self.in_front = in_front
         self.bounds = bounds
         self.corners = corners
-        """(polygons, 4) the bounds as an array, NaN where a polygon is empty."""
+        """(polygons, 4) the bounds as an array, NaN where a polygon is empty (or deferred)."""
+        self.deferred = deferred
+        """Polygons left unclipped because they lie wholly off the image: empty here, bounds by `late_bounds`."""
         self._outlines = outlines
         self._fixed = fixed
         self._edges = edges
         self._clipped = clipped
+        self._late = late
 
+    def late_bounds(self, i: int) -> Bounds | None:
+        """The bounds of deferred polygon i, as its clip would have given them."""
+        assert self._late is not None and i in self.deferred
+        batch, pc, camera, step_px = self._late
+        _, ids, found = _clip_alone(batch, pc, [i], camera, step_px)
+        if not ids:
+            return None
+        x0, y0, x1, y1 = found[0].tolist()
+        return (x0, y0, x1, y1)
     def pixels(self, i: int) -> np.ndarray:
         """Pixel outline (N, 2) of polygon i."""
         found = self._clipped.get(i)
@@ -347,11 +360,29 @@ def _subdivided(batch: PolygonBatch, xy: np.ndarray, clipped: np.ndarray,
     return sub, starts
 
 
+def _wholly_beyond(pc: np.ndarray, batch: PolygonBatch, camera: PinholeCamera, margin_px: float) -> np.ndarray:
+    """Per polygon (bool): every vertex (camera coordinates, behind the camera too) lies beyond one
+    plane through the camera centre and an image edge moved `margin_px` outwards, so that every point
+    of the polygon in front of the camera projects more than `margin_px` off the image (undistorted)."""
+    x, y, z = pc[:, 0], pc[:, 1], pc[:, 2]
+    firsts = batch.starts[:-1]
+    left, right = (-margin_px - camera.cx) / camera.fx, (camera.width - 1 + margin_px - camera.cx) / camera.fx
+    top, bottom = (-margin_px - camera.cy) / camera.fy, (camera.height - 1 + margin_px - camera.cy) / camera.fy
+    out = np.logical_and.reduceat(x < left * z, firsts)
+    out |= np.logical_and.reduceat(x > right * z, firsts)
+    out |= np.logical_and.reduceat(y < top * z, firsts)
+    out |= np.logical_and.reduceat(y > bottom * z, firsts)
+    return out
+
+
 def project_batch(pose: np.ndarray, camera: PinholeCamera, batch: PolygonBatch, step_px: float = 6.0,
-                  wanted: np.ndarray | None = None) -> ProjectedBatch:
+                  wanted: np.ndarray | None = None, deferrable: np.ndarray | None = None,
+                  margin_px: float = 0.0) -> ProjectedBatch:
     """Every polygon of `batch` projected as `project_polygon` does, in one pass for the polygons that
     lie in front of the camera and inside the guard band (the others are clipped one by one; those not
-    `wanted` are left empty when they need that)."""
+    `wanted` are left empty when they need that). A `deferrable` polygon that needs a clip but lies
+    wholly more than `margin_px` off the image (undistorted cameras) is not clipped: `deferred`, empty,
+    its bounds made when asked for (`late_bounds`)."""
     focal, centre, _, _ = _pixel_map(camera)
     pc = (batch.points - pose[:3, 3]) @ pose[:3, :3]
     end = batch.edges[-1]
@@ -374,13 +405,21 @@ def project_batch(pose: np.ndarray, camera: PinholeCamera, batch: PolygonBatch, 
     else:
         corners = np.full((n, 4), np.nan)
     done: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+    deferred: frozenset[int] = frozenset()
     if clipped.any():
         corners[clipped] = np.nan
         todo = clipped & ~np.logical_and.reduceat(~in_front[:end], batch.starts[:-1])  # wholly behind: nothing left
         if wanted is not None:
             todo &= wanted
+        if deferrable is not None and not camera.distorted and camera.fx > 0 and camera.fy > 0:
+            later = todo & deferrable
+            if later.any():
+                later &= _wholly_beyond(pc[:end], batch, camera, margin_px)
+                todo &= ~later
+                deferred = frozenset(np.flatnonzero(later).tolist())
         done, ids, found = _clip_alone(batch, pc[:end], np.flatnonzero(todo).tolist(), camera, step_px)
         corners[ids] = found
         done = {**dict.fromkeys(np.flatnonzero(clipped).tolist(), (_EMPTY, _NO_FIXED)), **done}
     bounds: list[Bounds | None] = [None if x0 != x0 else (x0, y0, x1, y1) for x0, y0, x1, y1 in corners.tolist()]
-    return ProjectedBatch(vertices, in_front, outlines, fixed, tuple(starts.tolist()), bounds, corners, done)
+    return ProjectedBatch(vertices, in_front, outlines, fixed, tuple(starts.tolist()), bounds, corners, done, deferred,
+                          (batch, pc[:end], camera, step_px) if deferred else None)

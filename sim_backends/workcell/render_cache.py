@@ -22,7 +22,7 @@ from sim_backends.pinhole import PinholeCamera
 from sim_backends.workcell.frame_ops import StaticLayer, StaticScene, scene_of, static_layer
 from sim_backends.workcell.layout import SceneObject, WorkCell
 from sim_backends.workcell.object_draws import ObjectDraw, object_draws
-from sim_backends.workcell.painter import fill_fixed, overlap
+from sim_backends.workcell.painter import fill_fixed
 
 _OBJECT_MEMORY = 64
 """Objects' draws a static layer keeps (a few objects move; a carried one is new every frame)."""
@@ -188,9 +188,9 @@ def _paint_item(image: np.ndarray, frame: _Frame, pos: int, drawn: list[tuple[fl
     painted before it overlaps it."""
     key = frame.keys[pos]
     if isinstance(key, int):
-        bbox = frame.layer.box_bbox[key]
-        if bbox is not None and any(overlap(bbox, d) for d in drawn):
-            fill_fixed(image, frame.layer.box_ops[key])
+        ops = frame.layer.box_ops[key]
+        if ops and drawn and frame.layer.box_bounds.overlaps(key, drawn):  # no ops: a redraw paints nothing
+            fill_fixed(image, ops)
         return
     draw = frame.draws[pos]
     fill_fixed(image, draw.ops)
