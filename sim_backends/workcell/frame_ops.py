@@ -245,10 +245,10 @@ def static_layer(scene: StaticScene, pose: np.ndarray, camera: PinholeCamera, sh
     polygons = object_polygons(pose, objects) if objects else None
     if polygons is not None:
         points = np.concatenate((scene.polygon_points, *polygons.parts, scene.marker_points))
-        batch = PolygonBatch.laid_out(points, scene.sizes + polygons.sizes)
+        batch = PolygonBatch.laid_out(points, scene.sizes + polygons.set.sizes)
         wanted = np.concatenate((wanted, polygons.wanted))
     deferrable = scene.deferrable if polygons is None else np.concatenate((scene.deferrable,
-                                                                           np.zeros(len(polygons.sizes), bool)))
+                                                                           np.zeros(len(polygons.set.sizes), bool)))
     projected = project_batch(pose, camera, batch, wanted=wanted, deferrable=deferrable, margin_px=_DEFER_MARGIN_PX)
     shows = shown(projected.corners, camera)
     image = _table_layer(scene, projected, shows, camera)

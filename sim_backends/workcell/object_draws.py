@@ -46,11 +46,14 @@ class ObjectDraw:
 
 # --- world geometry ------------------------------------------------------------------------------------
 
-def silhouettes(pose: np.ndarray, spheres: Sequence[SceneObject], samples: int) -> np.ndarray:
+def silhouettes(pose: np.ndarray, spheres: Sequence[SceneObject], samples: int,
+                centres: np.ndarray | None = None) -> np.ndarray:
     """`painter.sphere_silhouette` of many spheres at once (spheres, samples, 3), operation for operation:
     the dot products in numpy (one BLAS dot per sphere), the rest on Python floats (the same IEEE
-    operations; Python's float power, which numpy's squaring does not always match)."""
-    centres = np.array([object_centre(o) for o in spheres])
+    operations; Python's float power, which numpy's squaring does not always match). `centres`: the
+    spheres' `painter.object_centre`s (spheres, 3), when known."""
+    if centres is None:
+        centres = np.array([object_centre(o) for o in spheres])
     to_cam = pose[:3, 3] - centres
     lengths = np.sqrt(row_dots(to_cam, to_cam)).tolist()
     ws = [[c / d for c in row] for row, d in zip(to_cam.tolist(), lengths, strict=True)]
@@ -115,17 +118,64 @@ def cube_shape(cube: SceneObject) -> CubeShape:
     return CubeShape(points, normals[0], np.ascontiguousarray(sides[0, :, 3]), (flat, shaded))
 
 
+@dataclass(frozen=True)
+class ObjectSet:
+    """What the draws of a set of objects need that no pose changes: the spheres, the cubes' shapes with
+    their polygons, normals and test points stacked, the polygons' sizes, the objects' centres."""
+
+    spheres: list[SceneObject]
+    sphere_centres: np.ndarray
+    shapes: list[CubeShape]
+    cube_points: np.ndarray
+    normals: np.ndarray
+    face_points: np.ndarray
+    sizes: tuple[int, ...]
+    centres: np.ndarray
+    """(objects, 3) `painter.object_centre` of each object, in order."""
+
+
+def _stacked(arrays: list[np.ndarray]) -> np.ndarray:
+    return np.concatenate(arrays) if arrays else np.empty((0, 3))
+
+
+def _object_set(objects: Sequence[SceneObject]) -> ObjectSet:
+    spheres = [o for o in objects if o.kind == "sphere"]
+    shapes = [cube_shape(o) for o in objects if o.kind != "sphere"]
+    return ObjectSet(spheres, np.array([object_centre(o) for o in spheres]).reshape(-1, 3), shapes,
+                     _stacked([c.points for c in shapes]), _stacked([c.normals for c in shapes]),
+                     _stacked([c.face_points for c in shapes]),
+                     (CIRCLE_SAMPLES,) * len(spheres) + (4,) * (5 * len(shapes)),
+                     np.array([object_centre(o) for o in objects]).reshape(-1, 3))
+
+
+_SETS: dict[int, tuple[Sequence[SceneObject], ObjectSet]] = {}
+_SET_MEMORY = 16
+
+
+def object_set(objects: Sequence[SceneObject]) -> ObjectSet:
+    """The `ObjectSet` of `objects`, made once per tuple of objects (a cell's, by identity: the same cell
+    asks again and again) and for any other sequence every time."""
+    if not isinstance(objects, tuple):
+        return _object_set(objects)
+    found = _SETS.get(id(objects))
+    if found is not None and found[0] is objects:
+        return found[1]
+    made = _object_set(objects)
+    if len(_SETS) >= _SET_MEMORY:
+        _SETS.clear()
+    _SETS[id(objects)] = (objects, made)
+    return made
+
+
 @dataclass
 class ObjectPolygons:
     """A frame's objects as world polygons for a `PolygonBatch`: the spheres' silhouettes, then each
     cube's sides and top; which of them to project (`wanted`: not the sides turned away)."""
 
     objects: Sequence[SceneObject]
-    spheres: list[SceneObject]
-    shapes: list[CubeShape]
+    set: ObjectSet
     parts: list[np.ndarray]
     """The polygons' rows, in order, in a few arrays."""
-    sizes: tuple[int, ...]
     wanted: np.ndarray
     sides_facing: list[bool]
     """Per cube, whether each of its four sides faces the camera."""
@@ -133,19 +183,17 @@ class ObjectPolygons:
 
 def object_polygons(pose: np.ndarray, objects: Sequence[SceneObject]) -> ObjectPolygons:
     """The world polygons of `objects` seen from `pose`."""
-    spheres = [o for o in objects if o.kind == "sphere"]
-    shapes = [cube_shape(o) for o in objects if o.kind != "sphere"]
-    parts = [silhouettes(pose, spheres, CIRCLE_SAMPLES).reshape(-1, 3)] if spheres else []
-    parts += [shape.points for shape in shapes]
-    wanted = np.ones(len(spheres) + 5 * len(shapes), bool)
+    found = object_set(objects)
+    spheres = found.spheres
+    parts = [silhouettes(pose, spheres, CIRCLE_SAMPLES, found.sphere_centres).reshape(-1, 3)] if spheres else []
+    wanted = np.ones(len(found.sizes), bool)
     sides: list[bool] = []
-    if shapes:
-        sides_mask = facing(pose, np.concatenate([s.normals for s in shapes]),
-                            np.concatenate([s.face_points for s in shapes]))
+    if found.shapes:
+        parts.append(found.cube_points)
+        sides_mask = facing(pose, found.normals, found.face_points)
         wanted[len(spheres):].reshape(-1, 5)[:, :4] = sides_mask.reshape(-1, 4)
         sides = sides_mask.tolist()
-    sizes = (CIRCLE_SAMPLES,) * len(spheres) + (4,) * (5 * len(shapes))
-    return ObjectPolygons(objects, spheres, shapes, parts, sizes, wanted, sides)
+    return ObjectPolygons(objects, found, parts, wanted, sides)
 
 
 # --- draws ---------------------------------------------------------------------------------------------
@@ -203,22 +251,23 @@ def _sphere_draws(spheres: Sequence[SceneObject], projected: ProjectedBatch, fir
 def draws_of(polygons: ObjectPolygons, projected: ProjectedBatch, first: int, pose: np.ndarray,
              camera: PinholeCamera, shading: bool) -> list[ObjectDraw]:
     """The objects' draws, in their order, from the projection of their polygons (batch index `first` on)."""
-    spheres = iter(_sphere_draws(polygons.spheres, projected, first, shading))
+    found = polygons.set
+    spheres = iter(_sphere_draws(found.spheres, projected, first, shading))
     shows = shown(projected.corners[first:], camera)
     bounds = projected.bounds
-    ranges = iter(distances(pose, np.array([object_centre(o) for o in polygons.objects])))
+    ranges = iter(distances(pose, found.centres))
     cube = 0
-    base = first + len(polygons.spheres)
+    base = first + len(found.spheres)
     draws: list[ObjectDraw] = []
     for obj in polygons.objects:
         if obj.kind == "sphere":
             ops, bbox = next(spheres)
         else:
             sides = polygons.sides_facing[4 * cube:4 * cube + 4]
-            found = [j for j in range(4) if sides[j]] + [4]
-            colours = polygons.shapes[cube].colours[shading]
-            ops = [(projected.fixed(base + j), colours[j]) for j in found if shows[base + j - first]]
-            bbox = grown([bounds[base + j] for j in found])
+            kept = [j for j in range(4) if sides[j]] + [4]  # the sides facing the camera, then the top
+            colours = found.shapes[cube].colours[shading]
+            ops = [(projected.fixed(base + j), colours[j]) for j in kept if shows[base + j - first]]
+            bbox = grown([bounds[base + j] for j in kept])
             cube += 1
             base += 5
         if bbox is not None and not on_image(bbox, camera):
@@ -233,5 +282,5 @@ def object_draws(pose: np.ndarray, camera: PinholeCamera, objects: Sequence[Scen
     if not objects:
         return []
     polygons = object_polygons(pose, objects)
-    batch = PolygonBatch.laid_out(np.concatenate(polygons.parts), polygons.sizes)
+    batch = PolygonBatch.laid_out(np.concatenate(polygons.parts), polygons.set.sizes)
     return draws_of(polygons, project_batch(pose, camera, batch, wanted=polygons.wanted), 0, pose, camera, shading)
