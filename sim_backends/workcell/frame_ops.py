@@ -262,6 +262,6 @@ def static_layer(scene: StaticScene, pose: np.ndarray, camera: PinholeCamera, sh
         fill_fixed(image, ops[i])
     layer = StaticLayer(image, ops, bounds, box_distances)
     if polygons is not None:
-        layer.objects.update(zip(objects, draws_of(polygons, projected, len(scene.sizes), pose, camera, shading),
+        layer.objects.update(zip(objects, draws_of(polygons, projected, len(scene.sizes), pose, camera, shading, shows),
                                  strict=True))
     return layer

@@ -249,11 +249,13 @@ def _sphere_draws(spheres: Sequence[SceneObject], projected: ProjectedBatch, fir
 
 
 def draws_of(polygons: ObjectPolygons, projected: ProjectedBatch, first: int, pose: np.ndarray,
-             camera: PinholeCamera, shading: bool) -> list[ObjectDraw]:
-    """The objects' draws, in their order, from the projection of their polygons (batch index `first` on)."""
+             camera: PinholeCamera, shading: bool, shows: list[bool] | None = None) -> list[ObjectDraw]:
+    """The objects' draws, in their order, from the projection of their polygons (batch index `first` on);
+    `shows`: `item_tests.shown` of the whole batch, when made."""
     found = polygons.set
     spheres = iter(_sphere_draws(found.spheres, projected, first, shading))
-    shows = shown(projected.corners[first:], camera)
+    if shows is None:
+        shows = [False] * first + shown(projected.corners[first:], camera)
     bounds = projected.bounds
     ranges = iter(distances(pose, found.centres))
     cube = 0
@@ -266,7 +268,7 @@ def draws_of(polygons: ObjectPolygons, projected: ProjectedBatch, first: int, po
             sides = polygons.sides_facing[4 * cube:4 * cube + 4]
             kept = [j for j in range(4) if sides[j]] + [4]  # the sides facing the camera, then the top
             colours = found.shapes[cube].colours[shading]
-            ops = [(projected.fixed(base + j), colours[j]) for j in kept if shows[base + j - first]]
+            ops = [(projected.fixed(base + j), colours[j]) for j in kept if shows[base + j]]
             bbox = grown([bounds[base + j] for j in kept])
             cube += 1
             base += 5

@@ -384,20 +384,21 @@ def project_batch(pose: np.ndarray, camera: PinholeCamera, batch: PolygonBatch, 
     wholly more than `margin_px` off the image (undistorted cameras) is not clipped: `deferred`, empty,
     its bounds made when asked for (`late_bounds`)."""
     focal, centre, _, _ = _pixel_map(camera)
+    distorted = camera.distorted
     pc = (batch.points - pose[:3, 3]) @ pose[:3, :3]
     end = batch.edges[-1]
     n = len(batch)
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):  # behind the camera: clipped alone
         xy = pc[:, :2] / pc[:, 2:3]
         # cx + fx * x, as PinholeCamera.normalised_to_pixels (+ and * commute exactly)
-        vertices = xy * focal + centre if not camera.distorted else camera.normalised_to_pixels(xy)
+        vertices = xy * focal + centre if not distorted else camera.normalised_to_pixels(xy)
         in_front = pc[:, 2] >= NEAR
         clipped = _clipped_polygons(batch, xy[:end], in_front[:end], camera)
-        if camera.distorted and n:
+        if distorted and n:
             sub, starts = _subdivided(batch, xy[:end], clipped, step_px / camera.fx)
-            outlines = camera.normalised_to_pixels(sub)
+            outlines, edges = camera.normalised_to_pixels(sub), tuple(starts.tolist())
         else:
-            outlines, starts = vertices[:end], batch.starts
+            outlines, starts, edges = vertices[:end], batch.starts, batch.edges
         fixed = np.round(outlines * SCALE).astype(np.int32)
     if not clipped.all():
         corners = np.concatenate((np.minimum.reduceat(outlines, starts[:-1], axis=0),
@@ -411,7 +412,7 @@ def project_batch(pose: np.ndarray, camera: PinholeCamera, batch: PolygonBatch, 
         todo = clipped & ~np.logical_and.reduceat(~in_front[:end], batch.starts[:-1])  # wholly behind: nothing left
         if wanted is not None:
             todo &= wanted
-        if deferrable is not None and not camera.distorted and camera.fx > 0 and camera.fy > 0:
+        if deferrable is not None and not distorted and camera.fx > 0 and camera.fy > 0:
             later = todo & deferrable
             if later.any():
                 later &= _wholly_beyond(pc[:end], batch, camera, margin_px)
@@ -421,5 +422,5 @@ def project_batch(pose: np.ndarray, camera: PinholeCamera, batch: PolygonBatch, 
         corners[ids] = found
         done = {**dict.fromkeys(np.flatnonzero(clipped).tolist(), (_EMPTY, _NO_FIXED)), **done}
     bounds: list[Bounds | None] = [None if x0 != x0 else (x0, y0, x1, y1) for x0, y0, x1, y1 in corners.tolist()]
-    return ProjectedBatch(vertices, in_front, outlines, fixed, tuple(starts.tolist()), bounds, corners, done, deferred,
+    return ProjectedBatch(vertices, in_front, outlines, fixed, edges, bounds, corners, done, deferred,
                           (batch, pc[:end], camera, step_px) if deferred else None)

@@ -11,6 +11,7 @@ frame (items compared in depth order: a moving object and everything painted aft
 
 from __future__ import annotations
 
+import itertools
 import threading
 from collections import OrderedDict
 from dataclasses import dataclass
@@ -23,6 +24,10 @@ from sim_backends.workcell.frame_ops import StaticLayer, StaticScene, scene_of, 
 from sim_backends.workcell.layout import SceneObject, WorkCell
 from sim_backends.workcell.object_draws import ObjectDraw, object_draws
 from sim_backends.workcell.painter import fill_fixed
+
+_TOKENS = itertools.count()
+"""Tokens of static geometries and cameras, unique across caches."""
+_TOKEN_MEMORY = 64
 
 _OBJECT_MEMORY = 64
 """Objects' draws a static layer keeps (a few objects move; a carried one is new every frame)."""
@@ -73,6 +78,8 @@ class RenderCache:
         self._layers: OrderedDict[tuple[object, ...], StaticLayer] = OrderedDict()
         self._seen: OrderedDict[tuple[object, ...], None] = OrderedDict()
         self._last_key: tuple[object, ...] | None = None
+        self._tokens: dict[object, int] = {}
+        self._last_token: tuple[object, int] | None = None
         self._scene: tuple[tuple[object, ...], StaticScene] | None = None
         self._previous: _Frame | None = None
         self._snapshot: _Snapshot | None = None
@@ -98,7 +105,7 @@ class RenderCache:
                shading: bool) -> tuple[StaticLayer, bool]:
         """The static layer for the pose, and whether it is kept (False: first frame at this pose)."""
         static = cell.static_key()
-        key = (static, pose.tobytes(), camera, shading)
+        key = (self._token((static, camera)), pose.tobytes(), shading)
         if key == self._last_key:  # the same camera at the same pose: no hashing of the cell
             return self._layers[key], True
         found = self._layers.get(key)
@@ -118,6 +125,21 @@ class RenderCache:
             self._layers.popitem(last=False)
         self._last_key = key
         return layer, True
+
+    def _token(self, geometry: tuple[object, ...]) -> int:
+        """A small stand-in for the cell's static geometry and the camera in layer keys: hashing those each
+        frame costs more than the rest of the key, and a camera sees the same ones frame after frame
+        (compared first by identity)."""
+        last = self._last_token
+        if last is not None and last[0] == geometry:
+            return last[1]
+        token = self._tokens.get(geometry)
+        if token is None:
+            if len(self._tokens) >= _TOKEN_MEMORY:
+                self._tokens.clear()
+            token = self._tokens[geometry] = next(_TOKENS)
+        self._last_token = (geometry, token)
+        return token
 
     def _scene_of(self, static: tuple[object, ...], cell: WorkCell) -> StaticScene:
         if self._scene is None or self._scene[0] != static:
