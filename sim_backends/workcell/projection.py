@@ -189,14 +189,20 @@ class ProjectedBatch:
         self._late = late
 
     def late_bounds(self, i: int) -> Bounds | None:
-        """The bounds of deferred polygon i, as its clip would have given them."""
+        """The bounds of deferred polygon i, as its clip would have given them (undistorted: pixels on
+        Python floats, cx + fx * x as `PinholeCamera.normalised_to_pixels`)."""
         assert self._late is not None and i in self.deferred
-        batch, pc, camera, step_px = self._late
-        _, ids, found = _clip_alone(batch, pc, [i], camera, step_px)
-        if not ids:
+        batch, pc, camera, _ = self._late
+        rows = _clip_near_rows(pc[batch.edges[i]:batch.edges[i + 1]].tolist())
+        if len(rows) < 3:
             return None
-        x0, y0, x1, y1 = found[0].tolist()
-        return (x0, y0, x1, y1)
+        _, _, lo, hi = _pixel_map(camera)
+        xy = _clip_rect_rows([[x / z, y / z] for x, y, z in rows], lo, hi)
+        if len(xy) < 3:
+            return None
+        us = [camera.cx + camera.fx * x for x, _ in xy]
+        vs = [camera.cy + camera.fy * y for _, y in xy]
+        return (min(us), min(vs), max(us), max(vs))
     def pixels(self, i: int) -> np.ndarray:
         """Pixel outline (N, 2) of polygon i."""
         found = self._clipped.get(i)
