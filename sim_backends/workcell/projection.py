@@ -321,17 +321,6 @@ def _pixel_map(camera: PinholeCamera) -> tuple[np.ndarray, np.ndarray, list[floa
     return np.array([camera.fx, camera.fy]), np.array([camera.cx, camera.cy]), lo.tolist(), hi.tolist()
 
 
-def _clipped_polygons(batch: PolygonBatch, xy: np.ndarray, in_front: np.ndarray,
-                      camera: PinholeCamera) -> np.ndarray:
-    """Per polygon (bool): some vertex lies behind the near plane or outside the guard band (clip it alone)."""
-    if not len(batch):
-        return np.zeros(0, bool)
-    lo, hi = guard_box(camera)
-    beyond = (xy < lo) | (xy > hi)
-    outside = ~in_front | beyond.view(np.uint16)[:, 0].astype(bool)
-    return np.logical_or.reduceat(outside, batch.starts[:-1])
-
-
 def _pieces(xy: np.ndarray, d: np.ndarray, step: float) -> np.ndarray:
     """How many pieces `_subdivide` cuts each edge (from xy to xy + d) into."""
     return np.maximum(1, np.ceil(np.sqrt((d * d).sum(axis=1)) / step).astype(np.intp))
@@ -394,28 +383,39 @@ def project_batch(pose: np.ndarray, camera: PinholeCamera, batch: PolygonBatch, 
     pc = (batch.points - pose[:3, 3]) @ pose[:3, :3]
     end = batch.edges[-1]
     n = len(batch)
+    firsts = batch.starts[:-1]
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):  # behind the camera: clipped alone
         xy = pc[:, :2] / pc[:, 2:3]
         # cx + fx * x, as PinholeCamera.normalised_to_pixels (+ and * commute exactly)
         vertices = xy * focal + centre if not distorted else camera.normalised_to_pixels(xy)
         in_front = pc[:, 2] >= NEAR
-        clipped = _clipped_polygons(batch, xy[:end], in_front[:end], camera)
+        if n:
+            low, high = np.minimum.reduceat(xy[:end], firsts, axis=0), np.maximum.reduceat(xy[:end], firsts, axis=0)
+            lo, hi = guard_box(camera)
+            outside = (low < lo).any(axis=1) | (high > hi).any(axis=1)  # some vertex beyond the guard band
+            clipped = outside | ~np.logical_and.reduceat(in_front[:end], firsts)
+        else:
+            clipped = np.zeros(0, bool)
         if distorted and n:
             sub, starts = _subdivided(batch, xy[:end], clipped, step_px / camera.fx)
             outlines, edges = camera.normalised_to_pixels(sub), tuple(starts.tolist())
         else:
             outlines, starts, edges = vertices[:end], batch.starts, batch.edges
         fixed = np.round(outlines * SCALE).astype(np.int32)
-    if not clipped.all():
-        corners = np.concatenate((np.minimum.reduceat(outlines, starts[:-1], axis=0),
-                                  np.maximum.reduceat(outlines, starts[:-1], axis=0)), axis=1)
-    else:
-        corners = np.full((n, 4), np.nan)
+        if not distorted and n and camera.fx > 0 and camera.fy > 0:
+            # cx + fx * x is monotonic in x (fx > 0; IEEE rounding is monotonic): the bounds of the
+            # pixels are the pixels of the bounds
+            corners = np.concatenate((low * focal + centre, high * focal + centre), axis=1)
+        elif not clipped.all():
+            corners = np.concatenate((np.minimum.reduceat(outlines, starts[:-1], axis=0),
+                                      np.maximum.reduceat(outlines, starts[:-1], axis=0)), axis=1)
+        else:
+            corners = np.full((n, 4), np.nan)
     done: dict[int, tuple[np.ndarray, np.ndarray]] = {}
     deferred: frozenset[int] = frozenset()
     if clipped.any():
         corners[clipped] = np.nan
-        todo = clipped & ~np.logical_and.reduceat(~in_front[:end], batch.starts[:-1])  # wholly behind: nothing left
+        todo = clipped & np.logical_or.reduceat(in_front[:end], firsts)  # wholly behind: nothing left
         if wanted is not None:
             todo &= wanted
         if deferrable is not None and not distorted and camera.fx > 0 and camera.fy > 0:
