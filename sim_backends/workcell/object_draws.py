@@ -141,30 +141,36 @@ def _stacked(arrays: list[np.ndarray]) -> np.ndarray:
 def _object_set(objects: Sequence[SceneObject]) -> ObjectSet:
     spheres = [o for o in objects if o.kind == "sphere"]
     shapes = [cube_shape(o) for o in objects if o.kind != "sphere"]
-    return ObjectSet(spheres, np.array([object_centre(o) for o in spheres]).reshape(-1, 3), shapes,
+    centres = [object_centre(o) for o in objects]
+    return ObjectSet(spheres, np.array([c for c, o in zip(centres, objects, strict=True) if o.kind == "sphere"]
+                                       ).reshape(-1, 3), shapes,
                      _stacked([c.points for c in shapes]), _stacked([c.normals for c in shapes]),
                      _stacked([c.face_points for c in shapes]),
-                     (CIRCLE_SAMPLES,) * len(spheres) + (4,) * (5 * len(shapes)),
-                     np.array([object_centre(o) for o in objects]).reshape(-1, 3))
+                     (CIRCLE_SAMPLES,) * len(spheres) + (4,) * (5 * len(shapes)), np.array(centres).reshape(-1, 3))
 
 
-_SETS: dict[int, tuple[Sequence[SceneObject], ObjectSet]] = {}
+_SETS: dict[tuple[SceneObject, ...], ObjectSet] = {}
 _SET_MEMORY = 16
+_last_set: tuple[tuple[SceneObject, ...], ObjectSet] | None = None
 
 
 def object_set(objects: Sequence[SceneObject]) -> ObjectSet:
-    """The `ObjectSet` of `objects`, made once per tuple of objects (a cell's, by identity: the same cell
-    asks again and again) and for any other sequence every time."""
+    """The `ObjectSet` of `objects`, made once per tuple of objects (the same tuple as last time known at
+    once) and for any other sequence every time."""
+    global _last_set
     if not isinstance(objects, tuple):
         return _object_set(objects)
-    found = _SETS.get(id(objects))
-    if found is not None and found[0] is objects:
-        return found[1]
-    made = _object_set(objects)
-    if len(_SETS) >= _SET_MEMORY:
-        _SETS.clear()
-    _SETS[id(objects)] = (objects, made)
-    return made
+    last = _last_set
+    if last is not None and last[0] is objects:
+        return last[1]
+    found = _SETS.get(objects)
+    if found is None:
+        found = _object_set(objects)
+        if len(_SETS) >= _SET_MEMORY:
+            _SETS.clear()
+        _SETS[objects] = found
+    _last_set = (objects, found)
+    return found
 
 
 @dataclass
