@@ -67,8 +67,10 @@ def silhouettes(pose: np.ndarray, spheres: Sequence[SceneObject], samples: int,
         middles.append([p + step * q for p, q in zip(centre, w, strict=True)])
         radii.append(rr * math.sqrt(1.0 - (rr / d) ** 2))
     cos, sin = unit_circle(samples)
-    return np.array(middles)[:, None, :] + np.array(radii)[:, None, None] * (cos * e1[:, None, :]
-                                                                           + sin * np.array(e2)[:, None, :])
+    # middle + radius * (cos * e1 + sin * e2) with the samples along the last axis (a long inner loop),
+    # then as (spheres, samples, 3)
+    rim = e1[:, :, None] * cos[:, 0] + np.array(e2)[:, :, None] * sin[:, 0]
+    return (np.array(middles)[:, :, None] + np.array(radii)[:, None, None] * rim).transpose(0, 2, 1)
 
 
 _CORNER_SIGNS = np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]])

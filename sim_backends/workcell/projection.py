@@ -355,6 +355,26 @@ def _subdivided(batch: PolygonBatch, xy: np.ndarray, clipped: np.ndarray,
     return sub, starts
 
 
+# Elementwise operations broadcasting a row of 2 or 3 over many rows run an inner loop of 2 or 3 per
+# row, several times slower than a column at a time; the values are the same.
+
+def _relative(points: np.ndarray, origin: np.ndarray) -> np.ndarray:
+    """points - origin (N, 3), a column at a time."""
+    out = np.empty_like(points)
+    for k in range(3):
+        np.subtract(points[:, k], origin[k], out=out[:, k])
+    return out
+
+
+def _pixels(xy: np.ndarray, camera: PinholeCamera) -> np.ndarray:
+    """`PinholeCamera.normalised_to_pixels` (undistorted: cx + fx * x, cy + fy * y) a column at a time."""
+    out = np.empty_like(xy)
+    for k, (f, c) in enumerate(((camera.fx, camera.cx), (camera.fy, camera.cy))):
+        np.multiply(xy[:, k], f, out=out[:, k])
+        np.add(out[:, k], c, out=out[:, k])
+    return out
+
+
 def _wholly_beyond(pc: np.ndarray, batch: PolygonBatch, camera: PinholeCamera, margin_px: float) -> np.ndarray:
     """Per polygon (bool): every vertex (camera coordinates, behind the camera too) lies beyond one
     plane through the camera centre and an image edge moved `margin_px` outwards, so that every point
@@ -380,14 +400,15 @@ def project_batch(pose: np.ndarray, camera: PinholeCamera, batch: PolygonBatch, 
     its bounds made when asked for (`late_bounds`)."""
     focal, centre, _, _ = _pixel_map(camera)
     distorted = camera.distorted
-    pc = (batch.points - pose[:3, 3]) @ pose[:3, :3]
+    pc = _relative(batch.points, pose[:3, 3]) @ pose[:3, :3]
     end = batch.edges[-1]
     n = len(batch)
     firsts = batch.starts[:-1]
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):  # behind the camera: clipped alone
-        xy = pc[:, :2] / pc[:, 2:3]
-        # cx + fx * x, as PinholeCamera.normalised_to_pixels (+ and * commute exactly)
-        vertices = xy * focal + centre if not distorted else camera.normalised_to_pixels(xy)
+        xy = np.empty((len(pc), 2))  # pc[:, :2] / pc[:, 2:3], a column at a time
+        np.divide(pc[:, 0], pc[:, 2], out=xy[:, 0])
+        np.divide(pc[:, 1], pc[:, 2], out=xy[:, 1])
+        vertices = _pixels(xy, camera) if not distorted else camera.normalised_to_pixels(xy)
         in_front = pc[:, 2] >= NEAR
         if n:
             low, high = np.minimum.reduceat(xy[:end], firsts, axis=0), np.maximum.reduceat(xy[:end], firsts, axis=0)
