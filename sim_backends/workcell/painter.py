@@ -317,22 +317,23 @@ def overlap(a: tuple[float, float, float, float], b: tuple[float, float, float, 
 
 def floor_image(camera: PinholeCamera, colour: str) -> np.ndarray:
     """A new image of the camera's size, all `colour`."""
-    image = np.empty((camera.height, camera.width, 3), np.uint8)
-    cv2.rectangle(image, (0, 0), (camera.width, camera.height), PALETTE[colour], -1)
-    return image
+    return plain_image(camera, PALETTE[colour])
 
 
 @functools.lru_cache(maxsize=8)
-def _plain(height: int, width: int, colour: Colour) -> np.ndarray:
-    image = np.empty((height, width, 3), np.uint8)
-    cv2.rectangle(image, (0, 0), (width, height), colour, -1)
-    image.flags.writeable = False
-    return image
+def _plain_row(width: int, colour: Colour) -> np.ndarray:
+    row = np.empty((1, width * 3), np.uint8)
+    row.reshape(width, 3)[:] = colour
+    row.flags.writeable = False
+    return row
 
 
 def plain_image(camera: PinholeCamera, colour: Colour) -> np.ndarray:
-    """A new image of the camera's size, all `colour` (a copy of a cached one: cheaper than painting)."""
-    return _plain(camera.height, camera.width, colour).copy()
+    """A new image of the camera's size, all `colour`: a cached row of pixels repeated down the image (one
+    contiguous write per row; cheaper than painting it or copying a whole cached image)."""
+    image = np.empty((camera.height, camera.width * 3), np.uint8)
+    image[:] = _plain_row(camera.width, tuple(colour))
+    return image.reshape(camera.height, camera.width, 3)
 
 
 MARGIN_PX = 2.0
