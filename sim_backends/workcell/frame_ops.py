@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from sim_backends.pinhole import PinholeCamera
-from sim_backends.workcell.item_tests import Bounds, FixedOp, distances, facing, grown, shown
+from sim_backends.workcell.item_tests import Bounds, FixedOp, LazyBounds, distances, facing, grown, overlaps_any, shown
 from sim_backends.workcell.layout import Box, Marker, SceneObject, WorkCell
 from sim_backends.workcell.object_draws import ObjectDraw, draws_of, object_polygons
 from sim_backends.workcell.painter import (
@@ -32,7 +32,6 @@ from sim_backends.workcell.painter import (
     flat_polygons,
     floor_image,
     marker_corners,
-    overlap,
     plain_image,
     round_hole,
     square_hole,
@@ -163,10 +162,10 @@ class BoxBounds:
     projected: ProjectedBatch | None
     whole: dict[int, Bounds | None] = field(default_factory=dict)
 
-    def overlaps(self, box: int, drawn: Sequence[Bounds]) -> bool:
+    def overlaps(self, box: int, drawn: Sequence[Bounds | LazyBounds]) -> bool:
         """Whether the box's bbox exists and overlaps any of `drawn`."""
         known = self.known[box]
-        if known is not None and any(overlap(known, d) for d in drawn):
+        if known is not None and overlaps_any(known, drawn):
             return True
         if not self.later[box]:
             return False
@@ -175,7 +174,7 @@ class BoxBounds:
             late = [self.projected.late_bounds(i) for i in self.later[box]]
             self.whole[box] = grown([*self.parts[box], *late])
         whole = self.whole[box]
-        return whole is not None and any(overlap(whole, d) for d in drawn)
+        return whole is not None and overlaps_any(whole, drawn)
 
 
 @dataclass

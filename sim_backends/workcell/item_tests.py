@@ -8,12 +8,14 @@ a frame in one numpy pass and must get the same answers.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from sim_backends.pinhole import PinholeCamera
-from sim_backends.workcell.painter import MARGIN_PX, Colour
+from sim_backends.workcell.painter import MARGIN_PX, Colour, on_image, overlap
 
 Bounds = tuple[float, float, float, float]
 FixedOp = tuple[np.ndarray, Colour]
@@ -57,3 +59,42 @@ def shown(corners: np.ndarray, camera: PinholeCamera) -> list[bool]:
         inside = ((corners[:, 2] >= -m) & (corners[:, 3] >= -m) & (corners[:, 0] <= camera.width - 1 + m)
                   & (corners[:, 1] <= camera.height - 1 + m))
     return inside.tolist()
+
+
+@dataclass
+class LazyBounds:
+    """Bounds made only when asked for (`exact`), known meanwhile to lie within `outer`."""
+
+    outer: Bounds
+    make: Callable[[], Bounds]
+    made: list[Bounds] = field(default_factory=list)
+
+    def exact(self) -> Bounds:
+        """The bounds, made the first time."""
+        if not self.made:
+            self.made.append(self.make())
+        return self.made[0]
+
+
+def overlaps_any(bbox: Bounds, drawn: Sequence[Bounds | LazyBounds]) -> bool:
+    """`painter.overlap` of `bbox` with any of `drawn`; lazy bounds made only when their `outer` overlaps
+    (what lies within `outer` overlaps nothing `outer` does not)."""
+    for d in drawn:
+        if isinstance(d, LazyBounds):
+            if overlap(bbox, d.outer) and overlap(bbox, d.exact()):
+                return True
+        elif overlap(bbox, d):
+            return True
+    return False
+
+
+def spread(bounds: Bounds, factor: float, margin: float) -> Bounds:
+    """`bounds` grown on every side by `factor` times their diagonal plus `margin`."""
+    x0, y0, x1, y1 = bounds
+    e = factor * math.hypot(x1 - x0, y1 - y0) + margin
+    return (x0 - e, y0 - e, x1 + e, y1 + e)
+
+
+def surely_off(bounds: Bounds, camera: PinholeCamera) -> bool:
+    """`not painter.on_image(bounds)`: what lies within `bounds` changes no pixel."""
+    return not on_image(bounds, camera)

@@ -13,11 +13,23 @@ import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 
 from sim_backends.pinhole import PinholeCamera
-from sim_backends.workcell.item_tests import Bounds, FixedOp, distances, facing, grown, row_dots, shown
+from sim_backends.workcell.item_tests import (
+    Bounds,
+    FixedOp,
+    LazyBounds,
+    distances,
+    facing,
+    grown,
+    row_dots,
+    shown,
+    spread,
+    surely_off,
+)
 from sim_backends.workcell.layout import SceneObject
 from sim_backends.workcell.painter import (
     CIRCLE_SAMPLES,
@@ -41,7 +53,7 @@ class ObjectDraw:
 
     distance: float
     ops: list[FixedOp]
-    bbox: Bounds | None
+    bbox: Bounds | LazyBounds | None
 
 
 # --- world geometry ------------------------------------------------------------------------------------
@@ -237,23 +249,44 @@ def _shaded_draws(layers: np.ndarray, colours: Sequence[list[Colour]]) -> list[t
             for k, (cs, b) in enumerate(zip(colours, bounds, strict=True))]
 
 
-def _sphere_draws(spheres: Sequence[SceneObject], projected: ProjectedBatch, first: int,
-                  shading: bool) -> list[tuple[list[FixedOp], Bounds | None]]:
-    """Ops and bbox of each sphere, whose outlines are the polygons of `projected` from `first` on."""
+SphereDraw = tuple[list[FixedOp], Bounds | LazyBounds | None]
+
+
+def _one_sphere_bbox(outline: np.ndarray, colours: list[Colour]) -> Bounds:
+    """The bbox of a sphere's shading layers, from its pixel outline (`painter.sphere_layers`)."""
+    bbox = _shaded_draws(sphere_layers(outline).transpose(2, 0, 1)[None], [colours])[0][1]
+    assert bbox is not None
+    return bbox
+
+
+def _sphere_draws(spheres: Sequence[SceneObject], projected: ProjectedBatch, first: int, shading: bool,
+                  camera: PinholeCamera) -> list[SphereDraw]:
+    """Ops and bbox of each sphere, whose outlines are the polygons of `projected` from `first` on. A
+    shaded sphere whose layers surely lie off the image (they lie within its outline's bounds grown by
+    0.3 of their diagonal, plus the bbox's 1 px) has no ops, and its bbox is made only if asked for."""
     colours = [sphere_colours(o.colour, shading) for o in spheres]
-    bounds = projected.bounds
+    bounds = projected.bounds[first:first + len(spheres)]
     if not shading:
-        return [([(projected.fixed(first + i), cs[0])] if bounds[first + i] is not None else [],
-                 grown([bounds[first + i]])) for i, cs in enumerate(colours)]
-    whole = projected.leading(len(spheres), CIRCLE_SAMPLES, first)
-    layers = _layers(whole) if len(whole) else None
-    out = _shaded_draws(layers, colours[:len(whole)]) if layers is not None else []
-    for i in range(len(out), len(spheres)):
-        if bounds[first + i] is None:
-            out.append(([], None))
-        else:
-            out += _shaded_draws(sphere_layers(projected.pixels(first + i)).transpose(2, 0, 1)[None], [colours[i]])
-    return out
+        return [([(projected.fixed(first + i), cs[0])] if b is not None else [], grown([b]))
+                for i, (cs, b) in enumerate(zip(colours, bounds, strict=True))]
+    out: list[SphereDraw | None] = [None] * len(spheres)
+    for i, b in enumerate(bounds):
+        if b is None:
+            out[i] = ([], None)
+        elif surely_off(outer := spread(b, 0.3, 2.0), camera):
+            out[i] = ([], LazyBounds(outer, functools.partial(_one_sphere_bbox, projected.pixels(first + i),
+                                                              colours[i])))
+    whole = projected.leading(len(spheres), CIRCLE_SAMPLES, first)  # the first ones, unclipped
+    together = [i for i in range(len(whole)) if out[i] is None]
+    layers = _layers(whole[together]) if together else None
+    if layers is not None:
+        for i, draw in zip(together, _shaded_draws(layers, [colours[i] for i in together]), strict=True):
+            out[i] = draw
+    for i in range(len(spheres)):
+        if out[i] is None:
+            out[i] = _shaded_draws(sphere_layers(projected.pixels(first + i)).transpose(2, 0, 1)[None],
+                                   [colours[i]])[0]
+    return cast(list[SphereDraw], out)
 
 
 def draws_of(polygons: ObjectPolygons, projected: ProjectedBatch, first: int, pose: np.ndarray,
@@ -261,7 +294,7 @@ def draws_of(polygons: ObjectPolygons, projected: ProjectedBatch, first: int, po
     """The objects' draws, in their order, from the projection of their polygons (batch index `first` on);
     `shows`: `item_tests.shown` of the whole batch, when made."""
     found = polygons.set
-    spheres = iter(_sphere_draws(found.spheres, projected, first, shading))
+    spheres = iter(_sphere_draws(found.spheres, projected, first, shading, camera))
     if shows is None:
         shows = [False] * first + shown(projected.corners[first:], camera)
     bounds = projected.bounds
@@ -280,7 +313,7 @@ def draws_of(polygons: ObjectPolygons, projected: ProjectedBatch, first: int, po
             bbox = grown([bounds[base + j] for j in kept])
             cube += 1
             base += 5
-        if bbox is not None and not on_image(bbox, camera):
+        if isinstance(bbox, tuple) and not on_image(bbox, camera):
             ops = []
         draws.append(ObjectDraw(next(ranges), ops, bbox))
     return draws

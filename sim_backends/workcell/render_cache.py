@@ -21,6 +21,7 @@ import numpy as np
 
 from sim_backends.pinhole import PinholeCamera
 from sim_backends.workcell.frame_ops import StaticLayer, StaticScene, scene_of, static_layer
+from sim_backends.workcell.item_tests import Bounds, LazyBounds
 from sim_backends.workcell.layout import SceneObject, WorkCell
 from sim_backends.workcell.object_draws import ObjectDraw, object_draws
 from sim_backends.workcell.painter import fill_fixed
@@ -50,7 +51,7 @@ class _Snapshot:
     layer: StaticLayer
     keys: list[int | SceneObject]
     image: np.ndarray
-    drawn: list[tuple[float, float, float, float]]
+    drawn: list[Bounds | LazyBounds]
 
 
 def _common_prefix(a: list[int | SceneObject], b: list[int | SceneObject]) -> int:
@@ -189,7 +190,7 @@ def _items(cell: WorkCell, layer: StaticLayer, pose: np.ndarray, camera: Pinhole
 
 
 def _paint_from(base: np.ndarray, frame: _Frame, start: int,
-                drawn: list[tuple[float, float, float, float]]) -> tuple[np.ndarray, bool]:
+                drawn: list[Bounds | LazyBounds]) -> tuple[np.ndarray, bool]:
     """The items from `start` on painted over a copy of `base`; `base` itself when there is nothing to
     paint (then True: the array is the cache's)."""
     if start >= len(frame.keys):
@@ -200,12 +201,12 @@ def _paint_from(base: np.ndarray, frame: _Frame, start: int,
 
 
 def _paint_range(image: np.ndarray, frame: _Frame, start: int, stop: int,
-                 drawn: list[tuple[float, float, float, float]]) -> None:
+                 drawn: list[Bounds | LazyBounds]) -> None:
     for pos in range(start, stop):
         _paint_item(image, frame, pos, drawn)
 
 
-def _paint_item(image: np.ndarray, frame: _Frame, pos: int, drawn: list[tuple[float, float, float, float]]) -> None:
+def _paint_item(image: np.ndarray, frame: _Frame, pos: int, drawn: list[Bounds | LazyBounds]) -> None:
     """Paint the item at `pos`: an object's ops (noting its bounds), or a box again where an object
     painted before it overlaps it."""
     key = frame.keys[pos]
