@@ -375,19 +375,30 @@ def _pixels(xy: np.ndarray, camera: PinholeCamera) -> np.ndarray:
     return out
 
 
-def _wholly_beyond(pc: np.ndarray, batch: PolygonBatch, camera: PinholeCamera, margin_px: float) -> np.ndarray:
-    """Per polygon (bool): every vertex (camera coordinates, behind the camera too) lies beyond one
-    plane through the camera centre and an image edge moved `margin_px` outwards, so that every point
-    of the polygon in front of the camera projects more than `margin_px` off the image (undistorted)."""
+def _wholly_beyond(pc: np.ndarray, batch: PolygonBatch, lo: Sequence[float], hi: Sequence[float]) -> np.ndarray:
+    """Per polygon (bool): every vertex (camera coordinates, behind the camera too) lies beyond one of the
+    planes through the camera centre x = lo[0] z, x = hi[0] z, y = lo[1] z, y = hi[1] z, so that every point
+    of the polygon in front of the camera has x / z < lo[0], or > hi[0], ... (a polygon's points are
+    convex combinations of its vertices)."""
     x, y, z = pc[:, 0], pc[:, 1], pc[:, 2]
     firsts = batch.starts[:-1]
-    left, right = (-margin_px - camera.cx) / camera.fx, (camera.width - 1 + margin_px - camera.cx) / camera.fx
-    top, bottom = (-margin_px - camera.cy) / camera.fy, (camera.height - 1 + margin_px - camera.cy) / camera.fy
-    out = np.logical_and.reduceat(x < left * z, firsts)
-    out |= np.logical_and.reduceat(x > right * z, firsts)
-    out |= np.logical_and.reduceat(y < top * z, firsts)
-    out |= np.logical_and.reduceat(y > bottom * z, firsts)
+    out = np.logical_and.reduceat(x < lo[0] * z, firsts)
+    out |= np.logical_and.reduceat(x > hi[0] * z, firsts)
+    out |= np.logical_and.reduceat(y < lo[1] * z, firsts)
+    out |= np.logical_and.reduceat(y > hi[1] * z, firsts)
     return out
+
+
+def _off_image_box(camera: PinholeCamera, margin_px: float) -> tuple[list[float], list[float]]:
+    """The normalised box of the image grown by `margin_px` (undistorted cameras)."""
+    return ([(-margin_px - camera.cx) / camera.fx, (-margin_px - camera.cy) / camera.fy],
+            [(camera.width - 1 + margin_px - camera.cx) / camera.fx,
+             (camera.height - 1 + margin_px - camera.cy) / camera.fy])
+
+
+_PAST_GUARD_PX = 1.0
+"""How far past the guard band [px] all of a polygon must lie for its clip to be known empty without making
+it (rounding in the clip is many orders of magnitude smaller)."""
 
 
 def project_batch(pose: np.ndarray, camera: PinholeCamera, batch: PolygonBatch, step_px: float = 6.0,
@@ -439,10 +450,15 @@ def project_batch(pose: np.ndarray, camera: PinholeCamera, batch: PolygonBatch, 
         todo = clipped & np.logical_or.reduceat(in_front[:end], firsts)  # wholly behind: nothing left
         if wanted is not None:
             todo &= wanted
+        if todo.any() and camera.fx > 0 and camera.fy > 0:
+            _, _, lo, hi = _pixel_map(camera)
+            past = (_PAST_GUARD_PX / camera.fx, _PAST_GUARD_PX / camera.fy)
+            todo &= ~_wholly_beyond(pc[:end], batch, [lo[0] - past[0], lo[1] - past[1]],
+                                    [hi[0] + past[0], hi[1] + past[1]])  # nothing left inside the guard band
         if deferrable is not None and not distorted and camera.fx > 0 and camera.fy > 0:
             later = todo & deferrable
             if later.any():
-                later &= _wholly_beyond(pc[:end], batch, camera, margin_px)
+                later &= _wholly_beyond(pc[:end], batch, *_off_image_box(camera, margin_px))
                 todo &= ~later
                 deferred = frozenset(np.flatnonzero(later).tolist())
         done, ids, found = _clip_alone(batch, pc[:end], np.flatnonzero(todo).tolist(), camera, step_px)
