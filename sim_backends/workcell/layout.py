@@ -15,6 +15,7 @@ the placing depths (0.27 m round, 0.35 m square by default). Cells load from TOM
 from __future__ import annotations
 
 import math
+import struct
 import tomllib
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field, replace
@@ -262,16 +263,28 @@ class WorkCell:
         return PointWorld(objects, holes, **kwargs)
 
     def with_point_world(self, world: PointWorld) -> WorkCell:
-        """This cell with the objects moved to where the point world has them (held ones too)."""
+        """This cell with the objects moved to where the point world has them (held ones too). An object
+        already there (the same float bits) is kept as it is, and the cell itself when none moved: a
+        renderer's caches know them at once."""
         where = {o.name: o for o in world.objects}
         moved = []
         for o in self.objects:
             p = where.get(o.name)
             if p is None:
                 moved.append(o)
-            else:
-                moved.append(replace(o, position=tuple(float(v) for v in p.position[:3]), yaw=float(p.yaw)))
+                continue
+            position, yaw = tuple(float(v) for v in p.position[:3]), float(p.yaw)
+            moved.append(o if _same_floats((*o.position, o.yaw), (*position, yaw)) else
+                         replace(o, position=position, yaw=yaw))
+        if all(a is b for a, b in zip(moved, self.objects, strict=True)):
+            return self
         return replace(self, objects=tuple(moved))
+
+
+def _same_floats(a: tuple[Any, ...], b: tuple[float, ...]) -> bool:
+    """Whether `a` holds floats with exactly the bits of `b` (-0.0 is not 0.0)."""
+    return len(a) == len(b) and all(type(v) is float for v in a) and struct.pack(f"<{len(a)}d", *a) == struct.pack(
+        f"<{len(b)}d", *b)
 
 
 # --- default and random cells -------------------------------------------------------------------
