@@ -13,6 +13,9 @@ from hil.tools.shape_dataset import random_render_params, random_view
 from sim_backends.pinhole import PinholeCamera
 from sim_backends.workcell import WorkCell, default_workcell, pan_workcell, random_workcell
 from sim_backends.workcell import render_cache as render_cache_module
+from sim_backends.workcell.frame_ops import scene_of
+from sim_backends.workcell.item_tests import facing, shown
+from sim_backends.workcell.projection import project_batch
 from sim_backends.workcell.render import RenderCache, RenderParams, overhead_camera_pose, reference_render, render
 
 CELL = default_workcell()
@@ -132,3 +135,26 @@ def test_frames_do_not_share_memory_with_the_cache() -> None:
     shared = render(CELL, OVERHEAD)
     shared[:] = 0
     assert np.array_equal(render(CELL, OVERHEAD), again)
+
+
+def test_clips_left_for_later_give_the_bounds_clipping_at_once_gives() -> None:
+    """Box polygons wholly off the image are clipped only when a redraw asks for their bounds: the same
+    bounds as clipping them with the rest (cameras at the boxes' tops, whose walls cross the near plane)."""
+    rng = np.random.default_rng(9)
+    scene = scene_of(CELL)
+    deferred = 0
+    for _ in range(60):
+        pose = _down_at(float(rng.uniform(0.0, 0.4)), float(rng.uniform(-0.3, 0.3)), float(rng.uniform(0.3, 0.4)),
+                        float(rng.uniform(-2, 2)), float(rng.uniform(-0.5, 0.5)))
+        camera = PinholeCamera()
+        wanted = np.append(facing(pose, scene.normals, scene.face_points), True)[scene.face_of]
+        now = project_batch(pose, camera, scene.batch, wanted=wanted)
+        later = project_batch(pose, camera, scene.batch, wanted=wanted, deferrable=scene.deferrable, margin_px=10.0)
+        for i in range(len(scene.batch)):
+            if i in later.deferred:
+                deferred += 1
+                assert later.late_bounds(i) == now.bounds[i]
+                assert now.bounds[i] is None or not shown(np.array([now.bounds[i]]), camera)[0]
+            else:
+                assert later.bounds[i] == now.bounds[i] and np.array_equal(later.fixed(i), now.fixed(i))
+    assert deferred > 0
