@@ -6,7 +6,9 @@ vertex array) with one matrix product and a handful of array operations, subdivi
 at once; the few polygons that need a clip are clipped one by one on Python floats. Every step does
 the reference's floating-point operations in the reference's order, so every outline is
 bit-identical to `project_polygon`'s (the BLAS product of a row does not depend on the rows around
-it; elementwise operations do not depend on the array's shape).
+it; elementwise operations do not depend on the array's shape). Clips whose outcome is known without
+them are not made: a polygon wholly past the guard band is empty, and one wholly off the image can
+wait until its bounds are asked for (`ProjectedBatch.late_bounds`).
 """
 
 from __future__ import annotations
