@@ -278,7 +278,7 @@ def _sphere_draws(spheres: Sequence[SceneObject], projected: ProjectedBatch, fir
                                                               colours[i])))
     whole = projected.leading(len(spheres), CIRCLE_SAMPLES, first)  # the first ones, unclipped
     together = [i for i in range(len(whole)) if out[i] is None]
-    layers = _layers(whole[together]) if together else None
+    layers = _layers(whole if len(together) == len(whole) else whole[together]) if together else None
     if layers is not None:
         for i, draw in zip(together, _shaded_draws(layers, [colours[i] for i in together]), strict=True):
             out[i] = draw

@@ -358,7 +358,11 @@ def _subdivided(batch: PolygonBatch, xy: np.ndarray, clipped: np.ndarray,
 
 
 # Elementwise operations broadcasting a row of 2 or 3 over many rows run an inner loop of 2 or 3 per
-# row, several times slower than a column at a time; the values are the same.
+# row, several times slower than a column at a time for a frame's batch (not for a few polygons, where
+# the extra calls cost more); the values are the same.
+
+_COLUMNS_FROM = 256
+"""Rows from which a batch is projected a column at a time."""
 
 def _relative(points: np.ndarray, origin: np.ndarray) -> np.ndarray:
     """points - origin (N, 3), a column at a time."""
@@ -413,15 +417,22 @@ def project_batch(pose: np.ndarray, camera: PinholeCamera, batch: PolygonBatch, 
     its bounds made when asked for (`late_bounds`)."""
     focal, centre, _, _ = _pixel_map(camera)
     distorted = camera.distorted
-    pc = _relative(batch.points, pose[:3, 3]) @ pose[:3, :3]
+    columns = len(batch.points) >= _COLUMNS_FROM
+    pc = (_relative(batch.points, pose[:3, 3]) if columns else batch.points - pose[:3, 3]) @ pose[:3, :3]
     end = batch.edges[-1]
     n = len(batch)
     firsts = batch.starts[:-1]
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):  # behind the camera: clipped alone
-        xy = np.empty((len(pc), 2))  # pc[:, :2] / pc[:, 2:3], a column at a time
-        np.divide(pc[:, 0], pc[:, 2], out=xy[:, 0])
-        np.divide(pc[:, 1], pc[:, 2], out=xy[:, 1])
-        vertices = _pixels(xy, camera) if not distorted else camera.normalised_to_pixels(xy)
+        if columns:
+            xy = np.empty((len(pc), 2))  # pc[:, :2] / pc[:, 2:3], a column at a time
+            np.divide(pc[:, 0], pc[:, 2], out=xy[:, 0])
+            np.divide(pc[:, 1], pc[:, 2], out=xy[:, 1])
+        else:
+            xy = pc[:, :2] / pc[:, 2:3]
+        if distorted:
+            vertices = camera.normalised_to_pixels(xy)
+        else:  # cx + fx * x, as PinholeCamera.normalised_to_pixels (+ and * commute exactly)
+            vertices = _pixels(xy, camera) if columns else xy * focal + centre
         in_front = pc[:, 2] >= NEAR
         if n:
             low, high = np.minimum.reduceat(xy[:end], firsts, axis=0), np.maximum.reduceat(xy[:end], firsts, axis=0)
