@@ -317,25 +317,26 @@ def overlap(a: tuple[float, float, float, float], b: tuple[float, float, float, 
 
 def floor_image(camera: PinholeCamera, colour: str) -> np.ndarray:
     """A new image of the camera's size, all `colour`."""
-    image = np.empty((camera.height, camera.width, 3), np.uint8)
-    cv2.rectangle(image, (0, 0), (camera.width, camera.height), PALETTE[colour], -1)
-    return image
+    return plain_image(camera, PALETTE[colour])
 
 
 @functools.lru_cache(maxsize=8)
-def _plain(height: int, width: int, colour: Colour) -> np.ndarray:
-    image = np.empty((height, width, 3), np.uint8)
-    cv2.rectangle(image, (0, 0), (width, height), colour, -1)
-    image.flags.writeable = False
-    return image
+def _plain_row(width: int, colour: Colour) -> np.ndarray:
+    row = np.empty((1, width * 3), np.uint8)
+    row.reshape(width, 3)[:] = colour
+    row.flags.writeable = False
+    return row
 
 
 def plain_image(camera: PinholeCamera, colour: Colour) -> np.ndarray:
-    """A new image of the camera's size, all `colour` (a copy of a cached one: cheaper than painting)."""
-    return _plain(camera.height, camera.width, colour).copy()
+    """A new image of the camera's size, all `colour`: a cached row of pixels repeated down the image (one
+    contiguous write per row; cheaper than painting it or copying a whole cached image)."""
+    image = np.empty((camera.height, camera.width * 3), np.uint8)
+    image[:] = _plain_row(camera.width, tuple(colour))
+    return image.reshape(camera.height, camera.width, 3)
 
 
-_MARGIN_PX = 2.0
+MARGIN_PX = 2.0
 """How far outside the image [px] a polygon's edges must stay for its anti-aliased fill to leave the
 image alone (outside) or plain (inside); OpenCV's anti-aliased edges reach about 1 px."""
 
@@ -343,16 +344,16 @@ image alone (outside) or plain (inside); OpenCV's anti-aliased edges reach about
 def on_image(bounds: tuple[float, float, float, float], camera: PinholeCamera) -> bool:
     """False when a polygon's pixel bounds lie wholly outside the image: filling it changes no pixel."""
     x0, y0, x1, y1 = bounds
-    m = _MARGIN_PX
+    m = MARGIN_PX
     return x1 >= -m and y1 >= -m and x0 <= camera.width - 1 + m and y0 <= camera.height - 1 + m
 
 
 def covers_image(pts: np.ndarray, camera: PinholeCamera) -> bool:
-    """True when the convex polygon `pts` (N, 2) contains the image, every edge at least 2 * _MARGIN_PX
+    """True when the convex polygon `pts` (N, 2) contains the image, every edge at least 2 * MARGIN_PX
     from it: then its anti-aliased fill sets every pixel to the plain colour."""
     if len(pts) > 16:  # a curved (distorted) outline: not worth the test
         return False
-    m = _MARGIN_PX
+    m = MARGIN_PX
     corners = ((-m, -m), (camera.width - 1 + m, -m), (camera.width - 1 + m, camera.height - 1 + m),
                (-m, camera.height - 1 + m))
     p = pts.tolist()

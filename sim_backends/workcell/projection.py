@@ -6,7 +6,9 @@ vertex array) with one matrix product and a handful of array operations, subdivi
 at once; the few polygons that need a clip are clipped one by one on Python floats. Every step does
 the reference's floating-point operations in the reference's order, so every outline is
 bit-identical to `project_polygon`'s (the BLAS product of a row does not depend on the rows around
-it; elementwise operations do not depend on the array's shape).
+it; elementwise operations do not depend on the array's shape). Clips whose outcome is known without
+them are not made: a polygon wholly past the guard band is empty, and one wholly off the image can
+wait until its bounds are asked for (`ProjectedBatch.late_bounds`).
 """
 
 from __future__ import annotations
@@ -133,6 +135,13 @@ class PolygonBatch:
         points = np.concatenate(parts).reshape(-1, 3).astype(float, copy=False) if parts else np.empty((0, 3))
         return cls(points, starts, tuple(starts.tolist()), sizes)
 
+    @classmethod
+    def laid_out(cls, points: np.ndarray, sizes: tuple[int, ...]) -> PolygonBatch:
+        """The batch of polygons of `sizes` vertices whose rows, in order, are the first of `points` (the
+        rows after them: loose points); the layout is made once per `sizes`."""
+        starts, edges, sizes_array = _layout(sizes)
+        return cls(points, starts, edges, sizes_array)
+
     @functools.cached_property
     def next_rows(self) -> np.ndarray:
         """(rows of the polygons,) the row of each vertex's successor around its polygon."""
@@ -144,27 +153,58 @@ class PolygonBatch:
         return len(self.edges) - 1
 
 
+@functools.lru_cache(maxsize=64)
+def _layout(sizes: tuple[int, ...]) -> tuple[np.ndarray, tuple[int, ...], np.ndarray]:
+    """`PolygonBatch`'s starts, edges and sizes for polygons of `sizes` vertices."""
+    sizes_array = np.array(sizes, np.intp)
+    starts = np.zeros(len(sizes) + 1, np.intp)
+    np.cumsum(sizes_array, out=starts[1:])
+    return starts, tuple(starts.tolist()), sizes_array
+
+
 Bounds = tuple[float, float, float, float]
 
 
 class ProjectedBatch:
     """A projected `PolygonBatch`, per polygon i: `pixels(i)` its pixel outline (N, 2) (empty when
     clipping leaves nothing), `fixed(i)` the same in fixed point (int32, SHIFT fractional bits) for
-    `cv2.fillPoly`, `bounds[i]` its pixel bounds (x0, y0, x1, y1) (None when empty); and, per row of the
+    `cv2.fillPoly`, `bounds[i]` its pixel bounds (x0, y0, x1, y1) (None when empty; `corners` holds them
+    all as an array); and, per row of the
     batch, `pixels_of_vertices` (N, 2), the projection of the row, not clipped nor subdivided (the
     markers' corners), and `in_front` (N,), depth >= NEAR."""
 
     def __init__(self, vertices: np.ndarray, in_front: np.ndarray, outlines: np.ndarray, fixed: np.ndarray,
-                 edges: tuple[int, ...], bounds: list[Bounds | None],
-                 clipped: dict[int, tuple[np.ndarray, np.ndarray]]) -> None:
+                 edges: tuple[int, ...], bounds: list[Bounds | None], corners: np.ndarray,
+                 clipped: dict[int, tuple[np.ndarray, np.ndarray]], deferred: frozenset[int] = frozenset(),
+                 late: tuple[PolygonBatch, np.ndarray, PinholeCamera, float] | None = None) -> None:
         self.pixels_of_vertices = vertices
         self.in_front = in_front
         self.bounds = bounds
+        self.corners = corners
+        """(polygons, 4) the bounds as an array, NaN where a polygon is empty (or deferred)."""
+        self.deferred = deferred
+        """Polygons left unclipped because they lie wholly off the image: empty here, bounds by `late_bounds`."""
         self._outlines = outlines
         self._fixed = fixed
         self._edges = edges
         self._clipped = clipped
+        self._late = late
 
+    def late_bounds(self, i: int) -> Bounds | None:
+        """The bounds of deferred polygon i, as its clip would have given them (undistorted: pixels on
+        Python floats, cx + fx * x as `PinholeCamera.normalised_to_pixels`)."""
+        assert self._late is not None and i in self.deferred
+        batch, pc, camera, _ = self._late
+        rows = _clip_near_rows(pc[batch.edges[i]:batch.edges[i + 1]].tolist())
+        if len(rows) < 3:
+            return None
+        _, _, lo, hi = _pixel_map(camera)
+        xy = _clip_rect_rows([[x / z, y / z] for x, y, z in rows], lo, hi)
+        if len(xy) < 3:
+            return None
+        us = [camera.cx + camera.fx * x for x, _ in xy]
+        vs = [camera.cy + camera.fy * y for _, y in xy]
+        return (min(us), min(vs), max(us), max(vs))
     def pixels(self, i: int) -> np.ndarray:
         """Pixel outline (N, 2) of polygon i."""
         found = self._clipped.get(i)
@@ -175,79 +215,105 @@ class ProjectedBatch:
         found = self._clipped.get(i)
         return found[1] if found is not None else self._fixed[self._edges[i]:self._edges[i + 1]]
 
-    def leading(self, count: int, size: int) -> np.ndarray:
-        """The outlines (m, size, 2) of the longest run of the first `count` polygons that are whole (not
-        clipped) and have `size` vertices each."""
-        m = 0
-        while m < count and m not in self._clipped and self._edges[m + 1] - self._edges[m] == size:
+    def leading(self, count: int, size: int, first: int = 0) -> np.ndarray:
+        """The outlines (m, size, 2) of the longest run of the `count` polygons from `first` on that are
+        whole (not clipped) and have `size` vertices each."""
+        m, edges = 0, self._edges
+        while m < count and first + m not in self._clipped and edges[first + m + 1] - edges[first + m] == size:
             m += 1
-        return self._outlines[:m * size].reshape(m, size, 2)
+        return self._outlines[edges[first]:edges[first] + m * size].reshape(m, size, 2)
 
 
 _NO_FIXED = np.empty((0, 2), np.int32)
 
 
-def _bounds(pts: np.ndarray) -> Bounds | None:
-    if len(pts) < 3:
-        return None
-    (x0, y0), (x1, y1) = pts.min(axis=0).tolist(), pts.max(axis=0).tolist()
-    return (x0, y0, x1, y1)
-
-
 # The clips of `_clip_near` and `_clip_rect` on Python floats: the same operations in the same order (so the
-# same bits), without numpy's cost per vertex; a clipped polygon has a few vertices.
+# same bits), without numpy's cost per vertex; a clipped polygon has a few vertices. Index k + 1 - n is the
+# vertex after k around a polygon of n (negative indices wrap).
 
 def _clip_near_rows(rows: list[list[float]]) -> list[list[float]]:
-    if min(r[2] for r in rows) >= NEAR:
+    ins = [r[2] >= NEAR for r in rows]
+    if all(ins):
         return rows
     out = []
-    for a, b in zip(rows, rows[1:] + rows[:1], strict=True):
-        if a[2] >= NEAR:
+    n = len(rows)
+    for k in range(n):
+        a = rows[k]
+        if ins[k]:
             out.append(a)
-        if (a[2] >= NEAR) != (b[2] >= NEAR):
+        if ins[k] != ins[k + 1 - n]:
+            b = rows[k + 1 - n]
             t = (NEAR - a[2]) / (b[2] - a[2])
             out.append([a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1]), a[2] + t * (b[2] - a[2])])
     return out
 
 
+def _cut(xy: list[list[float]], d: list[float]) -> list[list[float]]:
+    """One pass of `_clip_rect`: the vertices with d >= 0, and where an edge crosses d = 0 the point
+    p + d_p / (d_p - d_q) * (q - p)."""
+    out = []
+    n = len(xy)
+    for k in range(n):
+        dp, dq = d[k], d[k + 1 - n]
+        if dp >= 0:
+            out.append(xy[k])
+        if (dp >= 0) != (dq >= 0):
+            p, q = xy[k], xy[k + 1 - n]
+            s = dp / (dp - dq)
+            out.append([p[0] + s * (q[0] - p[0]), p[1] + s * (q[1] - p[1])])
+    return out
+
+
 def _clip_rect_rows(xy: list[list[float]], lo: list[float], hi: list[float]) -> list[list[float]]:
-    for axis, bound, sign in ((0, lo[0], 1.0), (0, hi[0], -1.0), (1, lo[1], 1.0), (1, hi[1], -1.0)):
+    """`_clip_rect`: d = sign * (x - bound) is x - bound for the low bounds and -(x - bound) for the high
+    ones (multiplying by +-1 only sets the sign); a pass whose d are all >= 0 changes nothing."""
+    for axis, bound, low in ((0, lo[0], True), (0, hi[0], False), (1, lo[1], True), (1, hi[1], False)):
         if not xy:
             return xy
-        d = [sign * (p[axis] - bound) for p in xy]
-        if min(d) >= 0:
-            continue
-        out = []
-        for p, dp, q, dq in zip(xy, d, xy[1:] + xy[:1], d[1:] + d[:1], strict=True):
-            if dp >= 0:
-                out.append(p)
-            if (dp >= 0) != (dq >= 0):
-                s = dp / (dp - dq)
-                out.append([p[0] + s * (q[0] - p[0]), p[1] + s * (q[1] - p[1])])
-        xy = out
+        d = [p[axis] - bound for p in xy] if low else [-(p[axis] - bound) for p in xy]
+        if min(d) < 0:
+            xy = _cut(xy, d)
     return xy
 
 
-def _clipped(pc: np.ndarray, camera: PinholeCamera, lo: list[float], hi: list[float],
-             step_px: float) -> tuple[np.ndarray, np.ndarray, Bounds | None]:
-    """`_camera_polygon_to_pixels` with the clipping (and, without distortion, the change to pixels and
-    fixed point) done on Python floats: (pixels, fixed-point pixels, bounds)."""
-    rows = _clip_near_rows(pc.tolist())
-    if len(rows) < 3:
-        return _EMPTY, _NO_FIXED, None
-    xy = [[x / z, y / z] for x, y, z in rows]
-    if any(x < lo[0] or y < lo[1] or x > hi[0] or y > hi[1] for x, y in xy):
-        xy = _clip_rect_rows(xy, lo, hi)
-        if len(xy) < 3:
-            return _EMPTY, _NO_FIXED, None
+def _clip_alone(batch: PolygonBatch, pc: np.ndarray, todo: list[int], camera: PinholeCamera,
+                step_px: float) -> tuple[dict[int, tuple[np.ndarray, np.ndarray]], list[int], np.ndarray]:
+    """`_camera_polygon_to_pixels` of the polygons `todo`: the (pixels, fixed point) outlines of those of
+    which something is left, by batch index; those indices; their bounds (k, 4). The clips run on Python
+    floats per polygon (skipping `_camera_polygon_to_pixels`' test for a vertex outside the guard band:
+    a clip that keeps every vertex changes nothing); the change to pixels and fixed point of all the
+    undistorted outlines is one numpy pass."""
+    _, _, lo, hi = _pixel_map(camera)
+    edges = batch.edges
+    done: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+    left: list[tuple[int, list[list[float]]]] = []
+    for i in todo:
+        rows = _clip_near_rows(pc[edges[i]:edges[i + 1]].tolist())
+        if len(rows) < 3:
+            continue
+        xy = _clip_rect_rows([[x / z, y / z] for x, y, z in rows], lo, hi)
+        if len(xy) >= 3:
+            left.append((i, xy))
+    if not left:
+        return done, [], np.empty((0, 4))
+    ids = [i for i, _ in left]
     if camera.distorted:
-        pts = camera.normalised_to_pixels(_subdivide_one(np.array(xy), step_px / camera.fx))
-        return pts, np.round(pts * SCALE).astype(np.int32), _bounds(pts)
-    cx, cy, fx, fy = camera.cx, camera.cy, camera.fx, camera.fy
-    px = [[cx + fx * x, cy + fy * y] for x, y in xy]  # PinholeCamera.normalised_to_pixels
-    us, vs = [p[0] for p in px], [p[1] for p in px]
-    fixed = np.array([[round(u * SCALE), round(v * SCALE)] for u, v in px], np.int32)  # np.round: half to even
-    return np.array(px), fixed, (min(us), min(vs), max(us), max(vs))
+        corners = []
+        for i, xy in left:
+            pts = camera.normalised_to_pixels(_subdivide_one(np.array(xy), step_px / camera.fx))
+            done[i] = (pts, np.round(pts * SCALE).astype(np.int32))
+            corners.append([*pts.min(axis=0).tolist(), *pts.max(axis=0).tolist()])
+        return done, ids, np.array(corners)
+    focal, centre, _, _ = _pixel_map(camera)
+    starts = [0]
+    for _, xy in left:
+        starts.append(starts[-1] + len(xy))
+    pixels = np.array([p for _, xy in left for p in xy]) * focal + centre  # PinholeCamera.normalised_to_pixels
+    fixed = np.round(pixels * SCALE).astype(np.int32)
+    for k, i in enumerate(ids):
+        done[i] = (pixels[starts[k]:starts[k + 1]], fixed[starts[k]:starts[k + 1]])
+    return done, ids, np.concatenate((np.minimum.reduceat(pixels, starts[:-1], axis=0),
+                                      np.maximum.reduceat(pixels, starts[:-1], axis=0)), axis=1)
 
 
 @functools.lru_cache(maxsize=16)
@@ -255,16 +321,6 @@ def _pixel_map(camera: PinholeCamera) -> tuple[np.ndarray, np.ndarray, list[floa
     """(fx, fy), (cx, cy) and the guard box as Python lists, per camera."""
     lo, hi = guard_box(camera)
     return np.array([camera.fx, camera.fy]), np.array([camera.cx, camera.cy]), lo.tolist(), hi.tolist()
-
-
-def _clipped_polygons(batch: PolygonBatch, xy: np.ndarray, in_front: np.ndarray, camera: PinholeCamera) -> list[bool]:
-    """Per polygon: some vertex lies behind the near plane or outside the guard band (clip it alone)."""
-    if not len(batch):
-        return []
-    lo, hi = guard_box(camera)
-    beyond = (xy < lo) | (xy > hi)
-    outside = ~in_front | beyond.view(np.uint16)[:, 0].astype(bool)
-    return np.logical_or.reduceat(outside, batch.starts[:-1]).tolist()
 
 
 def _pieces(xy: np.ndarray, d: np.ndarray, step: float) -> np.ndarray:
@@ -288,51 +344,139 @@ def _subdivide_one(xy: np.ndarray, step: float) -> np.ndarray:
     return xy if counts.max() == 1 else _split(xy, d, counts)
 
 
-def _subdivided(batch: PolygonBatch, xy: np.ndarray, clipped: list[bool],
+def _subdivided(batch: PolygonBatch, xy: np.ndarray, clipped: np.ndarray,
                 step: float) -> tuple[np.ndarray, np.ndarray]:
     """`_subdivide` of every polygon not `clipped` at once (normalised outlines, and their starts); the
     clipped ones keep their rows (not used)."""
     d = xy[batch.next_rows] - xy
     counts = _pieces(xy, d, step)
-    counts[np.repeat(np.array(clipped, bool), batch.sizes)] = 1
+    counts[np.repeat(clipped, batch.sizes)] = 1
     sub = _split(xy, d, counts)
     starts = np.zeros(len(batch) + 1, np.intp)
     np.cumsum(np.add.reduceat(counts, batch.starts[:-1]), out=starts[1:])
     return sub, starts
 
 
+# Elementwise operations broadcasting a row of 2 or 3 over many rows run an inner loop of 2 or 3 per
+# row, several times slower than a column at a time for a frame's batch (not for a few polygons, where
+# the extra calls cost more); the values are the same.
+
+_COLUMNS_FROM = 256
+"""Rows from which a batch is projected a column at a time."""
+
+def _relative(points: np.ndarray, origin: np.ndarray) -> np.ndarray:
+    """points - origin (N, 3), a column at a time."""
+    out = np.empty_like(points)
+    for k in range(3):
+        np.subtract(points[:, k], origin[k], out=out[:, k])
+    return out
+
+
+def _pixels(xy: np.ndarray, camera: PinholeCamera) -> np.ndarray:
+    """`PinholeCamera.normalised_to_pixels` (undistorted: cx + fx * x, cy + fy * y) a column at a time."""
+    out = np.empty_like(xy)
+    for k, (f, c) in enumerate(((camera.fx, camera.cx), (camera.fy, camera.cy))):
+        np.multiply(xy[:, k], f, out=out[:, k])
+        np.add(out[:, k], c, out=out[:, k])
+    return out
+
+
+def _wholly_beyond(pc: np.ndarray, batch: PolygonBatch, lo: Sequence[float], hi: Sequence[float]) -> np.ndarray:
+    """Per polygon (bool): every vertex (camera coordinates, behind the camera too) lies beyond one of the
+    planes through the camera centre x = lo[0] z, x = hi[0] z, y = lo[1] z, y = hi[1] z, so that every point
+    of the polygon in front of the camera has x / z < lo[0], or > hi[0], ... (a polygon's points are
+    convex combinations of its vertices)."""
+    x, y, z = pc[:, 0], pc[:, 1], pc[:, 2]
+    firsts = batch.starts[:-1]
+    out = np.logical_and.reduceat(x < lo[0] * z, firsts)
+    out |= np.logical_and.reduceat(x > hi[0] * z, firsts)
+    out |= np.logical_and.reduceat(y < lo[1] * z, firsts)
+    out |= np.logical_and.reduceat(y > hi[1] * z, firsts)
+    return out
+
+
+def _off_image_box(camera: PinholeCamera, margin_px: float) -> tuple[list[float], list[float]]:
+    """The normalised box of the image grown by `margin_px` (undistorted cameras)."""
+    return ([(-margin_px - camera.cx) / camera.fx, (-margin_px - camera.cy) / camera.fy],
+            [(camera.width - 1 + margin_px - camera.cx) / camera.fx,
+             (camera.height - 1 + margin_px - camera.cy) / camera.fy])
+
+
+_PAST_GUARD_PX = 1.0
+"""How far past the guard band [px] all of a polygon must lie for its clip to be known empty without making
+it (rounding in the clip is many orders of magnitude smaller)."""
+
+
 def project_batch(pose: np.ndarray, camera: PinholeCamera, batch: PolygonBatch, step_px: float = 6.0,
-                  wanted: Sequence[bool] | None = None) -> ProjectedBatch:
+                  wanted: np.ndarray | None = None, deferrable: np.ndarray | None = None,
+                  margin_px: float = 0.0) -> ProjectedBatch:
     """Every polygon of `batch` projected as `project_polygon` does, in one pass for the polygons that
     lie in front of the camera and inside the guard band (the others are clipped one by one; those not
-    `wanted` are left empty when they need that)."""
-    focal, centre, lo, hi = _pixel_map(camera)
-    pc = (batch.points - pose[:3, 3]) @ pose[:3, :3]
+    `wanted` are left empty when they need that). A `deferrable` polygon that needs a clip but lies
+    wholly more than `margin_px` off the image (undistorted cameras) is not clipped: `deferred`, empty,
+    its bounds made when asked for (`late_bounds`)."""
+    focal, centre, _, _ = _pixel_map(camera)
+    distorted = camera.distorted
+    columns = len(batch.points) >= _COLUMNS_FROM
+    pc = (_relative(batch.points, pose[:3, 3]) if columns else batch.points - pose[:3, 3]) @ pose[:3, :3]
     end = batch.edges[-1]
     n = len(batch)
+    firsts = batch.starts[:-1]
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):  # behind the camera: clipped alone
-        xy = pc[:, :2] / pc[:, 2:3]
-        # cx + fx * x, as PinholeCamera.normalised_to_pixels (+ and * commute exactly)
-        vertices = xy * focal + centre if not camera.distorted else camera.normalised_to_pixels(xy)
-        in_front = pc[:, 2] >= NEAR
-        clipped = _clipped_polygons(batch, xy[:end], in_front[:end], camera)
-        if camera.distorted and n:
-            sub, starts = _subdivided(batch, xy[:end], clipped, step_px / camera.fx)
-            outlines = camera.normalised_to_pixels(sub)
+        if columns:
+            xy = np.empty((len(pc), 2))  # pc[:, :2] / pc[:, 2:3], a column at a time
+            np.divide(pc[:, 0], pc[:, 2], out=xy[:, 0])
+            np.divide(pc[:, 1], pc[:, 2], out=xy[:, 1])
         else:
-            outlines, starts = vertices[:end], batch.starts
+            xy = pc[:, :2] / pc[:, 2:3]
+        if distorted:
+            vertices = camera.normalised_to_pixels(xy)
+        else:  # cx + fx * x, as PinholeCamera.normalised_to_pixels (+ and * commute exactly)
+            vertices = _pixels(xy, camera) if columns else xy * focal + centre
+        in_front = pc[:, 2] >= NEAR
+        if n:
+            low, high = np.minimum.reduceat(xy[:end], firsts, axis=0), np.maximum.reduceat(xy[:end], firsts, axis=0)
+            lo, hi = guard_box(camera)
+            outside = (low < lo).any(axis=1) | (high > hi).any(axis=1)  # some vertex beyond the guard band
+            clipped = outside | ~np.logical_and.reduceat(in_front[:end], firsts)
+        else:
+            clipped = np.zeros(0, bool)
+        if distorted and n:
+            sub, starts = _subdivided(batch, xy[:end], clipped, step_px / camera.fx)
+            outlines, edges = camera.normalised_to_pixels(sub), tuple(starts.tolist())
+        else:
+            outlines, starts, edges = vertices[:end], batch.starts, batch.edges
         fixed = np.round(outlines * SCALE).astype(np.int32)
-    whole = not all(clipped)
-    lows = np.minimum.reduceat(outlines, starts[:-1], axis=0).tolist() if whole else [[0.0, 0.0]] * n
-    highs = np.maximum.reduceat(outlines, starts[:-1], axis=0).tolist() if whole else [[0.0, 0.0]] * n
-    bounds: list[Bounds | None] = [(low[0], low[1], high[0], high[1]) for low, high in zip(lows, highs, strict=True)]
+        if not distorted and n and camera.fx > 0 and camera.fy > 0:
+            # cx + fx * x is monotonic in x (fx > 0; IEEE rounding is monotonic): the bounds of the
+            # pixels are the pixels of the bounds
+            corners = np.concatenate((low * focal + centre, high * focal + centre), axis=1)
+        elif not clipped.all():
+            corners = np.concatenate((np.minimum.reduceat(outlines, starts[:-1], axis=0),
+                                      np.maximum.reduceat(outlines, starts[:-1], axis=0)), axis=1)
+        else:
+            corners = np.full((n, 4), np.nan)
     done: dict[int, tuple[np.ndarray, np.ndarray]] = {}
-    edges = batch.edges
-    behind = np.logical_and.reduceat(~in_front[:end], batch.starts[:-1]).tolist() if any(clipped) else []
-    for i, alone in enumerate(clipped):
-        if alone:
-            needed = (wanted is None or wanted[i]) and not behind[i]  # wholly behind: nothing is left of it
-            pts, pts_fixed, bounds[i] = _clipped(pc[edges[i]:edges[i + 1]], camera, lo, hi, step_px) if needed \
-                else (_EMPTY, _NO_FIXED, None)
-            done[i] = (pts, pts_fixed)
-    return ProjectedBatch(vertices, in_front, outlines, fixed, tuple(starts.tolist()), bounds, done)
+    deferred: frozenset[int] = frozenset()
+    if clipped.any():
+        corners[clipped] = np.nan
+        todo = clipped & np.logical_or.reduceat(in_front[:end], firsts)  # wholly behind: nothing left
+        if wanted is not None:
+            todo &= wanted
+        if todo.any() and camera.fx > 0 and camera.fy > 0:
+            _, _, lo, hi = _pixel_map(camera)
+            past = (_PAST_GUARD_PX / camera.fx, _PAST_GUARD_PX / camera.fy)
+            todo &= ~_wholly_beyond(pc[:end], batch, [lo[0] - past[0], lo[1] - past[1]],
+                                    [hi[0] + past[0], hi[1] + past[1]])  # nothing left inside the guard band
+        if deferrable is not None and not distorted and camera.fx > 0 and camera.fy > 0:
+            later = todo & deferrable
+            if later.any():
+                later &= _wholly_beyond(pc[:end], batch, *_off_image_box(camera, margin_px))
+                todo &= ~later
+                deferred = frozenset(np.flatnonzero(later).tolist())
+        done, ids, found = _clip_alone(batch, pc[:end], np.flatnonzero(todo).tolist(), camera, step_px)
+        corners[ids] = found
+        done = {**dict.fromkeys(np.flatnonzero(clipped).tolist(), (_EMPTY, _NO_FIXED)), **done}
+    bounds: list[Bounds | None] = [None if x0 != x0 else (x0, y0, x1, y1) for x0, y0, x1, y1 in corners.tolist()]
+    return ProjectedBatch(vertices, in_front, outlines, fixed, edges, bounds, corners, done, deferred,
+                          (batch, pc[:end], camera, step_px) if deferred else None)

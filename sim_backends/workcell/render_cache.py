@@ -11,6 +11,7 @@ frame (items compared in depth order: a moving object and everything painted aft
 
 from __future__ import annotations
 
+import itertools
 import threading
 from collections import OrderedDict
 from dataclasses import dataclass
@@ -19,9 +20,15 @@ from typing import cast
 import numpy as np
 
 from sim_backends.pinhole import PinholeCamera
-from sim_backends.workcell.frame_ops import ObjectDraw, StaticLayer, StaticScene, object_draws, scene_of, static_layer
+from sim_backends.workcell.frame_ops import StaticLayer, StaticScene, scene_of, static_layer
+from sim_backends.workcell.item_tests import Bounds, LazyBounds
 from sim_backends.workcell.layout import SceneObject, WorkCell
-from sim_backends.workcell.painter import fill_fixed, overlap
+from sim_backends.workcell.object_draws import ObjectDraw, object_draws
+from sim_backends.workcell.painter import fill_fixed
+
+_TOKENS = itertools.count()
+"""Tokens of static geometries and cameras, unique across caches."""
+_TOKEN_MEMORY = 64
 
 _OBJECT_MEMORY = 64
 """Objects' draws a static layer keeps (a few objects move; a carried one is new every frame)."""
@@ -44,7 +51,7 @@ class _Snapshot:
     layer: StaticLayer
     keys: list[int | SceneObject]
     image: np.ndarray
-    drawn: list[tuple[float, float, float, float]]
+    drawn: list[Bounds | LazyBounds]
 
 
 def _common_prefix(a: list[int | SceneObject], b: list[int | SceneObject]) -> int:
@@ -72,6 +79,8 @@ class RenderCache:
         self._layers: OrderedDict[tuple[object, ...], StaticLayer] = OrderedDict()
         self._seen: OrderedDict[tuple[object, ...], None] = OrderedDict()
         self._last_key: tuple[object, ...] | None = None
+        self._tokens: dict[object, int] = {}
+        self._last_token: tuple[object, int] | None = None
         self._scene: tuple[tuple[object, ...], StaticScene] | None = None
         self._previous: _Frame | None = None
         self._snapshot: _Snapshot | None = None
@@ -97,7 +106,7 @@ class RenderCache:
                shading: bool) -> tuple[StaticLayer, bool]:
         """The static layer for the pose, and whether it is kept (False: first frame at this pose)."""
         static = cell.static_key()
-        key = (static, pose.tobytes(), camera, shading)
+        key = (self._token((static, camera)), pose.tobytes(), shading)
         if key == self._last_key:  # the same camera at the same pose: no hashing of the cell
             return self._layers[key], True
         found = self._layers.get(key)
@@ -105,7 +114,7 @@ class RenderCache:
             self._layers.move_to_end(key)
             self._last_key = key
             return found, True
-        layer = static_layer(self._scene_of(static, cell), pose, camera, shading)
+        layer = static_layer(self._scene_of(static, cell), pose, camera, shading, cell.objects)
         if key not in self._seen:
             self._seen[key] = None
             if len(self._seen) > self._size + 2:
@@ -117,6 +126,21 @@ class RenderCache:
             self._layers.popitem(last=False)
         self._last_key = key
         return layer, True
+
+    def _token(self, geometry: tuple[object, ...]) -> int:
+        """A small stand-in for the cell's static geometry and the camera in layer keys: hashing those each
+        frame costs more than the rest of the key, and a camera sees the same ones frame after frame
+        (compared first by identity)."""
+        last = self._last_token
+        if last is not None and last[0] == geometry:
+            return last[1]
+        token = self._tokens.get(geometry)
+        if token is None:
+            if len(self._tokens) >= _TOKEN_MEMORY:
+                self._tokens.clear()
+            token = self._tokens[geometry] = next(_TOKENS)
+        self._last_token = (geometry, token)
+        return token
 
     def _scene_of(self, static: tuple[object, ...], cell: WorkCell) -> StaticScene:
         if self._scene is None or self._scene[0] != static:
@@ -166,7 +190,7 @@ def _items(cell: WorkCell, layer: StaticLayer, pose: np.ndarray, camera: Pinhole
 
 
 def _paint_from(base: np.ndarray, frame: _Frame, start: int,
-                drawn: list[tuple[float, float, float, float]]) -> tuple[np.ndarray, bool]:
+                drawn: list[Bounds | LazyBounds]) -> tuple[np.ndarray, bool]:
     """The items from `start` on painted over a copy of `base`; `base` itself when there is nothing to
     paint (then True: the array is the cache's)."""
     if start >= len(frame.keys):
@@ -177,19 +201,19 @@ def _paint_from(base: np.ndarray, frame: _Frame, start: int,
 
 
 def _paint_range(image: np.ndarray, frame: _Frame, start: int, stop: int,
-                 drawn: list[tuple[float, float, float, float]]) -> None:
+                 drawn: list[Bounds | LazyBounds]) -> None:
     for pos in range(start, stop):
         _paint_item(image, frame, pos, drawn)
 
 
-def _paint_item(image: np.ndarray, frame: _Frame, pos: int, drawn: list[tuple[float, float, float, float]]) -> None:
+def _paint_item(image: np.ndarray, frame: _Frame, pos: int, drawn: list[Bounds | LazyBounds]) -> None:
     """Paint the item at `pos`: an object's ops (noting its bounds), or a box again where an object
     painted before it overlaps it."""
     key = frame.keys[pos]
     if isinstance(key, int):
-        bbox = frame.layer.box_bbox[key]
-        if bbox is not None and any(overlap(bbox, d) for d in drawn):
-            fill_fixed(image, frame.layer.box_ops[key])
+        ops = frame.layer.box_ops[key]
+        if ops and drawn and frame.layer.box_bounds.overlaps(key, drawn):  # no ops: a redraw paints nothing
+            fill_fixed(image, ops)
         return
     draw = frame.draws[pos]
     fill_fixed(image, draw.ops)
