@@ -141,10 +141,10 @@ def _calibrate_camera(args: Any) -> int:
 def _calibrate(args: Any) -> int:
     import itertools
 
+    from hil.calibration.bench_file import load_twin, output_path, write_values
     from hil.calibration.board import Board, BoardSpecError, parse_board
     from hil.calibration.camera_intrinsics import calibrate, refusal
     from hil.calibration.camera_views import collect_views
-    from hil.calibration.bench_file import load_twin, output_path, write_values
     from hil.run.config import load_bench
     from hil.run.config_files import BenchConfigError
 
