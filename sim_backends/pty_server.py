@@ -126,6 +126,8 @@ class PtyServer(ABC, Generic[Plan]):
 
     def start(self) -> Self:
         """Start serving in a daemon thread; returns self. A second call is a no-op."""
+        if self.inline:
+            raise RuntimeError(f"{self.thread_name} on {self._device_path} is already answered in line")
         if self._thread is None and not self._done.is_set():
             self._thread = threading.Thread(target=self._serve, name=f"{self.thread_name} {self._device_path}",
                                             daemon=True)

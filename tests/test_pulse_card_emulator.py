@@ -846,3 +846,9 @@ def test_inline_url_without_its_device_is_a_clear_error() -> None:
         emu.stop()
     with pytest.raises(RuntimeError, match="already served by its thread"), PulseCardEmulator(n_axes=1) as running:
         running.start_inline()
+    inline = PulseCardEmulator(n_axes=1).start_inline()
+    try:
+        with pytest.raises(RuntimeError, match="already answered in line"):
+            inline.start()
+    finally:
+        inline.stop()
