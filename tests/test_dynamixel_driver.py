@@ -137,29 +137,34 @@ def test_full_lifecycle_on_the_emulated_bus(entry: dict[str, Any], emulator: Dyn
 
 
 @pytest.mark.parametrize("fast", [True, False], ids=["fast_sync_read", "sync_read"])
-def test_round_trip_reaches_the_target_in_bounded_periods(entry: dict[str, Any], emulator: DynamixelBusEmulator,
-                                                          fast: bool) -> None:
-    driver = _driver(entry, emulator.device_path, fast_sync_read=fast)
-    driver.configure()
-    driver.enable()
-    assert driver.fast_sync_read is fast
-    target = np.array([0.6, -0.4, 0.5, -0.3, 1.0])
-    # the slowest joint's profile: distance / v_max + v_max / a, plus two periods of slack
-    bound = max(abs(q) / j.max_velocity + j.max_velocity / j.max_acceleration
-                for q, j in zip(target, driver.config.joints, strict=True))
-    periods = math.ceil(bound / TS) + 2
-    reached = None
-    for k in range(periods + 50):
-        driver.write(target, TS)
-        state = driver.read()
-        if np.all(np.abs(state.positions - target) <= driver.joints[0].resolution):
-            reached = k + 1
-            break
-    assert reached is not None and reached <= periods
-    truth = [driver.config.joints[i].to_angle(round(emulator.servo(i + 1).shaft)) for i in range(5)]
-    assert truth == pytest.approx(target, abs=2 * driver.joints[0].resolution)
-    assert driver.counters.retries == 0 and driver.counters.timeouts == 0
-    driver.close()
+def test_round_trip_reaches_the_target_in_bounded_periods(entry: dict[str, Any], fast: bool) -> None:
+    """Through the bus answered in line, as a lockstep bench opens it: no retry is a property of the driver, not of
+    how soon the machine schedules an emulator thread (a 100 ms pause of one was seen in CI)."""
+    emulator = DynamixelBusEmulator([ServoSpec(i) for i in IDS], mode="lockstep", period_s=TS, seed=1).start_inline()
+    try:
+        driver = _driver(entry, emulator.inline_url, fast_sync_read=fast)
+        driver.configure()
+        driver.enable()
+        assert driver.fast_sync_read is fast
+        target = np.array([0.6, -0.4, 0.5, -0.3, 1.0])
+        # the slowest joint's profile: distance / v_max + v_max / a, plus two periods of slack
+        bound = max(abs(q) / j.max_velocity + j.max_velocity / j.max_acceleration
+                    for q, j in zip(target, driver.config.joints, strict=True))
+        periods = math.ceil(bound / TS) + 2
+        reached = None
+        for k in range(periods + 50):
+            driver.write(target, TS)
+            state = driver.read()
+            if np.all(np.abs(state.positions - target) <= driver.joints[0].resolution):
+                reached = k + 1
+                break
+        assert reached is not None and reached <= periods
+        truth = [driver.config.joints[i].to_angle(round(emulator.servo(i + 1).shaft)) for i in range(5)]
+        assert truth == pytest.approx(target, abs=2 * driver.joints[0].resolution)
+        assert driver.counters.retries == 0 and driver.counters.timeouts == 0
+        driver.close()
+    finally:
+        emulator.stop()
 
 
 def test_at_rest_planned_equals_positions_and_velocity_is_exactly_zero(active: DynamixelDriver) -> None:
