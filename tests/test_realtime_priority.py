@@ -12,6 +12,8 @@ from hil.run.realtime_priority import (
     CONTROL_PRIORITY,
     REALTIME_SWITCH_INTERVAL_S,
     RT_PRIORITY,
+    lower_this_thread,
+    lower_worker_threads,
     raise_control_thread,
     realtime_priority,
     switch_interval,
@@ -60,6 +62,47 @@ def test_a_realtime_run_puts_its_threads_on_fifo_the_device_and_control_threads_
     assert (os.sched_getscheduler(0), os.sched_getparam(0).sched_priority) == before  # restored
 
 
+def _policy(tid: int) -> tuple[int, int]:
+    return os.sched_getscheduler(tid), os.sched_getparam(tid).sched_priority
+
+
+@pytest.mark.skipif(not _can_fifo(), reason="SCHED_FIFO needs root or CAP_SYS_NICE")
+def test_when_the_loop_starts_the_workers_go_to_the_normal_scheduler_and_the_device_and_control_keep_fifo() -> None:
+    release = threading.Event()
+    with realtime_priority():
+        worker = threading.Thread(target=release.wait, name="camera worker")  # a grabber, vision, the recorder
+        worker.start()
+        try:
+            with PulseCardEmulator(n_axes=1) as emu:
+                assert emu._thread is not None and emu._thread.native_id is not None and worker.native_id
+                device = emu._thread.native_id
+                for _ in range(100):
+                    if os.sched_getparam(device).sched_priority == DEVICE_PRIORITY:
+                        break
+                    time.sleep(0.01)
+                assert _policy(worker.native_id) == (os.SCHED_FIFO, RT_PRIORITY)
+                assert raise_control_thread()
+                assert lower_worker_threads() >= 1
+                assert _policy(worker.native_id) == (os.SCHED_OTHER, 0)
+                assert _policy(device) == (os.SCHED_FIFO, DEVICE_PRIORITY)
+                assert _policy(0) == (os.SCHED_FIFO, CONTROL_PRIORITY)
+                # a worker the control thread starts later inherits its priority until it lowers itself
+                seen: list[tuple[int, int]] = []
+
+                def later() -> None:
+                    inherited = _policy(0)
+                    lower_this_thread()
+                    seen.extend([inherited, _policy(0)])
+
+                t = threading.Thread(target=later)
+                t.start()
+                t.join()
+                assert seen == [(os.SCHED_FIFO, CONTROL_PRIORITY), (os.SCHED_OTHER, 0)]
+        finally:
+            release.set()
+            worker.join()
+
+
 def test_a_refused_real_time_scheduler_runs_at_normal_priority_and_says_why(monkeypatch: pytest.MonkeyPatch) -> None:
     def refuse(*_args: object) -> None:
         raise PermissionError(1, "Operation not permitted")
@@ -69,6 +112,7 @@ def test_a_refused_real_time_scheduler_runs_at_normal_priority_and_says_why(monk
         assert got.startswith("normal priority (SCHED_FIFO refused: Operation not permitted; run as root")
         assert os.sched_getscheduler(0) != os.SCHED_FIFO
         assert not raise_control_thread()
+        assert lower_worker_threads() == 0
 
 
 def test_the_switch_interval_is_shortened_for_the_block_and_restored() -> None:

@@ -20,6 +20,7 @@ from drivers import ArmDriver, JointState
 from drivers.cameras import LatestFrameCamera
 from hil.emulated.arm import emulated_arm
 from hil.emulated.camera_faults import FaultyCamera
+from hil.emulated.render_process import CameraSpec, RenderProcess
 from hil.emulated.synthetic_camera import SyntheticCamera
 from hil.run.cameras import pinhole_model
 from hil.run.config import BenchConfig
@@ -46,15 +47,18 @@ class EmulatedPlant(Plant):
         self.overhead_pose = overhead_camera_pose(bench.overhead_height, bench.overhead_above)
         self._gripper_pose: Callable[[], np.ndarray] = lambda: np.eye(4)
         pose = self.overhead_pose
-        self.faulty = {
-            "overhead": FaultyCamera(SyntheticCamera.of_workcell(self.scene, lambda: pose, now,
-                                                                 pinhole_model(bench.overhead), seed=seed,
-                                                                 source="overhead", scene_key=self._objects_key),
-                                     "overhead", now),
-            "gripper": FaultyCamera(SyntheticCamera.of_workcell(self.scene, lambda: self._gripper_pose(), now,
-                                                                pinhole_model(bench.gripper), seed=seed + 1,
-                                                                source="gripper", scene_key=self._gripper_key),
-                                    "gripper", now)}
+        self.render_specs = {"overhead": CameraSpec(pinhole_model(bench.overhead), seed=seed),
+                             "gripper": CameraSpec(pinhole_model(bench.gripper), seed=seed + 1)}
+        self.camera_poses: dict[str, Callable[[], np.ndarray]] = {"overhead": lambda: pose,
+                                                                  "gripper": lambda: self._gripper_pose()}
+        keys = {"overhead": self._objects_key, "gripper": self._gripper_key}
+        self.synthetic = {name: SyntheticCamera.of_workcell(self.scene, self.camera_poses[name], now, spec.camera,
+                                                            spec.params, seed=spec.seed, source=name,
+                                                            scene_key=keys[name])
+                          for name, spec in self.render_specs.items()}
+        self.faulty = {name: FaultyCamera(camera, name, now) for name, camera in self.synthetic.items()}
+        self.render_process: RenderProcess | None = None
+        """On the wall clock: the child process the cameras render in (./render_process.py)."""
         self.overhead, self.gripper = self.faulty["overhead"], self.faulty["gripper"]
         self.arm: EmulatedArm | None = None
         self._judged = 0
@@ -62,13 +66,17 @@ class EmulatedPlant(Plant):
     def connect(self, *, realtime: bool, faults: Any = None) -> ArmDriver:
         """Start the emulated arm behind its transport (lockstep or real time) and open its driver. On the
         wall clock each camera then renders in its own thread at `REALTIME_FPS` (the newest frame is
-        read, as from a physical camera's grabber), so that rendering never delays a control period;
-        lockstep renders in the period, when a frame is read."""
+        read, as from a physical camera's grabber), rendered in a child process (./render_process.py), so
+        that rendering never delays a control period, not even for the interpreter lock; lockstep renders
+        in the period, when a frame is read."""
         self.arm, driver = self.stack.enter_context(emulated_arm(
             self.bench.driver, mode="realtime" if realtime else "lockstep", period_s=self.bench.period_s,
             faults=faults))
         self.driver = driver
         if realtime:
+            self.render_process = self.stack.enter_context(RenderProcess(self.render_specs))
+            for name, synthetic in self.synthetic.items():
+                synthetic.renderer = self.render_process.renderer(name, self.scene, self.camera_poses[name])
             for faulty in self.faulty.values():
                 faulty.camera = self.stack.enter_context(LatestFrameCamera(faulty.camera, pace_fps=REALTIME_FPS))
                 faulty.camera.read()  # its first frame before the loop starts, as a physical camera's

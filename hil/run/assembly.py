@@ -30,6 +30,7 @@ from hil.run.loop import BenchLoop, BenchParts, Injector
 from hil.run.plant import Plant, plant_class
 from hil.run.realtime_priority import (
     REALTIME_SWITCH_INTERVAL_S,
+    lower_worker_threads,
     raise_control_thread,
     realtime_priority,
     switch_interval,
@@ -138,6 +139,7 @@ def run_bench(bench: BenchConfig, scenario: ScenarioConfig, out: Path, *, seed: 
                      f"clock {clock.name}{scheduling}, seed {seed}, {bench.kind} bench on {plant.device}")
             if use_realtime:
                 raise_control_thread()
+                lower_worker_threads()
             clock.start()
             job.run(loop, result, show)
             driver.stop()

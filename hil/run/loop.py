@@ -29,6 +29,7 @@ from drivers import ArmDriver, JointState
 from hil.run.arm_model import ArmModel
 from hil.run.clocks import LockstepClock
 from hil.run.plant import Judgement, Plant
+from hil.run.realtime_priority import lower_this_thread
 from hil.run.stage_times import StageTimes
 from hil.run.supervisor import SafetyStop, Supervisor
 from hil.run.telemetry import Telemetry
@@ -192,6 +193,7 @@ class BenchLoop:
         failed: list[BaseException] = []
 
         def run() -> None:
+            lower_this_thread()  # vision work, not the control thread's: the normal scheduler
             try:
                 done.append(work())
             except BaseException as exc:  # handed to the loop's thread

@@ -3,13 +3,19 @@
 On a loaded machine a control thread that sleeps to its period boundary wakes when the scheduler gets
 round to it: milliseconds late, several times a second. Like ros2_control's real-time threads, a
 real-time run asks Linux for `SCHED_FIFO` (a woken thread preempts every ordinary process) for the
-whole process before its threads start, so the device, camera, vision and recorder threads that the
-control thread waits on for the interpreter lock run on it too (one ordinary thread holding that lock
-while preempted would stall the control thread behind it). The kernel's real-time throttling (by
-default 95 % of each second) keeps a runaway loop from locking the machine. Without the permission
-(no root, no CAP_SYS_NICE) or off Linux the run goes on at normal priority; the run's start line
-says which it got. The interpreter's switch interval is shortened for the run too (`switch_interval`),
-so that a thread holding the interpreter lets the woken control thread have it within 0.2 ms.
+whole process while it is assembled, so that an emulated device's server thread (sim_backends/pty_server.py)
+knows to take its own priority. When the loop starts, the control thread goes above it
+(`raise_control_thread`) and every other thread still at the run's priority, the camera grabbers, the
+vision worker, the recorder and any native thread (OpenCV's), goes back to the normal scheduler
+(`lower_worker_threads`): a worker on `SCHED_FIFO` keeps its CPU from the kernel's own workers while it
+renders, detects or encodes, and one of those workers moves the bytes of a pty. At 100 Hz on this 2-core
+machine that stalled the device exchange by 2-7 ms one period in 20, and overran 9 periods in 6,000;
+with the workers on the normal scheduler (and the emulated cameras rendering in their own process,
+hil/emulated/render_process.py), none in 6,000. The kernel's real-time throttling (by default 95 % of
+each second) keeps a runaway loop from locking the machine. Without the permission (no root, no
+CAP_SYS_NICE) or off Linux the run goes on at normal priority; the run's start line says which it got.
+The interpreter's switch interval is shortened for the run too (`switch_interval`), so that a thread
+holding the interpreter lets the woken control thread have it within 0.2 ms.
 """
 
 from __future__ import annotations
@@ -20,9 +26,10 @@ import sys
 from collections.abc import Iterator
 
 RT_PRIORITY = 5
-"""The `SCHED_FIFO` priority (1-99) of a real-time run's threads (camera, vision, recorder): above every
-ordinary process, below an emulated device's server thread (sim_backends/pty_server.py, 15), the control
-thread (20) and the kernel's own real-time threads (interrupt threads run at 50)."""
+"""The `SCHED_FIFO` priority (1-99) of a real-time run's process while it is assembled (every thread started
+then inherits it): above every ordinary process, below an emulated device's server thread
+(sim_backends/pty_server.py, 15), the control thread (20) and the kernel's own real-time threads (interrupt
+threads run at 50). The threads still at it when the loop starts are workers (`lower_worker_threads`)."""
 REALTIME_SWITCH_INTERVAL_S = 0.0002
 """The interpreter's thread switch interval [s] during a real-time run: how long the control thread, woken at
 its period boundary, may wait for the interpreter while a camera, vision or device thread holds it (Python's
@@ -62,6 +69,40 @@ def raise_control_thread(priority: int = CONTROL_PRIORITY) -> bool:
     except OSError:
         return False
     return True
+
+
+def _thread_ids() -> list[int]:
+    """Every thread of this process, native ones too (Linux: /proc/self/task); empty where unknown."""
+    try:
+        return [int(tid) for tid in os.listdir("/proc/self/task")]
+    except OSError:
+        return []
+
+
+def lower_worker_threads(priority: int = RT_PRIORITY) -> int:
+    """Move every thread of the process still on `SCHED_FIFO` `priority` (the run's workers: camera grabbers,
+    vision, recorder, native library threads) to the normal scheduler; the control and device threads are
+    above it and keep theirs. Returns how many threads moved (0 off Linux or without permission)."""
+    if not hasattr(os, "sched_setscheduler"):
+        return 0
+    moved = 0
+    for tid in _thread_ids():
+        try:
+            if os.sched_getscheduler(tid) == os.SCHED_FIFO and os.sched_getparam(tid).sched_priority == priority:
+                os.sched_setscheduler(tid, os.SCHED_OTHER, os.sched_param(0))
+                moved += 1
+        except OSError:  # the thread ended meanwhile, or the OS refuses: it keeps what it had
+            continue
+    return moved
+
+
+def lower_this_thread() -> None:
+    """Put the calling thread on the normal scheduler if it is on `SCHED_FIFO` (a worker the control thread
+    starts, which would otherwise inherit the control thread's priority)."""
+    if hasattr(os, "sched_setscheduler"):
+        with contextlib.suppress(OSError):
+            if os.sched_getscheduler(0) == os.SCHED_FIFO:
+                os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
 
 
 @contextlib.contextmanager
