@@ -8,9 +8,12 @@ share of it and its mean cost per period over all seeds (`share_<stage>`, `us_pe
 vision, driver round trip, control, plant, recording, other; hil/run/stage_times.py).
 
 Real time: the same bench on the wall clock at 100 Hz (period 10 ms) for `realtime_seconds`:
-the move to the ready pose (a minimum-jerk servo through supervisor, driver, card, world,
-cameras and recorder), ended by the scenario's period limit. Reports the start lateness of
-each period (jitter) p50, p99 and max in ms and the number of overruns.
+the job as far as it gets, ended by the scenario's period limit: the move to the ready pose (a
+minimum-jerk servo through supervisor, driver, card, world, cameras and recorder), the table
+calibration and task plan beside the loop, then the first objects' servoing with vision in its worker.
+Reports the start lateness of each period (jitter) p50, p99 and max in ms, the number of overruns
+and overruns per 1,000 periods (`hil bench bench_run` runs it for 30 s: 3,000 periods, enough to
+tell 1 in 1,000).
 """
 
 from __future__ import annotations
@@ -97,6 +100,7 @@ def run(seeds: int = 20, realtime_seconds: float = 2.0, verbose: bool = True,
         "jitter_p99_ms": stats.get("jitter_p99_ms", 0.0),
         "jitter_max_ms": stats.get("jitter_max_ms", 0.0),
         "overruns": stats.get("overruns", 0.0),
+        "overruns_per_1000_periods": 1000.0 * stats.get("overruns", 0.0) / rt.periods if rt.periods else 0.0,
     }
 
 

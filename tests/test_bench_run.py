@@ -190,7 +190,8 @@ def test_bench_run_benchmark_is_registered_and_reports_its_figures() -> None:
     figures = bench_run.run(seeds=0, realtime_seconds=0.2)
     assert set(figures) == {"seeds_ok", "seeds_total", "speed_vs_real_time_median", "speed_vs_real_time_min",
                             "realtime_hz", "realtime_periods", "jitter_p50_ms", "jitter_p99_ms", "jitter_max_ms",
-                            "overruns"}
+                            "overruns", "overruns_per_1000_periods"}
+    assert figures["overruns_per_1000_periods"] == pytest.approx(50.0 * figures["overruns"])
     assert figures["seeds_total"] == 0.0 and figures["realtime_hz"] == 100.0 and figures["realtime_periods"] == 20.0
     assert figures["jitter_max_ms"] >= figures["jitter_p99_ms"] >= figures["jitter_p50_ms"] >= 0.0
 

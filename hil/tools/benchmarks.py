@@ -93,9 +93,9 @@ BENCHMARKS: dict[str, tuple[Callable[[bool], dict[str, float]], str]] = {
         "MCAP -> Rerun replay conversion speed as a multiple of real time (median)",
     ),
     "bench_run": (
-        lambda quick: bench_run.run(seeds=3 if quick else 20, realtime_seconds=2.0),
+        lambda quick: bench_run.run(seeds=3 if quick else 20, realtime_seconds=5.0 if quick else 30.0),
         "`hil run` default scenario over seeds (all 8 placed, speed vs real time, lockstep, recording on); "
-        "real-time loop at 100 Hz (jitter ms, overruns)",
+        "real-time loop at 100 Hz for 30 s (jitter ms, overruns, per 1,000 periods)",
     ),
     "bench_run_dynamixel": (
         lambda quick: bench_run.run(seeds=3 if quick else 10, realtime_seconds=0.0,
