@@ -18,7 +18,7 @@ from __future__ import annotations
 import enum
 import math
 from abc import ABC, abstractmethod
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Sequence, Set
 from dataclasses import dataclass, field
 from typing import Any, TypeVar
 
@@ -95,6 +95,8 @@ class JointState:
 
 
 _T = TypeVar("_T")
+_ACTIVE = frozenset({Lifecycle.ACTIVE})
+_READABLE = frozenset({Lifecycle.INACTIVE, Lifecycle.ACTIVE, Lifecycle.ERROR})
 
 
 class ArmDriver(ABC):
@@ -223,7 +225,8 @@ class ArmDriver(ABC):
         `gripper` is the jaw closure target (0.0 open .. 1.0 closed); None keeps the last one. A
         refused target (TargetOutOfLimits, NoGripper) sends nothing and leaves the state unchanged.
         """
-        self._require({Lifecycle.ACTIVE}, "write")
+        if self._state is not Lifecycle.ACTIVE:
+            self._require(_ACTIVE, "write")
         q = np.asarray(targets, dtype=float)
         if q.shape != (len(self._joints),):
             raise TargetOutOfLimits(
@@ -231,15 +234,19 @@ class ArmDriver(ABC):
             )
         if not (math.isfinite(period) and period > 0):
             raise TargetOutOfLimits(self.device, f"period must be a positive number of seconds, got {period}")
-        for joint, value in zip(self._joints, q, strict=True):
-            if not math.isfinite(value) or not joint.contains(value):
+        for joint, value in zip(self._joints, q.tolist(), strict=True):  # Python floats: cheaper to compare
+            if not (math.isfinite(value) and joint.lower <= value <= joint.upper):  # `joint.contains`, in line
                 raise TargetOutOfLimits(
                     self.device,
                     f"target {value:.6g} rad for joint {joint.name} outside "
                     f"[{joint.lower:.6g}, {joint.upper:.6g}]",
                 )
-        closure = self._check_gripper(gripper)
-        self._guarded(lambda: self._write(q, period, closure))
+        closure = None if gripper is None else self._check_gripper(gripper)
+        try:  # `_guarded`, in line: this is every period's
+            self._write(q, period, closure)
+        except DriverError as exc:
+            self._on_driver_error(exc)
+            raise
 
     def _check_gripper(self, gripper: float | None) -> float | None:
         """The gripper target as a float in [0, 1], or None; raises before anything is sent."""
@@ -256,8 +263,13 @@ class ArmDriver(ABC):
 
     def read(self) -> JointState:
         """Measured joint state (after the last write, or a fresh poll)."""
-        self._require({Lifecycle.INACTIVE, Lifecycle.ACTIVE, Lifecycle.ERROR}, "read")
-        joint_state = self._guarded(self._read)
+        if self._state not in _READABLE:
+            self._require(_READABLE, "read")
+        try:  # `_guarded`, in line
+            joint_state = self._read()
+        except DriverError as exc:
+            self._on_driver_error(exc)
+            raise
         if joint_state.faults and self._state is not Lifecycle.ERROR:
             # A latched device fault is reported, not raised: the caller gets the data and
             # finds the driver in ERROR with the cause in last_error.
@@ -268,7 +280,7 @@ class ArmDriver(ABC):
         return joint_state
 
     # --- helpers -----------------------------------------------------------------------
-    def _require(self, allowed: set[Lifecycle], action: str) -> None:
+    def _require(self, allowed: Set[Lifecycle], action: str) -> None:
         if self._state not in allowed:
             names = ", ".join(sorted(s.value for s in allowed))
             raise LifecycleError(
@@ -279,10 +291,14 @@ class ArmDriver(ABC):
         try:
             return hook()
         except DriverError as exc:
-            self.last_error = exc
-            if self._state is not Lifecycle.CLOSED and not isinstance(exc, TargetOutOfLimits):
-                self._state = Lifecycle.ERROR
+            self._on_driver_error(exc)
             raise
+
+    def _on_driver_error(self, exc: DriverError) -> None:
+        """What a hook's DriverError does to the driver: the last error, and ERROR (a refused target aside)."""
+        self.last_error = exc
+        if self._state is not Lifecycle.CLOSED and not isinstance(exc, TargetOutOfLimits):
+            self._state = Lifecycle.ERROR
 
     # --- device hooks ------------------------------------------------------------------
     @abstractmethod

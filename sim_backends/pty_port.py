@@ -62,6 +62,12 @@ class PtyPort:
                 time.sleep(timeout_s)
                 return b""
             try:
+                try:  # what is there already (a device answering in line finds it so): no select
+                    data = os.read(self._master, max_bytes)
+                except BlockingIOError:
+                    data = b""
+                if data:
+                    return data
                 ready, _, _ = select.select([self._master], [], [], timeout_s)
                 if not ready:
                     return b""
@@ -79,7 +85,15 @@ class PtyPort:
         the server thread alive while no host has the device open.
         """
         with self._write_lock:
-            view = memoryview(data)
+            if self._closed:
+                return
+            try:  # the common case: the pty buffer takes it all at once
+                written = os.write(self._master, data)
+            except OSError:
+                written = 0  # no room (BlockingIOError), EINTR or worse: the loop below decides
+            if written == len(data):
+                return
+            view = memoryview(data)[written:]
             deadline = time.monotonic() + _WRITE_TIMEOUT_S
             while view and not self._closed:
                 try:

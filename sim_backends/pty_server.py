@@ -147,12 +147,14 @@ class PtyServer(ABC, Generic[Plan]):
         """Serve the `n_bytes` the host has just written (the in-line URL's write calls this): read them off
         the pty as they come out of the kernel, as the server thread would, and write the replies. A bug in
         the device stops it for good (as it would end its thread) and is kept in `error` and logged."""
-        if not self.inline or self._stop.is_set():
+        if _INLINE.get(self._device_path) is not self or self._stop.is_set():  # not self.inline
             return
         deadline = time.monotonic() + INLINE_ARRIVAL_TIMEOUT_S
+        port, unplugged = self._port, self._unplug.is_set
         try:
-            while n_bytes > 0 and not self._unplug.is_set():
-                data = self._port.read(READ_CHUNK, max(0.0, deadline - time.monotonic()))
+            while n_bytes > 0 and not unplugged():
+                # normally the bytes are out of the kernel at once: the port's read takes them without a select
+                data = port.read(READ_CHUNK, max(0.0, deadline - time.monotonic()))
                 if not data:
                     return
                 n_bytes -= len(data)
@@ -234,12 +236,19 @@ class PtyServer(ABC, Generic[Plan]):
 
     def _send_replies(self, frames: Sequence[bytes], delay_s: float = 0.0) -> None:
         """Write reply frames, all `delay_s` late (an injected late reply): `_send_scheduled`."""
+        if delay_s <= 0:  # all due at once: one write, as `_send_scheduled` makes of them
+            if frames:
+                self._port.write(b"".join(frames))
+            return
         self._send_scheduled([(delay_s, frame) for frame in frames])
 
     def _send_scheduled(self, schedule: Sequence[tuple[float, bytes]]) -> None:
         """Write each frame of `schedule` its delay [s] after now, in order (the delays do not decrease): the
         server thread sleeps through them; a device answering in line writes the due ones at once and leaves
         the rest to a timer thread, so that the host's read finds them as late as the thread would send them."""
+        if len(schedule) == 1 and schedule[0][0] <= 0:  # one reply, due at once: the common case
+            self._port.write(schedule[0][1])
+            return
         start = time.monotonic()
         now = [frame for delay, frame in schedule if delay <= 0]
         if now:  # one write for the replies due at once (a serial line carries no frame boundaries)

@@ -601,3 +601,143 @@ def test_one_write_timeout_in_a_real_time_period_is_a_failed_try_two_in_a_row_th
                 driver.write(np.radians([0.5, 0, 0, 0, 0]), TS)
                 driver.read()
         driver.close()
+
+
+# --- how the port is read and written: one os.read / os.write where pyserial's own would do ------------
+
+
+def _states(arm_entry: dict[str, Any], serve: str) -> tuple[bool, list[tuple]]:
+    """A lockstep card served `serve` ("inline": by its lockstep:// URL; "thread": on its pty path; "spy": the
+    same through spy://, whose read is its own); whether the driver read the port off its fd, and every state."""
+    with PulseCardEmulator(n_axes=AXES, mode="lockstep", seed=3) as emu:
+        if serve == "inline":
+            emu.stop()
+        source = PulseCardEmulator(n_axes=AXES, mode="lockstep", seed=3).start_inline() if serve == "inline" else emu
+        device = {"inline": source.inline_url, "thread": source.device_path,
+                  "spy": f"spy://{source.device_path}?file=/dev/null"}[serve]
+        driver = _driver(arm_entry, device)
+        try:
+            driver.configure()
+            driver.enable()
+            states = []
+            for k in range(40):
+                driver.write(np.radians([0.3 * k, -0.2 * k, 0.1 * k, 0.05 * k, 0.4 * k]), TS,
+                             gripper=1.0 if k < 20 else 0.0)
+                s = driver.read()
+                states.append((s.stamp, s.positions.tobytes(), s.planned.tobytes(), s.velocities.tobytes(),
+                               s.residual.tobytes(), s.flags, s.faults, s.gripper))
+            return driver._fd_reads, states
+        finally:
+            driver.close()
+            source.stop()
+
+
+def test_reading_the_fd_and_reading_through_pyserial_give_the_same_run(arm_entry: dict[str, Any]) -> None:
+    """A POSIX port whose read is pyserial's (a pty path, a lockstep:// URL) is read off its fd: one os.read of
+    what has come, a select only when nothing has; spy:// keeps its own read. All three give the same run."""
+    inline, thread, spy = (_states(arm_entry, serve) for serve in ("inline", "thread", "spy"))
+    assert (inline[0], thread[0], spy[0]) == (True, True, False)
+    assert inline[1] == thread[1] == spy[1]
+
+
+def test_a_read_that_brings_nothing_after_select_said_ready_is_the_port_gone(
+        active: PulseCardDriver, monkeypatch: pytest.MonkeyPatch) -> None:
+    """pyserial's rule for a hung-up tty (ready, yet no bytes), kept by the driver's own read: DeviceDisconnected,
+    at once; an empty read with select not ready is only "nothing yet" (the card's reply then comes)."""
+    import drivers.pulse_card.driver as module
+
+    real_os, calls = module.os, []
+
+    class _HungUp:  # the driver's os and select, for a tty that hung up
+        def __getattr__(self, name: str) -> Any:
+            return getattr(real_os, name)
+
+        @staticmethod
+        def read(fd: int, n: int) -> bytes:
+            return b""
+
+        @staticmethod
+        def select(r: list, w: list, x: list, timeout: float) -> tuple[list, list, list]:
+            calls.append(timeout)
+            return list(r), [], []
+
+    assert active._fd_reads
+    active.write(np.full(5, 0.01), TS)  # the real os and select, the real card
+    active.read()
+    monkeypatch.setattr(module, "os", _HungUp())
+    monkeypatch.setattr(module, "select", _HungUp)
+    t0 = time.monotonic()
+    with pytest.raises(DeviceDisconnected, match="readiness to read but returned no data"):
+        active.write(np.full(5, 0.02), TS)
+    assert time.monotonic() - t0 < 0.5 and len(calls) == 1 and active.state is Lifecycle.ERROR
+
+
+def test_a_lockstep_write_the_pty_does_not_take_at_once_is_finished_by_pyserial(
+        arm_entry: dict[str, Any], monkeypatch: pytest.MonkeyPatch) -> None:
+    """The lockstep:// port writes with one os.write; what that does not take goes through pyserial's write, and
+    the card answers every byte written."""
+    import sim_backends.serial_handlers.protocol_lockstep as lockstep
+
+    real_os = lockstep.os
+    short = [0]
+
+    class _ShortWrites:
+        def __getattr__(self, name: str) -> Any:
+            return getattr(real_os, name)
+
+        def write(self, fd: int, data: bytes) -> int:
+            short[0] += 1
+            return real_os.write(fd, bytes(data)[:5])  # five bytes: pyserial's write sends the rest
+
+    def run(short_writes: bool) -> list[bytes]:
+        emu = PulseCardEmulator(n_axes=AXES, mode="lockstep", seed=3).start_inline()
+        driver = _driver(arm_entry, emu.inline_url)
+        try:
+            driver.configure()
+            driver.enable()
+            if short_writes:
+                monkeypatch.setattr(lockstep, "os", _ShortWrites())
+            states = []
+            for k in range(5):
+                driver.write(np.radians([0.3 * k, 0, 0, 0, 0]), TS)
+                states.append(driver.read().planned.tobytes())
+            monkeypatch.undo()
+            assert driver.counters.retransmits == 0 and driver.state is Lifecycle.ACTIVE
+            return states
+        finally:
+            driver.close()
+            emu.stop()
+
+    assert run(short_writes=True) == run(short_writes=False)
+    assert short[0] == 5
+
+
+def test_the_per_joint_float_arithmetic_is_numpys(arm_entry: dict[str, Any]) -> None:
+    """write and read do their per-joint step arithmetic on Python floats: bit for bit numpy's element-wise
+    formulas (round half to even; home + steps x step angle; the residual), for targets anywhere in the limits,
+    on the half-step boundaries included."""
+    rng = np.random.default_rng(5)
+    emu = PulseCardEmulator(n_axes=AXES, mode="lockstep", seed=3).start_inline()
+    driver = _driver(arm_entry, emu.inline_url, joints={"home": 0.1234567})  # a home off 0: every term counts
+    try:
+        driver.configure()
+        driver.enable()
+        home, step = driver._home, driver._step_angle
+        lower = np.array([j.lower for j in driver.joints])
+        upper = np.array([j.upper for j in driver.joints])
+        for k in range(200):
+            q = rng.uniform(lower, upper) * (0.02 if k % 2 else 1.0)
+            if k % 5 == 0:  # exactly half a step off a step: round half to even decides
+                q = np.clip(home + (np.floor((q - home) / step) + 0.5) * step, lower, upper)
+            driver.write(q, TS)
+            state = driver.read()
+            want_residual = q - (home + driver.step_targets(q) * step)
+            assert state.residual.tobytes() == want_residual.tobytes()
+            axes = driver.status.axes[: len(driver.joints)]
+            assert state.positions.tobytes() == (home + np.array([a.position for a in axes]) * step).tobytes()
+            assert state.planned.tobytes() == (home + np.array([a.planned for a in axes], dtype=np.int64)
+                                               * step).tobytes()
+            assert state.velocities.tobytes() == (np.array([a.rate for a in axes]) * step).tobytes()
+    finally:
+        driver.close()
+        emu.stop()

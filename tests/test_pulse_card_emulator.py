@@ -852,3 +852,162 @@ def test_inline_url_without_its_device_is_a_clear_error() -> None:
             inline.start()
     finally:
         inline.stop()
+
+
+# --------------------------------------------------------------------------- fast paths are the spec's
+
+
+def _reference_run_segment(card: PulseCard, seg, elapsed_us: int) -> None:
+    """`PulseCard._run_segment` as first written (every axis's pulses due by `_pulses_due`, each moving axis
+    asked for its first event, `_emit` per axis): what the whole-segment fast path must do exactly."""
+    from fractions import Fraction
+
+    from sim_backends.pulse_card.card import _pulses_due, _sign
+    from sim_backends.pulse_card.messages import Fault
+
+    period = seg.period_us
+    for _ in range(card.n_axes + 1):
+        due = [_pulses_due(abs(c), period, elapsed_us, strict=False) for c in seg.counts]
+        first = None
+        for i, count in enumerate(seg.counts):
+            if seg.done[i] >= due[i]:
+                continue
+            event = card._first_event(i, _sign(count))
+            if event is None:
+                continue
+            k = seg.done[i] + event[0] - 1
+            if k >= due[i]:
+                continue
+            t_event = Fraction((2 * k + 1) * period, 2 * abs(count))
+            if first is None or t_event < first[0]:
+                first = (t_event, i, event[1])
+        if first is None:
+            for i, count in enumerate(seg.counts):
+                card._emit(i, _sign(count), due[i] - seg.done[i])
+                seg.done[i] = max(seg.done[i], due[i])
+            return
+        t_event, culprit, fault = first
+        for i, count in enumerate(seg.counts):
+            target = max(_pulses_due(abs(count), period, t_event, strict=i != culprit), seg.done[i])
+            card._emit(i, _sign(count), target - seg.done[i])
+            seg.done[i] = target
+        if fault == Fault.STALL:
+            card._latch(Fault.STALL, culprit)
+            card._deenergise()
+            return
+        card._latch(Fault.LIMIT, culprit)
+        card._stop_axis(culprit)
+
+
+def _card_state(card: PulseCard) -> tuple:
+    return ([(a.position, a.planned, a.motor, a.encoder_zero, a.rate, a.last_rate) for a in card.axes],
+            card.faults, card.fault_axes, card.enabled,
+            [(s.counts, s.rates, s.done) for s in card.queue])
+
+
+_axis_case = st.tuples(
+    st.integers(-300, 300),  # count
+    st.sampled_from([0, 0, 3, 20]),  # stall threshold
+    st.integers(-30, 30),  # position - encoder
+    st.booleans(),  # stalled
+    st.one_of(st.none(), st.tuples(st.integers(-200, 200), st.sampled_from([-1, 1]))),  # switch
+)
+
+
+@settings(max_examples=300, deadline=None, derandomize=True)
+@given(axes=st.lists(_axis_case, min_size=1, max_size=6), period=st.integers(1, 40_000),
+       part=st.sampled_from([None, 0, 1, 2, 3]))
+def test_whole_segment_fast_path_is_the_general_one(axes: list, period: int, part: int | None) -> None:
+    """`_run_segment` on the whole segment (a lockstep MOVE: every pulse due, and no event looked for on an axis
+    that cannot have one) leaves the card exactly as the general formula does: counters, motors, faults, the
+    queue, with stalls, limit switches and counters that already disagree; a part of a segment too."""
+    import copy
+
+    from sim_backends.pulse_card.card import LimitSwitch, Segment
+    from sim_backends.pulse_card.messages import AxisConfig as CardAxisConfig
+
+    card = PulseCard(len(axes))
+    card.enabled = True
+    for i, (_count, threshold, slip, stalled, switch) in enumerate(axes):
+        ax = card.axes[i]
+        ax.config = CardAxisConfig(i, 0, 200, 16, 1, 1, 40000, 200000, 0, threshold, 0, 0)
+        ax.position, ax.motor, ax.stalled = 100 + slip, 100, stalled
+        ax.switch = None if switch is None else LimitSwitch(100 + switch[0], switch[1])
+    counts = [a[0] for a in axes]
+    card.queue.append(Segment(period, counts, [c * 50 for c in counts], 0, [0] * len(axes)))
+    reference = copy.deepcopy(card)
+    elapsed = period if part is None else period * part // 4
+    card._run_segment(card.queue[0], elapsed)
+    _reference_run_segment(reference, reference.queue[0], elapsed)
+    assert _card_state(card) == _card_state(reference)
+
+
+def _reference_status_pack(status: Status) -> bytes:
+    """`Status.pack` as first written: the head, then each axis's counters wrapped to i32 one by one."""
+    from sim_backends.pulse_card.messages import wrap_i32
+
+    head = struct.pack("<IHHBBHH", status.card_time_us & 0xFFFF_FFFF, status.flags, status.faults,
+                       status.fault_axes, status.queue_depth, status.crc_errors & 0xFFFF, status.duplicates & 0xFFFF)
+    return head + b"".join(struct.pack("<iiii", *(wrap_i32(v) for v in (a.position, a.planned, a.encoder, a.rate)))
+                           for a in status.axes)
+
+
+_counter = st.integers(-(2**40), 2**40)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.integers(0, 2**40), st.integers(0, 0xFFFF), st.integers(0, 0xFFFF), st.integers(0, 255),
+       st.integers(0, 255), st.integers(0, 2**20), st.integers(0, 2**20),
+       st.lists(st.tuples(_counter, _counter, _counter, _counter), max_size=8))
+def test_status_pack_wraps_like_the_spec(clock: int, flags: int, faults: int, fault_axes: int, depth: int,
+                                         crc_errors: int, duplicates: int, axes: list) -> None:
+    status = Status(clock, flags, faults, fault_axes, depth, crc_errors, duplicates,
+                    tuple(AxisStatus(*a) for a in axes))
+    assert status.pack() == _reference_status_pack(status)
+
+
+def test_status_payload_is_the_status_packed() -> None:
+    """The card answers STATUS, MOVE, MOVE_TO and STOP with `_status_payload`: the bytes of `status().pack()`,
+    through faults, a wrapped clock and counters past i32."""
+    card = PulseCard(3)
+    for i in range(3):
+        card.handle(i, CONFIG_AXIS, config(i, stall_threshold=5 if i == 1 else 0), 0.0)
+    card.handle(3, ENABLE, struct.pack("<BH", 1, 0), 0.0)
+    for seq, (cmd, payload) in enumerate([(MOVE, move(20_000, 300, -200, 5)), (STATUS, b""),
+                                          (MOVE, move(0xFFFF_FFFF, 0, 0, 0)), (MOVE, move(20_000, 10, 10, 10))],
+                                         start=4):
+        reply = card.handle(seq, cmd, payload, 0.0)
+        assert reply.payload == card.status().pack() == _reference_status_pack(card.status())
+    card.axes[0].position = card.axes[0].planned = 2**31 + 5  # a counter past i32 wraps on the wire
+    card.stall_axis(1)
+    reply = card.handle(9, MOVE, move(20_000, 0, 40, 0), 0.0)  # the stalled axis trips STALL
+    assert decode_status(reply.payload)["faults"] & STALL
+    assert reply.payload == card.status().pack() == _reference_status_pack(card.status())
+    reply = card.handle(10, STOP, b"", 0.0)
+    assert reply.payload == card.status().pack() == _reference_status_pack(card.status())
+
+
+def test_pty_port_write_the_pty_does_not_take_at_once_is_finished(monkeypatch: pytest.MonkeyPatch) -> None:
+    """PtyPort.write tries one os.write; what the pty does not take then (a full buffer) goes out after it."""
+    import sim_backends.pty_port as pty_port
+
+    real_os = pty_port.os
+
+    class _ShortFirstWrite:
+        calls = 0
+
+        def __getattr__(self, name: str) -> object:
+            return getattr(real_os, name)
+
+        def write(self, fd: int, data: bytes) -> int:
+            _ShortFirstWrite.calls += 1
+            if _ShortFirstWrite.calls == 1:
+                raise BlockingIOError  # no room at all the first time
+            return real_os.write(fd, bytes(data)[:3])  # then three bytes a write
+
+    with PtyPort() as port, serial.Serial(port.device_path, 1_000_000, timeout=1.0) as ser:
+        monkeypatch.setattr(pty_port, "os", _ShortFirstWrite())
+        port.write(b"0123456789")
+        monkeypatch.undo()
+        assert ser.read(10) == b"0123456789"
+        assert _ShortFirstWrite.calls == 1 + 4

@@ -125,3 +125,51 @@ def test_valid_frame_survives_garbage_prefix(garbage: bytes, seq: int, payload: 
     # A partial false frame in the garbage may swallow bytes, but the CRC rejects it and the
     # parser re-scans, so both real frames still come out, last.
     assert out[-2:] == [Frame(seq, 0x90, payload)] * 2
+
+
+# --- the fast paths are the general ones --------------------------------------------------------------
+
+_frames = st.builds(lambda seq, cmd, payload: encode_frame(seq, cmd, payload),
+                    st.integers(0, 255), st.integers(0, 255), st.binary(max_size=40))
+_noise = st.binary(max_size=12)
+
+
+@settings(max_examples=300, deadline=None)
+@given(parts=st.lists(st.tuples(_noise, _frames), min_size=1, max_size=6),
+       damage=st.lists(st.tuples(st.integers(0, 2000), st.integers(1, 255)), max_size=3),
+       cuts=st.lists(st.integers(0, 2000), max_size=12))
+def test_whole_frame_fast_path_is_the_parsing_loop(parts: list, damage: list, cuts: list) -> None:
+    """`FrameParser.feed` takes a whole frame with nothing buffered at once (a reply read in one piece); it finds
+    exactly what one byte per feed (never that path) finds: the same frames, CRC errors and discarded bytes, on
+    good, damaged and noisy input cut into chunks anywhere (a single whole chunk included)."""
+    stream = bytearray(b"".join(g + f for g, f in parts))
+    for at, flip in damage:
+        stream[at % len(stream)] ^= flip
+    data = bytes(stream)
+    chunked, out, start = FrameParser(), [], 0
+    for cut in [*sorted(c % (len(data) + 1) for c in cuts), len(data)]:
+        out += chunked.feed(data[start:cut])
+        start = max(start, cut)
+    bytewise = FrameParser()
+    want = [f for b in data for f in bytewise.feed(bytes([b]))]
+    chunked.reset()
+    bytewise.reset()
+    assert out == want
+    assert (chunked.crc_errors, chunked.discarded_bytes) == (bytewise.crc_errors, bytewise.discarded_bytes)
+    whole = FrameParser()
+    assert whole.feed(data) == want and whole.crc_errors == bytewise.crc_errors
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.integers(0, 0xFFFF_FFFF), st.lists(st.integers(-(2**31), 2**31 - 1), max_size=8))
+def test_encode_move_is_the_period_then_the_counts(period_us: int, counts: list[int]) -> None:
+    assert encode_move(period_us, counts) == struct.pack("<I", period_us) + struct.pack(f"<{len(counts)}i", *counts)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.binary(min_size=14, max_size=14), st.lists(st.binary(min_size=16, max_size=16), max_size=8))
+def test_status_decode_is_the_head_then_each_axis(head: bytes, axes: list[bytes]) -> None:
+    status = Status.decode(head + b"".join(axes))
+    assert (status.card_time_us, status.flags, status.faults, status.fault_axes, status.queue_depth,
+            status.crc_errors, status.duplicates) == struct.unpack("<IHHBBHH", head)
+    assert [tuple(a.__dict__.values()) for a in status.axes] == [struct.unpack("<iiii", a) for a in axes]

@@ -24,6 +24,8 @@ from __future__ import annotations
 
 import logging
 import math
+import os
+import select
 import time
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass
@@ -67,6 +69,20 @@ _WIRE_TIMES_PER_TRY = 4  # a try's timeout, in wire times of the request and its
 _MIN_TRY_TIMEOUT = 0.004  # s: a try never waits less (the host's scheduling, the USB adapter's latency)
 _READ_POLL_S = 0.001  # s: how far a read may outlast its try's deadline before the port's timeout is set again
 _MAX_LEAD = 3  # periods of lead a real-time card's queue may be given after underruns
+_I32_MAX = 2**31 - 1
+_READ_CHUNK = 4096  # bytes: one read takes whatever has come in (replies are at most 259 bytes)
+_NOT_OPEN = "Attempting to use a port that is not open"  # pyserial's PortNotOpenError
+_NO_DATA = ("device reports readiness to read but returned no data "  # pyserial's, for a hung-up tty
+            "(device disconnected or multiple access on port?)")
+
+
+def _reads_its_fd(port: serial.SerialBase) -> bool:
+    """True for a POSIX serial port whose read is pyserial's own (a device path, a `lockstep://` pty): what
+    it reads is what os.read of its file descriptor (non-blocking) returns, without pyserial's select and
+    Timeout per call and the in_waiting ioctl before it. A port with its own read (spy://, socket://,
+    loop://, a test's) is read through it."""
+    return (os.name == "posix" and isinstance(port, serial.Serial) and type(port).read is serial.Serial.read
+            and hasattr(port, "fd"))
 
 
 @dataclass
@@ -99,6 +115,7 @@ class PulseCardDriver(ArmDriver):
         self.counters = ProtocolCounters()
         self.identity: Identity | None = None
         self._port: serial.SerialBase | None = None
+        self._fd_reads = False  # the port is read off its file descriptor (`_reads_its_fd`)
         self._parser = FrameParser()
         self._seq = 0
         self._status: Status | None = None
@@ -108,6 +125,12 @@ class PulseCardDriver(ArmDriver):
         self._residual = np.zeros(len(joints))
         self._step_angle = np.array([j.step_angle for j in config.joints])
         self._home = np.array([j.home for j in config.joints])
+        # the same, as Python floats: a period's few per-joint products in plain float arithmetic (the same IEEE
+        # double operations, in the same order, as numpy's element-wise ones) cost less than numpy calls
+        self._step_list: list[float] = self._step_angle.tolist()
+        self._home_list: list[float] = self._home.tolist()
+        # the gripper axis' AXIS_CONFIG (the card's integer rules its per-period plan follows), once
+        self._gripper_axis = None if config.gripper is None else config.gripper.axis.axis_config(len(joints))
         self._clock_base = 0
         self._clock_last: int | None = None
         self._n_axes = config.n_axes
@@ -172,26 +195,70 @@ class PulseCardDriver(ArmDriver):
 
     def _receive_until(self, seq: int, deadline: float) -> Frame | None:
         assert self._port is not None
+        read = self._read_fd if self._fd_reads else self._read_port
+        parser = self._parser
         while True:
-            remaining = deadline - time.monotonic()
-            try:
-                waiting = self._port.in_waiting
-                if remaining <= 0 and not waiting:
-                    return None  # a reply already in (a thread held up past the deadline) is still taken
-                if remaining > 0 and abs(self._port.timeout - remaining) > _READ_POLL_S:
-                    self._port.timeout = remaining  # a read ends on the try's deadline, not on reply_timeout
-                chunk = self._port.read(waiting if remaining <= 0 else max(1, waiting))
-            except (serial.SerialException, OSError) as exc:
-                raise DeviceDisconnected(self.device, f"pulse card unplugged or port closed ({exc})") from exc
+            chunk = read(deadline)
+            if chunk is None:
+                return None
             if not chunk:
                 continue
-            before = self._parser.crc_errors
-            frames = self._parser.feed(chunk)
-            self.counters.host_crc_errors += self._parser.crc_errors - before
+            before = parser.crc_errors
+            frames = parser.feed(chunk)
+            if parser.crc_errors != before:
+                self.counters.host_crc_errors += parser.crc_errors - before
             for frame in frames:
                 if frame.seq == seq:
                     return frame
                 self.counters.stale_replies += 1
+
+    def _read_port(self, deadline: float) -> bytes | None:
+        """What the port has, or its first bytes by `deadline`; None once the deadline has passed with none in
+        (a reply already in, a thread held up past the deadline, is still taken); b"" to look again."""
+        port = self._port
+        assert port is not None
+        remaining = deadline - time.monotonic()
+        try:
+            waiting = port.in_waiting
+            if remaining <= 0 and not waiting:
+                return None
+            if remaining > 0 and abs(port.timeout - remaining) > _READ_POLL_S:
+                port.timeout = remaining  # a read ends on the try's deadline, not on reply_timeout
+            return port.read(waiting if remaining <= 0 else max(1, waiting))
+        except (serial.SerialException, OSError) as exc:
+            raise DeviceDisconnected(self.device, f"pulse card unplugged or port closed ({exc})") from exc
+
+    def _read_fd(self, deadline: float) -> bytes | None:
+        """`_read_port` for a port read off its file descriptor (`_reads_its_fd`): one os.read of whatever has
+        come in, and only when nothing has, a select until `deadline`. pyserial's errors, as its read finds them:
+        a read that fails, or one that brings nothing although select said the port was ready (a hung-up tty;
+        pyserial's VMIN 0 makes an empty read the answer of a port with nothing in, too)."""
+        port = self._port
+        assert port is not None
+        fd = port.fd
+        if fd is None:
+            raise DeviceDisconnected(self.device, f"pulse card unplugged or port closed ({_NOT_OPEN})")
+        ready: list[int] = []
+        while True:
+            try:
+                chunk = os.read(fd, _READ_CHUNK)  # never blocks: pyserial opens the fd non-blocking, VMIN 0
+            except BlockingIOError:
+                chunk = b""
+            except OSError as exc:
+                raise DeviceDisconnected(self.device,
+                                         f"pulse card unplugged or port closed (read failed: {exc})") from exc
+            if chunk:
+                return chunk
+            if ready:
+                raise DeviceDisconnected(self.device, f"pulse card unplugged or port closed ({_NO_DATA})")
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                return None
+            try:
+                ready, _, _ = select.select([fd], [], [], remaining)  # then read again
+            except (OSError, ValueError) as exc:
+                raise DeviceDisconnected(self.device,
+                                         f"pulse card unplugged or port closed (read failed: {exc})") from exc
 
     def try_timeout(self, request_bytes: int) -> float:
         """How long one try of a per-period exchange waits [s]: `_WIRE_TIMES_PER_TRY` wire times of the
@@ -298,6 +365,8 @@ class PulseCardDriver(ArmDriver):
         self._clock_last = raw_us
 
     def _fault_names(self, status: Status) -> tuple[str, ...]:
+        if not status.faults:
+            return ()
         names = []
         for fault in bit_names(status.faults, Fault):
             if fault in ("stall", "limit") and status.fault_axes:
@@ -315,6 +384,7 @@ class PulseCardDriver(ArmDriver):
     # --- lifecycle hooks ---------------------------------------------------------------
     def _on_open(self) -> None:
         self._port = open_serial(self.device, self.config.baudrate, self.config.reply_timeout)
+        self._fd_reads = _reads_its_fd(self._port)
         try:
             self._port.reset_input_buffer()
             self.identity = self._identify()
@@ -477,16 +547,19 @@ class PulseCardDriver(ArmDriver):
             self._late(f"card queue full ({status.queue_depth} of {self.identity.queue_capacity} segments): "
                        "MOVE held back")
             return
-        n_target = self.step_targets(targets)
-        planned = np.array([a.planned for a in status.axes[: len(self.joints)]], dtype=np.int64)
-        counts = [int(c) for c in n_target - planned]
-        if any(abs(c) > 2**31 - 1 for c in counts):
+        # step_targets and the counts from where the queue ends, per joint in Python ints (np.rint and round
+        # both round half to even; the int64 differences are exact)
+        values = targets.tolist()
+        n_target = [round((t - h) / q) for t, h, q in zip(values, self._home_list, self._step_list, strict=True)]
+        counts = [n - a.planned for n, a in zip(n_target, status.axes[: len(n_target)], strict=True)]
+        if max(map(abs, counts)) > _I32_MAX:
             raise ProtocolError(self.device, "step count does not fit the card's i32")
         if self.has_gripper:
             if realtime and status.queue_depth == 0:
                 self._gripper_rate = 0  # the queue ran dry: the jaw motor has stopped
             counts.append(self._gripper_count(period_us))
-        self._residual = targets - (self._home + n_target * self._step_angle)
+        self._residual = np.array([t - (h + n * q) for t, h, n, q in
+                                   zip(values, self._home_list, n_target, self._step_list, strict=True)])
         self._last_period_us = period_us
         if realtime and status.queue_depth == 0:
             # A real-time card idles when its queue runs dry, and restarts from rest under its
@@ -544,8 +617,8 @@ class PulseCardDriver(ArmDriver):
         gripper = self.config.gripper
         assert gripper is not None and self._status is not None and self._gripper_target is not None
         remaining = gripper.target_steps(self._gripper_target) - self._status.axes[len(self.joints)].planned
-        config = gripper.axis.axis_config(len(self.joints))
-        count = steps_toward(remaining, self._gripper_rate, config, period_us)
+        assert self._gripper_axis is not None
+        count = steps_toward(remaining, self._gripper_rate, self._gripper_axis, period_us)
         self._gripper_rate = int(math.copysign(abs(count) * 1_000_000 // period_us, count)) if count else 0
         return count
 
@@ -569,15 +642,17 @@ class PulseCardDriver(ArmDriver):
         status = self._status
         assert status is not None
         axes = status.axes[: len(self.joints)]
-        planned = np.array([a.planned for a in axes], dtype=np.int64)
+        planned = [a.planned for a in axes]
         if self._pending is not None:  # a late period: where the queue ends if the unanswered MOVE landed
-            planned = planned + self._pending
+            planned = [p + d for p, d in zip(planned, self._pending.tolist(), strict=True)]
+        # home + steps x step angle per joint, as numpy's element-wise int64 -> float64 products and sums give it
+        home, step = self._home_list, self._step_list
         return JointState(
             stamp=self._clock_base / 1e6,
             host_time=self._status_host_time,
-            positions=self._home + np.array([a.position for a in axes]) * self._step_angle,
-            planned=self._home + planned * self._step_angle,
-            velocities=np.array([a.rate for a in axes]) * self._step_angle,
+            positions=np.array([h + a.position * q for h, a, q in zip(home, axes, step, strict=True)]),
+            planned=np.array([h + n * q for h, n, q in zip(home, planned, step, strict=True)]),
+            velocities=np.array([a.rate * q for a, q in zip(axes, step, strict=True)]),
             faults=self._fault_names(status),
             residual=self._residual.copy(),
             flags=bit_names(status.flags, Flag),

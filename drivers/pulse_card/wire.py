@@ -9,6 +9,7 @@ import enum
 import functools
 import struct
 from dataclasses import dataclass
+from itertools import starmap
 
 import anycrc
 
@@ -126,6 +127,12 @@ class FrameParser:
 
     def feed(self, data: bytes) -> list[Frame]:
         """Add received bytes and return every frame they complete, in order."""
+        if not self._buf and len(data) >= FRAME_OVERHEAD and data[0] == SOF and len(data) == 4 + data[1] >= 6:
+            # the common case, one whole frame and nothing buffered: what the loop below makes of it, if its
+            # CRC is good (else the loop takes it)
+            body = bytes(data[1:-2])
+            if crc16(body) == int.from_bytes(data[-2:], "big"):
+                return [Frame(seq=body[1], cmd=body[2], payload=body[3:])]
         self._buf += data
         frames: list[Frame] = []
         buf = self._buf
@@ -166,7 +173,6 @@ _AXIS_CONFIG = struct.Struct("<BBHHHHIIIIii")
 _ENABLE = struct.Struct("<BH")
 _STATUS_HEAD = struct.Struct("<IHHBBHH")
 _AXIS_STATUS = struct.Struct("<iiii")
-_PERIOD = struct.Struct("<I")
 
 
 @dataclass(frozen=True)
@@ -221,9 +227,14 @@ def encode_enable(enable: bool, watchdog_ms: int) -> bytes:
     return _ENABLE.pack(1 if enable else 0, watchdog_ms)
 
 
+@functools.cache
+def _move_layout(n_axes: int) -> struct.Struct:
+    return struct.Struct(f"<I{n_axes}i")
+
+
 def encode_move(period_us: int, counts: list[int]) -> bytes:
     """MOVE / MOVE_TO payload: period then one i32 per axis."""
-    return _PERIOD.pack(period_us) + struct.pack(f"<{len(counts)}i", *counts)
+    return _move_layout(len(counts)).pack(period_us, *counts)
 
 
 def encode_zero(axis_mask: int) -> bytes:
@@ -262,8 +273,5 @@ class Status:
         if rest < 0 or rest % _AXIS_STATUS.size:
             raise ValueError(f"STATUS payload of {len(payload)} bytes is not 14 + 16 x n_axes")
         fields = _STATUS_HEAD.unpack_from(payload)
-        axes = tuple(
-            AxisStatus(*_AXIS_STATUS.unpack_from(payload, head + i * _AXIS_STATUS.size))
-            for i in range(rest // _AXIS_STATUS.size)
-        )
+        axes = tuple(starmap(AxisStatus, _AXIS_STATUS.iter_unpack(memoryview(payload)[head:])))
         return cls(*fields, axes=axes)

@@ -48,7 +48,9 @@ from sim_backends.pulse_card.messages import (
     Nak,
     Status,
     move_len,
+    move_struct,
     nak_payload,
+    pack_status,
     unpack_enable,
     unpack_move,
 )
@@ -63,6 +65,15 @@ DEFAULT_MODEL = "HIL-PULSECARD"
 MAX_AXES = 8
 US_PER_S = 1_000_000
 _SEGMENT_FLAGS = Flag.RATE_LIMITED | Flag.ACCEL_LIMITED | Flag.TRUNCATED
+# the flag bits as plain ints, for the per-segment arithmetic (an IntFlag operation is a Python call)
+_RATE_LIMITED = int(Flag.RATE_LIMITED)
+_ACCEL_LIMITED = int(Flag.ACCEL_LIMITED)
+_TRUNCATED = int(Flag.TRUNCATED)
+_ENABLED = int(Flag.ENABLED)
+_MOVING = int(Flag.MOVING)
+_CONFIGURED = int(Flag.CONFIGURED)
+_LOCKSTEP = int(Flag.LOCKSTEP)
+_SEGMENT_BITS = int(_SEGMENT_FLAGS)
 
 
 def parse_mode(mode: str) -> bool:
@@ -301,20 +312,20 @@ class PulseCard:
         return b""
 
     def _move(self, payload: bytes, now: float) -> bytes:
-        period_us, counts = unpack_move(payload, self.n_axes)
+        period_us, *counts = move_struct(self.n_axes).unpack(payload)  # unpack_move, without its tuple
         self._check_can_move(period_us)
-        self._queue_segment(period_us, list(counts))
-        return self.status().pack()
+        self._queue_segment(period_us, counts)
+        return self._status_payload()
 
     def _move_to(self, payload: bytes, now: float) -> bytes:
         period_us, targets = unpack_move(payload, self.n_axes)
         self._check_can_move(period_us)
         counts = [t - ax.planned for t, ax in zip(targets, self.axes, strict=True)]
         self._queue_segment(period_us, counts)
-        return self.status().pack()
+        return self._status_payload()
 
     def _status(self, payload: bytes, now: float) -> bytes:
-        return self.status().pack()
+        return self._status_payload()
 
     def _zero(self, payload: bytes, now: float) -> bytes:
         mask = payload[0]
@@ -345,7 +356,7 @@ class PulseCard:
 
     def _stop(self, payload: bytes, now: float) -> bytes:
         self._halt()
-        return self.status().pack()
+        return self._status_payload()
 
     # ----------------------------------------------------------------- segments
 
@@ -389,22 +400,24 @@ class PulseCard:
         for i, (ax, n) in enumerate(zip(self.axes, requested, strict=True)):
             cfg = ax.config
             assert cfg is not None  # _check_can_move ensured every axis is configured
-            s = _sign(n)
-            mag = abs(n)
+            s = (n > 0) - (n < 0)
+            mag = n if n >= 0 else -n
             if mag * US_PER_S > cfg.max_rate * t:  # 1. rate limit
                 mag = cfg.max_rate * t // US_PER_S
-                flags |= Flag.RATE_LIMITED
-            same_dir = ax.last_rate == 0 or _sign(ax.last_rate) == s
-            r_prev = abs(ax.last_rate) if same_dir else 0
-            r_allow = max(r_prev, cfg.min_rate) + cfg.max_accel * t // US_PER_S
+                flags |= _RATE_LIMITED
+            last = ax.last_rate
+            same_dir = last == 0 or (last > 0) - (last < 0) == s
+            r_prev = (last if last >= 0 else -last) if same_dir else 0
+            min_rate = cfg.min_rate
+            r_allow = (r_prev if r_prev > min_rate else min_rate) + cfg.max_accel * t // US_PER_S
             if mag * US_PER_S > r_allow * t:  # 2. acceleration limit
                 mag = r_allow * t // US_PER_S
-                flags |= Flag.ACCEL_LIMITED
-            if 0 < mag * US_PER_S < cfg.min_rate * t:  # 3. minimum-rate truncation
+                flags |= _ACCEL_LIMITED
+            if 0 < mag * US_PER_S < min_rate * t:  # 3. minimum-rate truncation
                 mag = 0
-                flags |= Flag.TRUNCATED
+                flags |= _TRUNCATED
             n = s * mag
-            if cfg.soft_limits:  # 4. soft limits
+            if cfg.limit_min != 0 or cfg.limit_max != 0:  # 4. soft limits (cfg.soft_limits)
                 end = ax.planned + n
                 if n > 0 and end > cfg.limit_max:
                     n = max(0, cfg.limit_max - ax.planned)
@@ -412,7 +425,7 @@ class PulseCard:
                 elif n < 0 and end < cfg.limit_min:
                     n = min(0, cfg.limit_min - ax.planned)
                     self._latch(Fault.LIMIT, i)
-            rate = _sign(n) * (abs(n) * US_PER_S // t)
+            rate = n * US_PER_S // t if n >= 0 else -(-n * US_PER_S // t)
             ax.last_rate = rate
             counts.append(n)
             rates.append(rate)
@@ -441,12 +454,23 @@ class PulseCard:
     def _run_segment(self, seg: Segment, elapsed_us: int) -> None:
         """Emit ``seg``'s pulses up to ``elapsed_us`` into it, stopping on faults exactly."""
         period = seg.period_us
+        axes, counts, done = self.axes, seg.counts, seg.done
         for _ in range(self.n_axes + 1):  # each pass stops one axis or ends: bounded
-            due = [_pulses_due(abs(c), period, elapsed_us, strict=False) for c in seg.counts]
+            if elapsed_us >= period:  # the whole segment: every pulse is due (what _pulses_due gives)
+                due = [c if c >= 0 else -c for c in counts]
+            else:
+                due = [_pulses_due(abs(c), period, elapsed_us, strict=False) for c in counts]
             first: tuple[Fraction, int, Fault] | None = None
-            for i, count in enumerate(seg.counts):
-                if seg.done[i] >= due[i]:
+            for i, count in enumerate(counts):
+                if done[i] >= due[i]:
                     continue
+                ax = axes[i]
+                if not ax.stalled and ax.switch is None:
+                    # what _first_event finds then: a stall only, and only if the counters already disagree
+                    cfg = ax.config
+                    threshold = cfg.stall_threshold if cfg is not None else 0
+                    if threshold <= 0 or abs(ax.position - ax.motor + ax.encoder_zero) <= threshold:
+                        continue
                 event = self._first_event(i, _sign(count))
                 if event is None:
                     continue
@@ -457,9 +481,15 @@ class PulseCard:
                 if first is None or t_event < first[0]:
                     first = (t_event, i, event[1])
             if first is None:
-                for i, count in enumerate(seg.counts):
-                    self._emit(i, _sign(count), due[i] - seg.done[i])
-                    seg.done[i] = max(seg.done[i], due[i])
+                for i, count in enumerate(counts):
+                    pulses = due[i] - done[i]
+                    if pulses > 0:  # _emit, in line
+                        ax = axes[i]
+                        step = pulses if count > 0 else -pulses
+                        ax.position += step
+                        if not ax.stalled:
+                            ax.motor += step
+                        done[i] = due[i]
                 return
             t_event, culprit, fault = first
             for i, count in enumerate(seg.counts):
@@ -561,20 +591,33 @@ class PulseCard:
         """True when every axis has been configured."""
         return all(ax.config is not None for ax in self.axes)
 
+    def _status_flags(self) -> int:
+        flags = self.segment_flags & _SEGMENT_BITS
+        if self.enabled:
+            flags |= _ENABLED
+        for seg in self.queue:
+            if seg.has_pulses():
+                flags |= _MOVING
+                break
+        if self.configured:
+            flags |= _CONFIGURED
+        if self.lockstep:
+            flags |= _LOCKSTEP
+        return int(flags)
+
+    def _status_payload(self) -> bytes:
+        """`status().pack()`, without building the Status."""
+        counters: list[int] = []
+        for a in self.axes:
+            counters += (a.position, a.planned, a.motor - a.encoder_zero, a.rate)
+        return pack_status(self.clock_us, self._status_flags(), self.faults, self.fault_axes, len(self.queue),
+                           self.link_errors, self.duplicates, counters, self.n_axes)
+
     def status(self) -> Status:
         """The STATUS payload as of the last :meth:`advance` / :meth:`handle`."""
-        flags = self.segment_flags & _SEGMENT_FLAGS
-        if self.enabled:
-            flags |= Flag.ENABLED
-        if any(seg.has_pulses() for seg in self.queue):
-            flags |= Flag.MOVING
-        if self.configured:
-            flags |= Flag.CONFIGURED
-        if self.lockstep:
-            flags |= Flag.LOCKSTEP
         return Status(
             card_time_us=self.clock_us,
-            flags=int(flags),
+            flags=self._status_flags(),
             faults=self.faults,
             fault_axes=self.fault_axes,
             queue_depth=len(self.queue),

@@ -6,6 +6,7 @@ in :mod:`card`. Kept separate so the layouts can be read against the spec's tabl
 
 from __future__ import annotations
 
+import functools
 import struct
 from dataclasses import dataclass
 from enum import IntEnum, IntFlag
@@ -79,6 +80,28 @@ IDENTITY_LEN = _IDENTITY.size
 ENABLE_LEN = _ENABLE.size
 STATUS_HEAD_LEN = _STATUS_HEAD.size
 STATUS_AXIS_LEN = _STATUS_AXIS.size
+
+
+@functools.cache
+def status_struct(n_axes: int, wrapped: bool = True) -> struct.Struct:
+    """The whole STATUS payload of `n_axes` axes as one layout: the head, then each axis's four counters, as
+    u32 (`wrapped`: a counter ``& 0xFFFF_FFFF`` packs to the bytes of its two's-complement i32 wrap) or i32."""
+    return struct.Struct(_STATUS_HEAD.format + ("IIII" if wrapped else "iiii") * n_axes)
+
+
+def pack_status(card_time_us: int, flags: int, faults: int, fault_axes: int, queue_depth: int, crc_errors: int,
+                duplicates: int, counters: list[int], n_axes: int) -> bytes:
+    """A STATUS payload from its fields and the axes' counters, flat (position, planned, encoder, rate per axis):
+    the clock wraps at 2^32, the link counters at 2^16, the axis counters at i32 (the bytes of `Status.pack`)."""
+    try:  # nothing to wrap (the common case): packed as they are
+        return status_struct(n_axes, False).pack(card_time_us, flags, faults, fault_axes, queue_depth, crc_errors,
+                                                 duplicates, *counters)
+    except struct.error:
+        pass
+    return status_struct(n_axes).pack(
+        card_time_us & 0xFFFF_FFFF, flags, faults, fault_axes, queue_depth, crc_errors & 0xFFFF,
+        duplicates & 0xFFFF, *[c & 0xFFFF_FFFF for c in counters],
+    )
 
 
 def wrap_i32(value: int) -> int:
@@ -175,17 +198,9 @@ class Status:
 
     def pack(self) -> bytes:
         """Encode; the clock wraps at 2^32, counters at 2^16, axis counters at i32."""
-        head = _STATUS_HEAD.pack(
-            self.card_time_us & 0xFFFF_FFFF, self.flags, self.faults, self.fault_axes,
-            self.queue_depth, self.crc_errors & 0xFFFF, self.duplicates & 0xFFFF,
-        )  # fmt: skip
-        body = b"".join(
-            _STATUS_AXIS.pack(
-                wrap_i32(a.position), wrap_i32(a.planned), wrap_i32(a.encoder), wrap_i32(a.rate)
-            )
-            for a in self.axes
-        )
-        return head + body
+        counters = [c for a in self.axes for c in (a.position, a.planned, a.encoder, a.rate)]
+        return pack_status(self.card_time_us, self.flags, self.faults, self.fault_axes, self.queue_depth,
+                           self.crc_errors, self.duplicates, counters, len(self.axes))
 
 
 def unpack_enable(payload: bytes) -> tuple[int, int]:
@@ -199,9 +214,15 @@ def move_len(n_axes: int) -> int:
     return 4 + 4 * n_axes
 
 
+@functools.cache
+def move_struct(n_axes: int) -> struct.Struct:
+    """The MOVE / MOVE_TO payload of `n_axes` axes: u32 period, one i32 per axis."""
+    return struct.Struct(f"<I{n_axes}i")
+
+
 def unpack_move(payload: bytes, n_axes: int) -> tuple[int, tuple[int, ...]]:
     """MOVE / MOVE_TO request: ``(period_us, counts)``, one i32 per axis."""
-    period_us, *counts = struct.unpack(f"<I{n_axes}i", payload)
+    period_us, *counts = move_struct(n_axes).unpack(payload)
     return period_us, tuple(counts)
 
 

@@ -8,10 +8,13 @@ A lockstep bench opens its card this way (sim_backends/pty_server.py says why).
 
 from __future__ import annotations
 
+import errno
+import os
 from typing import Any
 
 import serial
 from serial.serialposix import Serial as PosixSerial
+from serial.serialutil import to_bytes
 
 from sim_backends.pty_server import INLINE_SCHEME, PtyServer, inline_server
 
@@ -36,8 +39,23 @@ class Serial(PosixSerial):
             self.portstr = url
 
     def write(self, data: Any) -> int | None:
-        """Write like a serial port, then let the device answer what was written."""
-        n = super().write(data)
+        """Write like a serial port, then let the device answer what was written.
+
+        The bytes go out with one os.write when the pty takes them all (it does, short of a full buffer);
+        pyserial's write, which polls with select around its write timeout after every os.write, only
+        writes what that did not take.
+        """
+        if not self.is_open:
+            raise serial.PortNotOpenError()
+        d = data if type(data) is bytes else to_bytes(data)
+        try:
+            n = os.write(self.fd, d)
+        except OSError as exc:  # pyserial's write: these are "try again", any other is the port gone
+            if exc.errno not in (errno.EAGAIN, errno.EALREADY, errno.EWOULDBLOCK, errno.EINPROGRESS, errno.EINTR):
+                raise serial.SerialException(f"write failed: {exc}") from exc
+            n = 0
+        if n < len(d):
+            n += super().write(d[n:]) or 0
         if self._server is not None and n:
             self._server.answer(n)
         return n
