@@ -16,7 +16,19 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from sim_backends.pinhole import PinholeCamera
-from sim_backends.workcell.item_tests import Bounds, FixedOp, LazyBounds, distances, facing, grown, overlaps_any, shown
+from sim_backends.workcell.item_tests import (
+    Bounds,
+    FixedOp,
+    LazyBounds,
+    beyond,
+    bounding_sphere,
+    distances,
+    facing,
+    frustum,
+    grown,
+    overlaps_any,
+    shown,
+)
 from sim_backends.workcell.layout import Box, Marker, SceneObject, WorkCell
 from sim_backends.workcell.object_draws import ObjectDraw, draws_of, object_polygons
 from sim_backends.workcell.painter import (
@@ -80,6 +92,65 @@ class StaticScene:
     deferrable: np.ndarray
     """(polygons,) bool: the boxes' polygons, whose clip can wait while they lie wholly off the image (only a
     box's bbox needs them, and only to redraw the box over an object)."""
+    group_centres: np.ndarray
+    """(groups, 3) centres of the bounding spheres of the items a frame leaves out when they lie wholly off
+    the image: the table (never left out), each marker with its quiet zone, each flat item, each box."""
+    group_radii: np.ndarray
+    """(groups,) their radii."""
+    group_polygons: tuple[tuple[int, ...], ...]
+    """Per group, its polygons' batch indices."""
+    plans: dict[bytes, _Plan] = field(default_factory=dict, compare=False, repr=False)
+    """The batches of the groups a frame keeps, by the groups' mask (`plan`)."""
+
+
+@dataclass(frozen=True)
+class _Plan:
+    """The scene's batch with only some groups' polygons (the others lie wholly off the image), and what
+    paints them, by their index in that batch (as `StaticScene`'s fields)."""
+
+    points: np.ndarray
+    """The kept polygons' rows, then the kept markers' corners."""
+    end: int
+    """Rows of the kept polygons."""
+    sizes: tuple[int, ...]
+    polygons: int
+    """Polygons kept (the table first, at index 0)."""
+    quiet: tuple[int, ...]
+    markers: tuple[Marker, ...]
+    """The kept markers, whose corners are the batch's loose rows, 4 each."""
+    flat: tuple[tuple[int, Colour], ...]
+    boxes: tuple[tuple[BoxPolygon, ...], ...]
+    """Per box of the scene, its kept polygons (none when it lies off the image)."""
+    face_of: np.ndarray
+    deferrable: np.ndarray
+
+
+_PLAN_MEMORY = 256
+
+
+def plan(scene: StaticScene, keep: np.ndarray) -> _Plan:
+    """The scene's batch of the groups `keep` (bool, (groups,)), made once per mask."""
+    key = keep.tobytes()
+    found = scene.plans.get(key)
+    if found is not None:
+        return found
+    kept = sorted(i for g in np.flatnonzero(keep).tolist() for i in scene.group_polygons[g])
+    index = {old: new for new, old in enumerate(kept)}
+    edges = scene.batch.edges
+    markers = [k for k in range(len(scene.markers)) if scene.quiet[k] in index]
+    rows = [scene.polygon_points[edges[i]:edges[i + 1]] for i in kept]
+    rows += [scene.marker_points[4 * k:4 * k + 4] for k in markers]
+    sizes = tuple(scene.sizes[i] for i in kept)
+    found = _Plan(np.concatenate(rows), sum(sizes), sizes, len(kept),
+                  tuple(index[scene.quiet[k]] for k in markers), tuple(scene.markers[k] for k in markers),
+                  tuple((index[i], colour) for i, colour in scene.flat if i in index),
+                  tuple(tuple((index[i], face, colours) for i, face, colours in entries if i in index)
+                        for entries in scene.boxes),
+                  scene.face_of[kept], scene.deferrable[kept])
+    if len(scene.plans) >= _PLAN_MEMORY:
+        scene.plans.clear()
+    scene.plans[key] = found
+    return found
 
 
 def _box_polygons(box: Box, first: int, first_face: int) -> tuple[list[np.ndarray], list[BoxPolygon]]:
@@ -115,13 +186,22 @@ def _build_scene(cell: WorkCell) -> StaticScene:
     batch = PolygonBatch.of(polygons, [marker_corners(m) for m in cell.markers])
     all_faces = [f for box in cell.boxes for f in box_faces(box)]
     end = batch.edges[-1]
+    corners = batch.points[end:]
+    groups: list[tuple[tuple[int, ...], np.ndarray]] = [((0,), polygons[0])]
+    groups += [((1 + k,), np.concatenate((quad, corners[4 * k:4 * k + 4]))) for k, quad in enumerate(quiet)]
+    groups += [((i,), polygons[i]) for i, _ in flat]
+    groups += [(tuple(i for i, _, _ in entries), np.concatenate([polygons[i] for i, _, _ in entries]))
+               for entries in boxes]
+    spheres = [bounding_sphere(points) for _, points in groups]
     return StaticScene(
         batch, bgr(cell.table.colour), cell.table.floor_colour, range(1, 1 + len(quiet)),
         cell.markers, flat, tuple(boxes), face_of,
         np.array([n for _, _, n in all_faces]).reshape(-1, 3), np.array([c[0] for _, c, _ in all_faces]).reshape(-1, 3),
         np.array([box_centre(b) for b in cell.boxes]).reshape(-1, 3),
         tuple({b.name: k for k, b in enumerate(cell.boxes)}[b.name] for b in cell.boxes),
-        batch.points[:end], batch.points[end:], tuple(batch.sizes.tolist()), face_of < faces)
+        batch.points[:end], corners, tuple(batch.sizes.tolist()), face_of < faces,
+        np.array([c for c, _ in spheres]).reshape(-1, 3), np.array([r for _, r in spheres]),
+        tuple(g for g, _ in groups))
 
 
 _SCENES: dict[tuple[object, ...], StaticScene] = {}
@@ -189,30 +269,31 @@ class StaticLayer:
     objects: dict[SceneObject, ObjectDraw] = field(default_factory=dict)
 
 
-def _paint_markers(image: np.ndarray, camera: PinholeCamera, scene: StaticScene, projected: ProjectedBatch,
+def _paint_markers(image: np.ndarray, camera: PinholeCamera, markers: Sequence[Marker], projected: ProjectedBatch,
                    first_row: int) -> None:
     """`painter.draw_marker` of each marker (corners from batch row `first_row` on), skipping at once
     those behind the camera or off the image."""
-    if not scene.markers:
+    if not markers:
         return
-    rows = slice(first_row, first_row + 4 * len(scene.markers))
+    rows = slice(first_row, first_row + 4 * len(markers))
     front = projected.in_front[rows].reshape(-1, 4).all(axis=1).tolist()
     px = projected.pixels_of_vertices[rows].reshape(-1, 4, 2)
     with np.errstate(invalid="ignore"):  # markers behind the camera: nan, skipped
         low, high = np.floor(px.min(axis=1) - 2).tolist(), np.ceil(px.max(axis=1) + 2).tolist()
-    for k, marker in enumerate(scene.markers):
+    for k, marker in enumerate(markers):
         if front[k] and high[k][0] > 0 and high[k][1] > 0 and low[k][0] < camera.width and low[k][1] < camera.height:
             warp_marker(image, camera, marker, px[k])
 
 
-def _box_draws(scene: StaticScene, faces_facing: list[bool], projected: ProjectedBatch, shows: list[bool],
-               shading: bool) -> tuple[list[list[FixedOp]], BoxBounds]:
-    """Each box's ops that touch the image, and the bounds of all its ops."""
+def _box_draws(scene: StaticScene, boxes: Sequence[Sequence[BoxPolygon]], faces_facing: list[bool],
+               projected: ProjectedBatch, shows: list[bool], shading: bool) -> tuple[list[list[FixedOp]], BoxBounds]:
+    """Each box's ops that touch the image, and the bounds of all its ops (`boxes`: each box's polygons in
+    the batch; none for a box that lies off the image: no ops, and bounds nobody asks for)."""
     ops: list[list[FixedOp]] = []
     parts: list[list[Bounds | None]] = []
     later: list[list[int]] = []
     found, deferred = projected.bounds, projected.deferred
-    for entries in scene.boxes:
+    for entries in boxes:
         ops.append([(projected.fixed(i), colours[shading]) for i, face, colours in entries
                     if faces_facing[face] and shows[i]])
         parts.append([found[i] for i, face, _ in entries if faces_facing[face]])
@@ -233,34 +314,48 @@ def _table_layer(scene: StaticScene, projected: ProjectedBatch, shows: list[bool
     return image
 
 
+def _kept(scene: StaticScene, pose: np.ndarray, camera: PinholeCamera) -> np.ndarray:
+    """(groups,) bool: the scene's groups that may show in the image (the table always)."""
+    planes = frustum(camera)
+    if planes is None:
+        return np.ones(len(scene.group_polygons), bool)
+    keep = ~beyond((scene.group_centres - pose[:3, 3]) @ pose[:3, :3], scene.group_radii, planes)
+    keep[0] = True
+    return keep
+
+
 def static_layer(scene: StaticScene, pose: np.ndarray, camera: PinholeCamera, shading: bool,
                  objects: Sequence[SceneObject] = ()) -> StaticLayer:
     """Paint the floor, the table layer (table, quiet zones, markers, flat items) and the boxes, farthest
     first, as the reference renderer does before any object; the layer keeps the draws of `objects` at
-    this pose, projected in the same pass as the scene."""
+    this pose, projected in the same pass as the scene. The groups of the scene that lie wholly off the
+    image are not projected: they would paint nothing, and a box's bounds are asked for only when it has
+    ops."""
     faces_facing = facing(pose, scene.normals, scene.face_points)
-    wanted = np.append(faces_facing, True)[scene.face_of]  # not the faces turned away, nor their holes
-    batch = scene.batch
+    kept = plan(scene, _kept(scene, pose, camera))
+    wanted = np.append(faces_facing, True)[kept.face_of]  # not the faces turned away, nor their holes
     polygons = object_polygons(pose, objects) if objects else None
+    deferrable = kept.deferrable
     if polygons is not None:
-        points = np.concatenate((scene.polygon_points, *polygons.parts, scene.marker_points))
-        batch = PolygonBatch.laid_out(points, scene.sizes + polygons.set.sizes)
+        points = np.concatenate((kept.points[:kept.end], *polygons.parts, kept.points[kept.end:]))
+        batch = PolygonBatch.laid_out(points, kept.sizes + polygons.set.sizes)
         wanted = np.concatenate((wanted, polygons.wanted))
-    deferrable = scene.deferrable if polygons is None else np.concatenate((scene.deferrable,
-                                                                           np.zeros(len(polygons.set.sizes), bool)))
+        deferrable = np.concatenate((deferrable, np.zeros(len(polygons.set.sizes), bool)))
+    else:
+        batch = PolygonBatch.laid_out(kept.points, kept.sizes)
     projected = project_batch(pose, camera, batch, wanted=wanted, deferrable=deferrable, margin_px=_DEFER_MARGIN_PX)
     shows = shown(projected.corners, camera)
     image = _table_layer(scene, projected, shows, camera)
     white = bgr("white")
-    fill_fixed(image, [(projected.fixed(i), white) for i in scene.quiet if shows[i]])
-    _paint_markers(image, camera, scene, projected, batch.edges[-1])
-    fill_fixed(image, [(projected.fixed(i), colour) for i, colour in scene.flat if shows[i]])
-    ops, bounds = _box_draws(scene, faces_facing.tolist(), projected, shows, shading)
+    fill_fixed(image, [(projected.fixed(i), white) for i in kept.quiet if shows[i]])
+    _paint_markers(image, camera, kept.markers, projected, batch.edges[-1])
+    fill_fixed(image, [(projected.fixed(i), colour) for i, colour in kept.flat if shows[i]])
+    ops, bounds = _box_draws(scene, kept.boxes, faces_facing.tolist(), projected, shows, shading)
     box_distances = distances(pose, scene.centres)
     for i in sorted(range(len(box_distances)), key=box_distances.__getitem__, reverse=True):
         fill_fixed(image, ops[i])
     layer = StaticLayer(image, ops, bounds, box_distances)
     if polygons is not None:
-        layer.objects.update(zip(objects, draws_of(polygons, projected, len(scene.sizes), pose, camera, shading, shows),
+        layer.objects.update(zip(objects, draws_of(polygons, projected, kept.polygons, pose, camera, shading, shows),
                                  strict=True))
     return layer

@@ -63,11 +63,13 @@ def shown(corners: np.ndarray, camera: PinholeCamera) -> list[bool]:
 
 @dataclass
 class LazyBounds:
-    """Bounds made only when asked for (`exact`), known meanwhile to lie within `outer`."""
+    """Bounds made only when asked for (`exact`), known meanwhile to lie within `outer`; `solid`: known to be
+    real bounds (x0 <= x1, y0 <= y1), so that whatever holds `outer` overlaps them."""
 
     outer: Bounds
     make: Callable[[], Bounds]
     made: list[Bounds] = field(default_factory=list)
+    solid: bool = False
 
     def exact(self) -> Bounds:
         """The bounds, made the first time."""
@@ -76,16 +78,31 @@ class LazyBounds:
         return self.made[0]
 
 
+def _holds(a: Bounds, b: Bounds) -> bool:
+    """Whether bounds `a` hold bounds `b`."""
+    return a[0] <= b[0] and a[1] <= b[1] and a[2] >= b[2] and a[3] >= b[3]
+
+
 def overlaps_any(bbox: Bounds, drawn: Sequence[Bounds | LazyBounds]) -> bool:
-    """`painter.overlap` of `bbox` with any of `drawn`; lazy bounds made only when their `outer` overlaps
-    (what lies within `outer` overlaps nothing `outer` does not)."""
+    """`painter.overlap` of `bbox` with any of `drawn`; lazy bounds made only when nothing else decides:
+    what lies within their `outer` overlaps nothing `outer` does not, and solid bounds within an `outer`
+    that `bbox` holds overlap `bbox`."""
+    pending = []
     for d in drawn:
         if isinstance(d, LazyBounds):
-            if overlap(bbox, d.outer) and overlap(bbox, d.exact()):
+            outer = d.outer
+            if not overlap(bbox, outer):
+                continue
+            if d.made:
+                if overlap(bbox, d.made[0]):
+                    return True
+            elif d.solid and _holds(bbox, outer):
                 return True
+            else:
+                pending.append(d)
         elif overlap(bbox, d):
             return True
-    return False
+    return any(overlap(bbox, d.exact()) for d in pending)
 
 
 def spread(bounds: Bounds, factor: float, margin: float) -> Bounds:
@@ -98,3 +115,69 @@ def spread(bounds: Bounds, factor: float, margin: float) -> Bounds:
 def surely_off(bounds: Bounds, camera: PinholeCamera) -> bool:
     """`not painter.on_image(bounds)`: what lies within `bounds` changes no pixel."""
     return not on_image(bounds, camera)
+
+
+# --- what lies wholly off the image, before projecting it ---------------------------------------------
+
+_CULL_MARGIN_PX = MARGIN_PX + 8.0
+"""How far off the image [px] every point of an item must project for it to be left out of a frame's
+projection: beyond `painter.on_image`'s margin, with room to spare for rounding."""
+_SLACK = 1e-9
+"""Relative growth of the bounding spheres and the camera's box for the tests (rounding is ~1e-16)."""
+_CULL_NEAR = 1e-3
+"""`projection.NEAR`: a point nearer the camera plane is clipped away."""
+
+
+@dataclass(frozen=True)
+class Frustum:
+    """The planes through the camera centre beyond which every point projects more than `_CULL_MARGIN_PX`
+    off the image (undistorted cameras): x = lo[0] z, x = hi[0] z, y = lo[1] z, y = hi[1] z in camera
+    coordinates, with the lengths of their normals (1, 0, -a)."""
+
+    lo: tuple[float, float]
+    hi: tuple[float, float]
+    norms: tuple[float, float, float, float]
+    """|(1, 0, -hi[0])|, |(1, 0, -lo[0])|, |(0, 1, -hi[1])|, |(0, 1, -lo[1])|."""
+
+
+_FRUSTA: dict[PinholeCamera, Frustum | None] = {}
+
+
+def frustum(camera: PinholeCamera) -> Frustum | None:
+    """The camera's `Frustum`; None when culling is not sound for it (distortion moves points across the
+    image's edges; a focal length <= 0 flips them)."""
+    if camera in _FRUSTA:
+        return _FRUSTA[camera]
+    found = None
+    if not camera.distorted and camera.fx > 0 and camera.fy > 0:
+        m = _CULL_MARGIN_PX
+        lo = ((-m - camera.cx) / camera.fx, (-m - camera.cy) / camera.fy)
+        hi = ((camera.width - 1 + m - camera.cx) / camera.fx, (camera.height - 1 + m - camera.cy) / camera.fy)
+        found = Frustum(lo, hi, tuple(math.sqrt(1.0 + a * a) for a in (hi[0], lo[0], hi[1], lo[1])))  # type: ignore[arg-type]
+    if len(_FRUSTA) >= 16:
+        _FRUSTA.clear()
+    _FRUSTA[camera] = found
+    return found
+
+
+def bounding_sphere(points: np.ndarray) -> tuple[np.ndarray, float]:
+    """A sphere (centre (3,), radius) holding every point (N, 3), the radius grown for rounding."""
+    centre = (points.min(axis=0) + points.max(axis=0)) / 2
+    radius = float(np.sqrt(((points - centre) ** 2).sum(axis=1)).max())
+    return centre, radius * (1.0 + _SLACK) + _SLACK
+
+
+def beyond(cam: np.ndarray, radii: np.ndarray, planes: Frustum) -> np.ndarray:
+    """Per sphere (camera-frame centres (k, 3), radii (k,)), bool: wholly behind the near plane or wholly
+    beyond one of the frustum's planes. Then every polygon inside it projects to nothing or to pixels
+    more than `_CULL_MARGIN_PX` off the image, clipped or not (a clip keeps convex combinations of a
+    polygon's points), so that nothing of it is `shown` and no marker on it is warped."""
+    x, y, z = cam[:, 0], cam[:, 1], cam[:, 2]
+    (lx, ly), (hx, hy) = planes.lo, planes.hi
+    n_hx, n_lx, n_hy, n_ly = planes.norms
+    out = z + radii < _CULL_NEAR
+    out |= x - hx * z > n_hx * radii
+    out |= lx * z - x > n_lx * radii
+    out |= y - hy * z > n_hy * radii
+    out |= ly * z - y > n_ly * radii
+    return out

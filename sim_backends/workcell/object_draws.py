@@ -275,7 +275,7 @@ def _sphere_draws(spheres: Sequence[SceneObject], projected: ProjectedBatch, fir
             out[i] = ([], None)
         elif surely_off(outer := spread(b, 0.3, 2.0), camera):
             out[i] = ([], LazyBounds(outer, functools.partial(_one_sphere_bbox, projected.pixels(first + i),
-                                                              colours[i])))
+                                                              colours[i]), solid=True))
     whole = projected.leading(len(spheres), CIRCLE_SAMPLES, first)  # the first ones, unclipped
     together = [i for i in range(len(whole)) if out[i] is None]
     layers = _layers(whole if len(together) == len(whole) else whole[together]) if together else None
