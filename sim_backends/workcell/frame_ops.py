@@ -22,6 +22,7 @@ from sim_backends.workcell.item_tests import (
     LazyBounds,
     beyond,
     bounding_sphere,
+    cull_limits,
     distances,
     facing,
     frustum,
@@ -95,8 +96,8 @@ class StaticScene:
     group_centres: np.ndarray
     """(groups, 3) centres of the bounding spheres of the items a frame leaves out when they lie wholly off
     the image: the table (never left out), each marker with its quiet zone, each flat item, each box."""
-    group_radii: np.ndarray
-    """(groups,) their radii."""
+    group_limits: np.ndarray
+    """(groups, 5) their `item_tests.cull_limits`."""
     group_polygons: tuple[tuple[int, ...], ...]
     """Per group, its polygons' batch indices."""
     plans: dict[bytes, _Plan] = field(default_factory=dict, compare=False, repr=False)
@@ -200,7 +201,7 @@ def _build_scene(cell: WorkCell) -> StaticScene:
         np.array([box_centre(b) for b in cell.boxes]).reshape(-1, 3),
         tuple({b.name: k for k, b in enumerate(cell.boxes)}[b.name] for b in cell.boxes),
         batch.points[:end], corners, tuple(batch.sizes.tolist()), face_of < faces,
-        np.array([c for c, _ in spheres]).reshape(-1, 3), np.array([r for _, r in spheres]),
+        np.array([c for c, _ in spheres]).reshape(-1, 3), cull_limits(np.array([r for _, r in spheres])),
         tuple(g for g, _ in groups))
 
 
@@ -291,17 +292,25 @@ def _box_draws(scene: StaticScene, boxes: Sequence[Sequence[BoxPolygon]], faces_
     the batch; none for a box that lies off the image: no ops, and bounds nobody asks for)."""
     ops: list[list[FixedOp]] = []
     parts: list[list[Bounds | None]] = []
+    known: list[Bounds | None] = []
     later: list[list[int]] = []
     found, deferred = projected.bounds, projected.deferred
     for entries in boxes:
-        ops.append([(projected.fixed(i), colours[shading]) for i, face, colours in entries
-                    if faces_facing[face] and shows[i]])
-        parts.append([found[i] for i, face, _ in entries if faces_facing[face]])
-        later.append([i for i, face, _ in entries if faces_facing[face] and i in deferred] if deferred else [])
+        turned = [(i, colours) for i, face, colours in entries if faces_facing[face]]
+        box_ops = [(projected.fixed(i), colours[shading]) for i, colours in turned if shows[i]]
+        ops.append(box_ops)
+        if not box_ops:  # nothing to redraw: its bounds are never asked for
+            parts.append([])
+            known.append(None)
+            later.append([])
+            continue
+        part = [found[i] for i, _ in turned]
+        parts.append(part)
+        known.append(grown(part))
+        later.append([i for i, _ in turned if i in deferred] if deferred else [])
     named = scene.named
-    parts = [parts[k] for k in named]
-    return [ops[k] for k in named], BoxBounds(parts, [grown(p) for p in parts], [later[k] for k in named],
-                                              projected if deferred else None)
+    return [ops[k] for k in named], BoxBounds([parts[k] for k in named], [known[k] for k in named],
+                                              [later[k] for k in named], projected if deferred else None)
 
 
 def _table_layer(scene: StaticScene, projected: ProjectedBatch, shows: list[bool], camera: PinholeCamera) -> np.ndarray:
@@ -319,7 +328,7 @@ def _kept(scene: StaticScene, pose: np.ndarray, camera: PinholeCamera) -> np.nda
     planes = frustum(camera)
     if planes is None:
         return np.ones(len(scene.group_polygons), bool)
-    keep = ~beyond((scene.group_centres - pose[:3, 3]) @ pose[:3, :3], scene.group_radii, planes)
+    keep = ~beyond(pose, scene.group_centres, scene.group_limits, planes)
     keep[0] = True
     return keep
 

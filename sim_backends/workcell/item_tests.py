@@ -16,6 +16,7 @@ import numpy as np
 
 from sim_backends.pinhole import PinholeCamera
 from sim_backends.workcell.painter import MARGIN_PX, Colour, on_image, overlap
+from sim_backends.workcell.projection import NEAR
 
 Bounds = tuple[float, float, float, float]
 FixedOp = tuple[np.ndarray, Colour]
@@ -33,8 +34,8 @@ def grown(bounds: Sequence[Bounds | None]) -> Bounds | None:
     real = [b for b in bounds if b is not None]
     if not real:
         return None
-    return (min(b[0] for b in real) - 1, min(b[1] for b in real) - 1,
-            max(b[2] for b in real) + 1, max(b[3] for b in real) + 1)
+    x0, y0, x1, y1 = zip(*real, strict=True)
+    return (min(x0) - 1, min(y0) - 1, max(x1) + 1, max(y1) + 1)
 
 
 def facing(pose: np.ndarray, normals: np.ndarray, points: np.ndarray) -> np.ndarray:
@@ -124,36 +125,26 @@ _CULL_MARGIN_PX = MARGIN_PX + 8.0
 projection: beyond `painter.on_image`'s margin, with room to spare for rounding."""
 _SLACK = 1e-9
 """Relative growth of the bounding spheres and the camera's box for the tests (rounding is ~1e-16)."""
-_CULL_NEAR = 1e-3
-"""`projection.NEAR`: a point nearer the camera plane is clipped away."""
 
 
-@dataclass(frozen=True)
-class Frustum:
-    """The planes through the camera centre beyond which every point projects more than `_CULL_MARGIN_PX`
-    off the image (undistorted cameras): x = lo[0] z, x = hi[0] z, y = lo[1] z, y = hi[1] z in camera
-    coordinates, with the lengths of their normals (1, 0, -a)."""
-
-    lo: tuple[float, float]
-    hi: tuple[float, float]
-    norms: tuple[float, float, float, float]
-    """|(1, 0, -hi[0])|, |(1, 0, -lo[0])|, |(0, 1, -hi[1])|, |(0, 1, -lo[1])|."""
+_FRUSTA: dict[PinholeCamera, np.ndarray | None] = {}
 
 
-_FRUSTA: dict[PinholeCamera, Frustum | None] = {}
-
-
-def frustum(camera: PinholeCamera) -> Frustum | None:
-    """The camera's `Frustum`; None when culling is not sound for it (distortion moves points across the
-    image's edges; a focal length <= 0 flips them)."""
+def frustum(camera: PinholeCamera) -> np.ndarray | None:
+    """(3, 5) unit normals (camera frame) of the planes through the camera centre beyond which every point
+    projects more than `_CULL_MARGIN_PX` off the image (x = hi[0] z, x = lo[0] z, y = hi[1] z, y = lo[1] z,
+    normals pointing away from the image), then -z; None when culling is not sound for the camera
+    (distortion moves points across the image's edges; a focal length <= 0 flips them)."""
     if camera in _FRUSTA:
         return _FRUSTA[camera]
     found = None
     if not camera.distorted and camera.fx > 0 and camera.fy > 0:
         m = _CULL_MARGIN_PX
-        lo = ((-m - camera.cx) / camera.fx, (-m - camera.cy) / camera.fy)
-        hi = ((camera.width - 1 + m - camera.cx) / camera.fx, (camera.height - 1 + m - camera.cy) / camera.fy)
-        found = Frustum(lo, hi, tuple(math.sqrt(1.0 + a * a) for a in (hi[0], lo[0], hi[1], lo[1])))  # type: ignore[arg-type]
+        lx, ly = (-m - camera.cx) / camera.fx, (-m - camera.cy) / camera.fy
+        hx, hy = (camera.width - 1 + m - camera.cx) / camera.fx, (camera.height - 1 + m - camera.cy) / camera.fy
+        normals = [[1.0, 0.0, -hx], [-1.0, 0.0, lx], [0.0, 1.0, -hy], [0.0, -1.0, ly]]
+        found = np.array([[v / math.sqrt(a * a + b * b + c * c) for v in (a, b, c)] for a, b, c in normals]
+                         + [[0.0, 0.0, -1.0]]).T
     if len(_FRUSTA) >= 16:
         _FRUSTA.clear()
     _FRUSTA[camera] = found
@@ -167,17 +158,19 @@ def bounding_sphere(points: np.ndarray) -> tuple[np.ndarray, float]:
     return centre, radius * (1.0 + _SLACK) + _SLACK
 
 
-def beyond(cam: np.ndarray, radii: np.ndarray, planes: Frustum) -> np.ndarray:
-    """Per sphere (camera-frame centres (k, 3), radii (k,)), bool: wholly behind the near plane or wholly
-    beyond one of the frustum's planes. Then every polygon inside it projects to nothing or to pixels
-    more than `_CULL_MARGIN_PX` off the image, clipped or not (a clip keeps convex combinations of a
-    polygon's points), so that nothing of it is `shown` and no marker on it is warped."""
-    x, y, z = cam[:, 0], cam[:, 1], cam[:, 2]
-    (lx, ly), (hx, hy) = planes.lo, planes.hi
-    n_hx, n_lx, n_hy, n_ly = planes.norms
-    out = z + radii < _CULL_NEAR
-    out |= x - hx * z > n_hx * radii
-    out |= lx * z - x > n_lx * radii
-    out |= y - hy * z > n_hy * radii
-    out |= ly * z - y > n_ly * radii
-    return out
+def cull_limits(radii: np.ndarray) -> np.ndarray:
+    """(spheres, 5) what `beyond` compares the spheres' distances from `frustum`'s planes with: a sphere
+    lies wholly beyond a plane when its centre lies more than its radius beyond it, and wholly behind the
+    near plane when -z > radius - near."""
+    limits = np.repeat(np.asarray(radii, dtype=float)[:, None], 5, axis=1)
+    limits[:, 4] -= NEAR
+    return limits
+
+
+def beyond(pose: np.ndarray, centres: np.ndarray, limits: np.ndarray, planes: np.ndarray) -> np.ndarray:
+    """Per sphere (world centres (k, 3), `cull_limits` (k, 5)), bool: wholly behind the near plane or wholly
+    beyond one of the `frustum` planes of the camera at `pose`. Then every polygon inside it projects to
+    nothing or to pixels more than `_CULL_MARGIN_PX` off the image, clipped or not (a clip keeps convex
+    combinations of a polygon's points), so that nothing of it is `shown` and no marker on it is warped
+    (the radii are grown far past the rounding of these products)."""
+    return ((centres - pose[:3, 3]) @ (pose[:3, :3] @ planes) > limits).any(axis=1)

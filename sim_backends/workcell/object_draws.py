@@ -164,25 +164,35 @@ def _object_set(objects: Sequence[SceneObject]) -> ObjectSet:
 
 
 _SETS: dict[tuple[SceneObject, ...], ObjectSet] = {}
+_SETS_BY_ID: dict[tuple[int, ...], tuple[tuple[SceneObject, ...], ObjectSet]] = {}
 _SET_MEMORY = 16
 _last_set: tuple[tuple[SceneObject, ...], ObjectSet] | None = None
 
 
 def object_set(objects: Sequence[SceneObject]) -> ObjectSet:
     """The `ObjectSet` of `objects`, made once per tuple of objects (the same tuple as last time known at
-    once) and for any other sequence every time."""
+    once, a new tuple of the same objects by their ids, which the entry keeps alive, or else by content) and
+    for any other sequence every time."""
     global _last_set
     if not isinstance(objects, tuple):
         return _object_set(objects)
     last = _last_set
     if last is not None and last[0] is objects:
         return last[1]
-    found = _SETS.get(objects)
-    if found is None:
-        found = _object_set(objects)
-        if len(_SETS) >= _SET_MEMORY:
-            _SETS.clear()
-        _SETS[objects] = found
+    ids = tuple(map(id, objects))
+    known = _SETS_BY_ID.get(ids)
+    if known is not None:
+        found = known[1]
+    else:
+        found = _SETS.get(objects)
+        if found is None:
+            found = _object_set(objects)
+            if len(_SETS) >= _SET_MEMORY:
+                _SETS.clear()
+            _SETS[objects] = found
+        if len(_SETS_BY_ID) >= _SET_MEMORY:
+            _SETS_BY_ID.clear()
+        _SETS_BY_ID[ids] = (objects, found)
     _last_set = (objects, found)
     return found
 

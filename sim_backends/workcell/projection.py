@@ -381,18 +381,30 @@ def _pixels(xy: np.ndarray, camera: PinholeCamera) -> np.ndarray:
     return out
 
 
-def _wholly_beyond(pc: np.ndarray, batch: PolygonBatch, lo: Sequence[float], hi: Sequence[float]) -> np.ndarray:
-    """Per polygon (bool): every vertex (camera coordinates, behind the camera too) lies beyond one of the
-    planes through the camera centre x = lo[0] z, x = hi[0] z, y = lo[1] z, y = hi[1] z, so that every point
-    of the polygon in front of the camera has x / z < lo[0], or > hi[0], ... (a polygon's points are
-    convex combinations of its vertices)."""
-    x, y, z = pc[:, 0], pc[:, 1], pc[:, 2]
-    firsts = batch.starts[:-1]
-    out = np.logical_and.reduceat(x < lo[0] * z, firsts)
-    out |= np.logical_and.reduceat(x > hi[0] * z, firsts)
-    out |= np.logical_and.reduceat(y < lo[1] * z, firsts)
-    out |= np.logical_and.reduceat(y > hi[1] * z, firsts)
-    return out
+@functools.lru_cache(maxsize=16)
+def _planes(camera: PinholeCamera, margin_px: float) -> np.ndarray:
+    """(3, 8) the normals (camera frame) of the planes through the camera centre past which a point lies
+    beyond the guard band with `_PAST_GUARD_PX` to spare (columns 0-3), or more than `margin_px` off the image
+    (columns 4-7): a point p is past plane k when p . normal_k > 0 (x < lo[0] z, x > hi[0] z, y < lo[1] z,
+    y > hi[1] z)."""
+    _, _, lo, hi = _pixel_map(camera)
+    past = (_PAST_GUARD_PX / camera.fx, _PAST_GUARD_PX / camera.fy)
+    guard = ([lo[0] - past[0], lo[1] - past[1]], [hi[0] + past[0], hi[1] + past[1]])
+    boxes = [guard, _off_image_box(camera, margin_px)]
+    columns = []
+    for low, high in boxes:
+        columns += [[-1.0, 0.0, low[0]], [1.0, 0.0, -high[0]], [0.0, -1.0, low[1]], [0.0, 1.0, -high[1]]]
+    return np.array(columns).T
+
+
+def _wholly_beyond(pc: np.ndarray, batch: PolygonBatch, planes: np.ndarray) -> np.ndarray:
+    """(polygons, boxes) bool: every vertex of the polygon (camera coordinates, behind the camera too) lies
+    past one of the four planes of a box of `_planes`, so that every point of the polygon in front of the
+    camera has x / z < lo[0], or > hi[0], ... (a polygon's points are convex combinations of its vertices).
+    The signs come from one matrix product, whose rounding can only tip a vertex that lies on a plane to
+    the nanometre: the boxes have room to spare for that."""
+    past = np.logical_and.reduceat((pc @ planes) > 0.0, batch.starts[:-1], axis=0)
+    return past.reshape(len(past), -1, 4).any(axis=2)
 
 
 def _off_image_box(camera: PinholeCamera, margin_px: float) -> tuple[list[float], list[float]]:
@@ -464,16 +476,13 @@ def project_batch(pose: np.ndarray, camera: PinholeCamera, batch: PolygonBatch, 
         if wanted is not None:
             todo &= wanted
         if todo.any() and camera.fx > 0 and camera.fy > 0:
-            _, _, lo, hi = _pixel_map(camera)
-            past = (_PAST_GUARD_PX / camera.fx, _PAST_GUARD_PX / camera.fy)
-            todo &= ~_wholly_beyond(pc[:end], batch, [lo[0] - past[0], lo[1] - past[1]],
-                                    [hi[0] + past[0], hi[1] + past[1]])  # nothing left inside the guard band
-        if deferrable is not None and not distorted and camera.fx > 0 and camera.fy > 0:
-            later = todo & deferrable
-            if later.any():
-                later &= _wholly_beyond(pc[:end], batch, *_off_image_box(camera, margin_px))
-                todo &= ~later
-                deferred = frozenset(np.flatnonzero(later).tolist())
+            beyond = _wholly_beyond(pc[:end], batch, _planes(camera, margin_px))
+            todo &= ~beyond[:, 0]  # nothing left inside the guard band
+            if deferrable is not None and not distorted:
+                later = todo & deferrable & beyond[:, 1]
+                if later.any():
+                    todo &= ~later
+                    deferred = frozenset(np.flatnonzero(later).tolist())
         done, ids, found = _clip_alone(batch, pc[:end], np.flatnonzero(todo).tolist(), camera, step_px)
         corners[ids] = found
         done = {**dict.fromkeys(np.flatnonzero(clipped).tolist(), (_EMPTY, _NO_FIXED)), **done}
