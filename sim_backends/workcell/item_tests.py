@@ -64,13 +64,15 @@ def shown(corners: np.ndarray, camera: PinholeCamera) -> list[bool]:
 
 @dataclass
 class LazyBounds:
-    """Bounds made only when asked for (`exact`), known meanwhile to lie within `outer`; `solid`: known to be
-    real bounds (x0 <= x1, y0 <= y1), so that whatever holds `outer` overlaps them."""
+    """Bounds made only when asked for (`exact`), known meanwhile to lie within `outer` and to hold `inner`;
+    `solid`: known to be real bounds (x0 <= x1, y0 <= y1), so that whatever holds `outer` overlaps them."""
 
     outer: Bounds
     make: Callable[[], Bounds]
     made: list[Bounds] = field(default_factory=list)
     solid: bool = False
+    inner: Bounds | None = None
+    """Bounds known to lie within the bounds (what overlaps them overlaps the bounds)."""
 
     def exact(self) -> Bounds:
         """The bounds, made the first time."""
@@ -86,8 +88,8 @@ def _holds(a: Bounds, b: Bounds) -> bool:
 
 def overlaps_any(bbox: Bounds, drawn: Sequence[Bounds | LazyBounds]) -> bool:
     """`painter.overlap` of `bbox` with any of `drawn`; lazy bounds made only when nothing else decides:
-    what lies within their `outer` overlaps nothing `outer` does not, and solid bounds within an `outer`
-    that `bbox` holds overlap `bbox`."""
+    what lies within their `outer` overlaps nothing `outer` does not, solid bounds within an `outer` that
+    `bbox` holds overlap `bbox`, and so do bounds holding an `inner` that `bbox` overlaps."""
     pending = []
     for d in drawn:
         if isinstance(d, LazyBounds):
@@ -97,7 +99,7 @@ def overlaps_any(bbox: Bounds, drawn: Sequence[Bounds | LazyBounds]) -> bool:
             if d.made:
                 if overlap(bbox, d.made[0]):
                     return True
-            elif d.solid and _holds(bbox, outer):
+            elif (d.solid and _holds(bbox, outer)) or (d.inner is not None and overlap(bbox, d.inner)):
                 return True
             else:
                 pending.append(d)

@@ -269,6 +269,23 @@ def _one_sphere_bbox(outline: np.ndarray, colours: list[Colour]) -> Bounds:
     return bbox
 
 
+_LAYER_SPAN = 0.3 * (1 - float(LAYER_SCALES.min()))
+_LAYER_REACH = tuple(_LAYER_SPAN * max(0.0, sign * float(t)) + 1e-9 for sign in (-1.0, 1.0) for t in TOWARD_LIGHT)
+"""How far [in radii] a sphere's shading layers reach past its outline towards -u, -v, +u, +v."""
+
+
+def _layers_outer(b: Bounds) -> Bounds:
+    """Bounds holding the bbox of the shading layers of a sphere whose outline has bounds `b`. A layer point
+    is (1 - s) c + s o + 0.3 r (1 - s) TOWARD_LIGHT (`painter.sphere_layers`: the centroid c, an outline
+    point o, the radius r = max |o - c|); its first two terms lie within `b` (c and o do), its last one,
+    r being at most the diagonal of `b`, reaches `_LAYER_REACH` diagonals past it; the bbox adds 1 px, the
+    margin covers rounding."""
+    x0, y0, x1, y1 = b
+    d = math.hypot(x1 - x0, y1 - y0)
+    grow = [reach * d + 1.0 + 1e-6 for reach in _LAYER_REACH]
+    return (x0 - grow[0], y0 - grow[1], x1 + grow[2], y1 + grow[3])
+
+
 def _sphere_draws(spheres: Sequence[SceneObject], projected: ProjectedBatch, first: int, shading: bool,
                   camera: PinholeCamera) -> list[SphereDraw]:
     """Ops and bbox of each sphere, whose outlines are the polygons of `projected` from `first` on. A
@@ -283,9 +300,10 @@ def _sphere_draws(spheres: Sequence[SceneObject], projected: ProjectedBatch, fir
     for i, b in enumerate(bounds):
         if b is None:
             out[i] = ([], None)
-        elif surely_off(outer := spread(b, 0.3, 2.0), camera):
-            out[i] = ([], LazyBounds(outer, functools.partial(_one_sphere_bbox, projected.pixels(first + i),
-                                                              colours[i]), solid=True))
+        elif surely_off(spread(b, 0.3, 2.0), camera):
+            out[i] = ([], LazyBounds(_layers_outer(b), functools.partial(_one_sphere_bbox, projected.pixels(first + i),
+                                                                         colours[i]), solid=True,
+                                     inner=(b[0] - 1, b[1] - 1, b[2] + 1, b[3] + 1)))
     whole = projected.leading(len(spheres), CIRCLE_SAMPLES, first)  # the first ones, unclipped
     together = [i for i in range(len(whole)) if out[i] is None]
     layers = _layers(whole if len(together) == len(whole) else whole[together]) if together else None
