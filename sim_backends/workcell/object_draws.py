@@ -304,9 +304,10 @@ def _sphere_draws(spheres: Sequence[SceneObject], projected: ProjectedBatch, fir
             out[i] = ([], LazyBounds(_layers_outer(b), functools.partial(_one_sphere_bbox, projected.pixels(first + i),
                                                                          colours[i]), solid=True,
                                      inner=(b[0] - 1, b[1] - 1, b[2] + 1, b[3] + 1)))
-    whole = projected.leading(len(spheres), CIRCLE_SAMPLES, first)  # the first ones, unclipped
-    together = [i for i in range(len(whole)) if out[i] is None]
-    layers = _layers(whole if len(together) == len(whole) else whole[together]) if together else None
+    whole, ids = projected.whole(len(spheres), CIRCLE_SAMPLES, first)  # the unclipped ones
+    picks = [k for k, i in enumerate(ids) if out[i] is None]
+    together = [ids[k] for k in picks]
+    layers = _layers(whole if len(picks) == len(whole) else whole[picks]) if together else None
     if layers is not None:
         for i, draw in zip(together, _shaded_draws(layers, [colours[i] for i in together]), strict=True):
             out[i] = draw

@@ -215,13 +215,17 @@ class ProjectedBatch:
         found = self._clipped.get(i)
         return found[1] if found is not None else self._fixed[self._edges[i]:self._edges[i + 1]]
 
-    def leading(self, count: int, size: int, first: int = 0) -> np.ndarray:
-        """The outlines (m, size, 2) of the longest run of the `count` polygons from `first` on that are
-        whole (not clipped) and have `size` vertices each."""
-        m, edges = 0, self._edges
-        while m < count and first + m not in self._clipped and edges[first + m + 1] - edges[first + m] == size:
-            m += 1
-        return self._outlines[edges[first]:edges[first] + m * size].reshape(m, size, 2)
+    def whole(self, count: int, size: int, first: int = 0) -> tuple[np.ndarray, list[int]]:
+        """The outlines (m, size, 2) of those of the `count` polygons from `first` on that are whole (not
+        clipped) and have `size` vertices each, and their positions among the `count`."""
+        edges, clipped = self._edges, self._clipped
+        ids = [k for k in range(count) if first + k not in clipped and edges[first + k + 1] - edges[first + k] == size]
+        if len(ids) == count and (count == 0 or edges[first + count] - edges[first] == count * size):
+            return self._outlines[edges[first]:edges[first + count]].reshape(count, size, 2), ids
+        if ids and edges[first + ids[-1] + 1] - edges[first] == (ids[-1] + 1) * size:  # one block, some clipped
+            block = self._outlines[edges[first]:edges[first + ids[-1] + 1]].reshape(ids[-1] + 1, size, 2)
+            return block[ids], ids
+        return np.concatenate([self.pixels(first + k)[None] for k in ids]) if ids else np.empty((0, size, 2)), ids
 
 
 _NO_FIXED = np.empty((0, 2), np.int32)
