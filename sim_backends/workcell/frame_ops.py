@@ -268,6 +268,9 @@ class StaticLayer:
     box_bounds: BoxBounds
     box_distance: list[float]
     objects: dict[SceneObject, ObjectDraw] = field(default_factory=dict)
+    made: tuple[Sequence[SceneObject], list[ObjectDraw]] | None = None
+    """The draws made with the layer, of the objects it was made with, in their order (not yet in `objects`,
+    whose look-ups hash every object: a moving camera's layer serves one frame)."""
 
 
 def _paint_markers(image: np.ndarray, camera: PinholeCamera, markers: Sequence[Marker], projected: ProjectedBatch,
@@ -365,6 +368,5 @@ def static_layer(scene: StaticScene, pose: np.ndarray, camera: PinholeCamera, sh
         fill_fixed(image, ops[i])
     layer = StaticLayer(image, ops, bounds, box_distances)
     if polygons is not None:
-        layer.objects.update(zip(objects, draws_of(polygons, projected, kept.polygons, pose, camera, shading, shows),
-                                 strict=True))
+        layer.made = (objects, draws_of(polygons, projected, kept.polygons, pose, camera, shading, shows))
     return layer

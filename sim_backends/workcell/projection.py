@@ -274,9 +274,12 @@ def _clip_rect_rows(xy: list[list[float]], lo: list[float], hi: list[float]) -> 
     for axis, bound, low in ((0, lo[0], True), (0, hi[0], False), (1, lo[1], True), (1, hi[1], False)):
         if not xy:
             return xy
-        d = [p[axis] - bound for p in xy] if low else [-(p[axis] - bound) for p in xy]
-        if min(d) < 0:
-            xy = _cut(xy, d)
+        v = [p[axis] for p in xy]
+        if low:  # some d = v - bound < 0, that is some v < bound (finite floats: the difference has the sign)
+            if min(v) < bound:
+                xy = _cut(xy, [c - bound for c in v])
+        elif max(v) > bound:
+            xy = _cut(xy, [-(c - bound) for c in v])
     return xy
 
 

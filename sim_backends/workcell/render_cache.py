@@ -172,16 +172,23 @@ class RenderCache:
 
 def _items(cell: WorkCell, layer: StaticLayer, pose: np.ndarray, camera: PinholeCamera, shading: bool) -> _Frame:
     """The frame's items in painting order, with the objects' draws (made once per object and layer)."""
-    known = layer.objects
-    found = [known.get(o) for o in cell.objects]
-    missing = [k for k, draw in enumerate(found) if draw is None]
-    if missing:
-        if len(known) + len(missing) > _OBJECT_MEMORY:
-            known.clear()
-        new = [cell.objects[k] for k in missing]
-        for k, obj, draw in zip(missing, new, object_draws(pose, camera, new, shading), strict=True):
-            known[obj] = found[k] = draw
-    draws = cast(list[ObjectDraw], found)
+    made = layer.made
+    if made is not None and made[0] is cell.objects:  # the objects the layer was made with: no look-ups
+        draws = made[1]
+    else:
+        known = layer.objects
+        if made is not None:
+            layer.made = None
+            known.update(zip(made[0], made[1], strict=True))
+        found = [known.get(o) for o in cell.objects]
+        missing = [k for k, draw in enumerate(found) if draw is None]
+        if missing:
+            if len(known) + len(missing) > _OBJECT_MEMORY:
+                known.clear()
+            new = [cell.objects[k] for k in missing]
+            for k, obj, draw in zip(missing, new, object_draws(pose, camera, new, shading), strict=True):
+                known[obj] = found[k] = draw
+        draws = cast(list[ObjectDraw], found)
     nb = len(layer.box_ops)
     distances = layer.box_distance + [d.distance for d in draws]
     order = sorted(range(len(distances)), key=distances.__getitem__, reverse=True)
