@@ -50,7 +50,7 @@ from sim_backends.workcell.painter import (
     square_hole,
     warp_marker,
 )
-from sim_backends.workcell.projection import PolygonBatch, ProjectedBatch, project_batch
+from sim_backends.workcell.projection import PolygonBatch, ProjectedBatch, layout_of, project_batch
 
 __all__ = ["ObjectDraw", "StaticLayer", "StaticScene", "scene_of", "static_layer"]
 
@@ -124,6 +124,21 @@ class _Plan:
     """Per box of the scene, its kept polygons (none when it lies off the image)."""
     face_of: np.ndarray
     deferrable: np.ndarray
+    white: Colour = field(default_factory=lambda: bgr("white"))
+    """The quiet zones' colour."""
+    layouts: dict[tuple[int, ...], tuple[tuple[np.ndarray, tuple[int, ...], np.ndarray], np.ndarray]] = field(
+        default_factory=dict, compare=False, repr=False)
+
+    def with_objects(self, sizes: tuple[int, ...]) -> tuple[tuple[np.ndarray, tuple[int, ...], np.ndarray], np.ndarray]:
+        """The `PolygonBatch` layout (starts, edges, sizes) of the kept polygons followed by objects' polygons
+        of `sizes` vertices, and which of them are `deferrable`; made once per `sizes`."""
+        found = self.layouts.get(sizes)
+        if found is None:
+            if len(self.layouts) >= _PLAN_MEMORY:
+                self.layouts.clear()
+            found = self.layouts[sizes] = (layout_of(self.sizes + sizes),
+                                           np.concatenate((self.deferrable, np.zeros(len(sizes), bool))))
+        return found
 
 
 _PLAN_MEMORY = 256
@@ -347,18 +362,18 @@ def static_layer(scene: StaticScene, pose: np.ndarray, camera: PinholeCamera, sh
     kept = plan(scene, _kept(scene, pose, camera))
     wanted = np.append(faces_facing, True)[kept.face_of]  # not the faces turned away, nor their holes
     polygons = object_polygons(pose, objects) if objects else None
-    deferrable = kept.deferrable
     if polygons is not None:
         points = np.concatenate((kept.points[:kept.end], *polygons.parts, kept.points[kept.end:]))
-        batch = PolygonBatch.laid_out(points, kept.sizes + polygons.set.sizes)
+        layout, deferrable = kept.with_objects(polygons.set.sizes)
+        batch = PolygonBatch(points, *layout)
         wanted = np.concatenate((wanted, polygons.wanted))
-        deferrable = np.concatenate((deferrable, np.zeros(len(polygons.set.sizes), bool)))
     else:
         batch = PolygonBatch.laid_out(kept.points, kept.sizes)
+        deferrable = kept.deferrable
     projected = project_batch(pose, camera, batch, wanted=wanted, deferrable=deferrable, margin_px=_DEFER_MARGIN_PX)
     shows = shown(projected.corners, camera)
     image = _table_layer(scene, projected, shows, camera)
-    white = bgr("white")
+    white = kept.white
     fill_fixed(image, [(projected.fixed(i), white) for i in kept.quiet if shows[i]])
     _paint_markers(image, camera, kept.markers, projected, batch.edges[-1])
     fill_fixed(image, [(projected.fixed(i), colour) for i, colour in kept.flat if shows[i]])

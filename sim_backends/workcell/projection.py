@@ -153,13 +153,15 @@ class PolygonBatch:
         return len(self.edges) - 1
 
 
-@functools.lru_cache(maxsize=64)
-def _layout(sizes: tuple[int, ...]) -> tuple[np.ndarray, tuple[int, ...], np.ndarray]:
+def layout_of(sizes: tuple[int, ...]) -> tuple[np.ndarray, tuple[int, ...], np.ndarray]:
     """`PolygonBatch`'s starts, edges and sizes for polygons of `sizes` vertices."""
     sizes_array = np.array(sizes, np.intp)
     starts = np.zeros(len(sizes) + 1, np.intp)
     np.cumsum(sizes_array, out=starts[1:])
     return starts, tuple(starts.tolist()), sizes_array
+
+
+_layout = functools.lru_cache(maxsize=64)(layout_of)
 
 
 Bounds = tuple[float, float, float, float]
@@ -330,6 +332,17 @@ def _pixel_map(camera: PinholeCamera) -> tuple[np.ndarray, np.ndarray, list[floa
     return np.array([camera.fx, camera.fy]), np.array([camera.cx, camera.cy]), lo.tolist(), hi.tolist()
 
 
+@functools.lru_cache(maxsize=16)
+def _spans_map(camera: PinholeCamera) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """For polygons' normalised bounds (x0, y0, x1, y1): the signs and limits that test them against the
+    guard box (signs * bounds < limits: x0 < lo[0], y0 < lo[1], x1 > hi[0], y1 > hi[1]; multiplying by -1 is
+    exact), and the scale and offset that make them pixels (fx * x + cx, ...)."""
+    lo, hi = guard_box(camera)
+    fx, fy, cx, cy = camera.fx, camera.fy, camera.cx, camera.cy
+    return (np.array([1.0, 1.0, -1.0, -1.0]), np.array([lo[0], lo[1], -hi[0], -hi[1]]), np.array([fx, fy, fx, fy]),
+            np.array([cx, cy, cx, cy]))
+
+
 def _pieces(xy: np.ndarray, d: np.ndarray, step: float) -> np.ndarray:
     """How many pieces `_subdivide` cuts each edge (from xy to xy + d) into."""
     return np.maximum(1, np.ceil(np.sqrt((d * d).sum(axis=1)) / step).astype(np.intp))
@@ -455,8 +468,9 @@ def project_batch(pose: np.ndarray, camera: PinholeCamera, batch: PolygonBatch, 
         in_front = pc[:, 2] >= NEAR
         if n:
             low, high = np.minimum.reduceat(xy[:end], firsts, axis=0), np.maximum.reduceat(xy[:end], firsts, axis=0)
-            lo, hi = guard_box(camera)
-            outside = (low < lo).any(axis=1) | (high > hi).any(axis=1)  # some vertex beyond the guard band
+            spans = np.concatenate((low, high), axis=1)
+            signs, limits, scale, offset = _spans_map(camera)
+            outside = (spans * signs < limits).any(axis=1)  # some vertex beyond the guard band (low < lo, high > hi)
             clipped = outside | ~np.logical_and.reduceat(in_front[:end], firsts)
         else:
             clipped = np.zeros(0, bool)
@@ -469,7 +483,7 @@ def project_batch(pose: np.ndarray, camera: PinholeCamera, batch: PolygonBatch, 
         if not distorted and n and camera.fx > 0 and camera.fy > 0:
             # cx + fx * x is monotonic in x (fx > 0; IEEE rounding is monotonic): the bounds of the
             # pixels are the pixels of the bounds
-            corners = np.concatenate((low * focal + centre, high * focal + centre), axis=1)
+            corners = spans * scale + offset  # (low * focal + centre, high * focal + centre)
         elif not clipped.all():
             corners = np.concatenate((np.minimum.reduceat(outlines, starts[:-1], axis=0),
                                       np.maximum.reduceat(outlines, starts[:-1], axis=0)), axis=1)
