@@ -12,9 +12,12 @@ import pytest
 from hil.tools.shape_dataset import random_render_params, random_view
 from sim_backends.pinhole import PinholeCamera
 from sim_backends.workcell import WorkCell, default_workcell, pan_workcell, random_workcell
+from sim_backends.workcell import frame_ops as frame_ops_module
 from sim_backends.workcell import render_cache as render_cache_module
 from sim_backends.workcell.frame_ops import scene_of
-from sim_backends.workcell.item_tests import facing, shown
+from sim_backends.workcell.item_tests import LazyBounds, facing, overlaps_any, shown
+from sim_backends.workcell.object_draws import object_draws
+from sim_backends.workcell.painter import overlap
 from sim_backends.workcell.projection import project_batch
 from sim_backends.workcell.render import RenderCache, RenderParams, overhead_camera_pose, reference_render, render
 
@@ -158,3 +161,76 @@ def test_clips_left_for_later_give_the_bounds_clipping_at_once_gives() -> None:
             else:
                 assert later.bounds[i] == now.bounds[i] and np.array_equal(later.fixed(i), now.fixed(i))
     assert deferred > 0
+
+
+def _low_views(rng: np.random.Generator, count: int) -> list[np.ndarray]:
+    """Cameras low over the table, among and beside the boxes, yawed and tilted: most items lie off their
+    images, some behind them, some across the near plane."""
+    return [_down_at(float(rng.uniform(-0.1, 0.5)), float(rng.uniform(-0.45, 0.45)), float(rng.uniform(0.08, 0.45)),
+                     float(rng.uniform(-math.pi, math.pi)), float(rng.uniform(-0.9, 0.9))) for _ in range(count)]
+
+
+@pytest.mark.parametrize("cell", [CELL, pan_workcell(interference=True), random_workcell(4)],
+                         ids=["default", "pan", "random"])
+def test_items_left_out_of_a_frame_show_nothing(cell: WorkCell) -> None:
+    """What a new pose's batch leaves out (markers, flat items, boxes wholly off the image or behind the
+    camera) shows nothing in the projection of the whole scene: no polygon touches the image, no marker is
+    warped; and the frames are the reference frames."""
+    rng = np.random.default_rng(21)
+    scene = scene_of(cell)
+    camera = PinholeCamera()
+    left_out = 0
+    for k, pose in enumerate(_low_views(rng, 80)):
+        keep = frame_ops_module._kept(scene, pose, camera)
+        assert keep[0]
+        whole = project_batch(pose, camera, scene.batch)
+        shows = shown(whole.corners, camera)
+        corners = scene.batch.edges[-1]
+        for g in np.flatnonzero(~keep).tolist():
+            left_out += 1
+            assert not any(shows[i] for i in scene.group_polygons[g])
+            if 1 <= g <= len(scene.markers):  # a marker: behind the camera or off the image, as _paint_markers tests
+                rows = slice(corners + 4 * (g - 1), corners + 4 * g)
+                px = whole.pixels_of_vertices[rows]
+                assert not whole.in_front[rows].all() or (px.max(axis=0) + 2 <= 0).any() or (
+                    px.min(axis=0) - 2 >= (camera.width, camera.height)).any()
+        if k % 8 == 0:
+            _same_as_reference(cell, pose, camera, RenderParams(), RenderCache(), k)
+    assert left_out > 80
+
+
+def test_a_distorted_camera_leaves_nothing_out() -> None:
+    camera = CAMERAS[1]
+    pose = _down_at(0.3, 0.3, 0.2)
+    assert frame_ops_module._kept(scene_of(CELL), pose, camera).all()
+    _same_as_reference(CELL, pose, camera, RenderParams(), RenderCache())
+
+
+def test_lazy_sphere_bounds_hold_the_layers_bbox_and_decide_overlaps_as_it_does() -> None:
+    """An off-image sphere's lazy bbox lies within its outer bounds and holds its inner ones, and
+    `overlaps_any` answers as the made bounds do, making them only when the outer and inner bounds do
+    not decide."""
+    rng = np.random.default_rng(8)
+    spheres = [o for o in CELL.objects if o.kind == "sphere"]
+    camera = PinholeCamera()
+    lazy = 0
+    for pose in _low_views(rng, 60):
+        moved = [replace(o, position=(o.position[0] + float(rng.normal(0, 0.1)),
+                                      o.position[1] + float(rng.normal(0, 0.1)), float(rng.uniform(0, 0.3))))
+                 for o in spheres]
+        for draw in object_draws(pose, camera, moved, True):
+            if not isinstance(draw.bbox, LazyBounds):
+                continue
+            lazy += 1
+            assert draw.ops == []
+            bounds = draw.bbox
+            boxes = [tuple(float(v) for v in np.sort(rng.uniform(-400, 1000, 2))) for _ in range(20)]
+            boxes = [(a, c, b, d) for (a, b), (c, d) in zip(boxes[::2], boxes[1::2], strict=True)]
+            exact = LazyBounds(bounds.outer, bounds.make).exact()
+            for box in boxes:
+                assert overlaps_any(box, [bounds]) == overlap(box, exact)
+            x0, y0, x1, y1 = exact
+            assert bounds.outer[0] <= x0 <= x1 <= bounds.outer[2] and bounds.outer[1] <= y0 <= y1 <= bounds.outer[3]
+            assert bounds.inner is not None
+            assert x0 <= bounds.inner[0] and y0 <= bounds.inner[1] and bounds.inner[2] <= x1 and bounds.inner[3] <= y1
+    assert lazy > 20

@@ -279,11 +279,30 @@ def _layers_outer(b: Bounds) -> Bounds:
     is (1 - s) c + s o + 0.3 r (1 - s) TOWARD_LIGHT (`painter.sphere_layers`: the centroid c, an outline
     point o, the radius r = max |o - c|); its first two terms lie within `b` (c and o do), its last one,
     r being at most the diagonal of `b`, reaches `_LAYER_REACH` diagonals past it; the bbox adds 1 px, the
-    margin covers rounding."""
+    margin covers rounding (`_ROUNDING`)."""
     x0, y0, x1, y1 = b
     d = math.hypot(x1 - x0, y1 - y0)
-    grow = [reach * d + 1.0 + 1e-6 for reach in _LAYER_REACH]
-    return (x0 - grow[0], y0 - grow[1], x1 + grow[2], y1 + grow[3])
+    grow = [reach * d + 1.0 for reach in _LAYER_REACH]
+    return (_below(x0 - grow[0]), _below(y0 - grow[1]), _above(x1 + grow[2]), _above(y1 + grow[3]))
+
+
+def _layers_inner(b: Bounds) -> Bounds:
+    """Bounds within the bbox of the shading layers of a sphere whose outline has bounds `b`: the largest
+    layer is the outline itself, as c + 1 * (o - c) (within rounding of o), and the bbox adds 1 px."""
+    x0, y0, x1, y1 = b
+    return (_above(x0 - 1.0), _above(y0 - 1.0), _below(x1 + 1.0), _below(y1 + 1.0))
+
+
+_ROUNDING = 1e-9
+"""Relative margin [of a coordinate, at least 1 px] for the rounding of the layers' arithmetic (a few ulps)."""
+
+
+def _below(v: float) -> float:
+    return v - _ROUNDING * max(1.0, abs(v))
+
+
+def _above(v: float) -> float:
+    return v + _ROUNDING * max(1.0, abs(v))
 
 
 def _sphere_draws(spheres: Sequence[SceneObject], projected: ProjectedBatch, first: int, shading: bool,
@@ -303,7 +322,7 @@ def _sphere_draws(spheres: Sequence[SceneObject], projected: ProjectedBatch, fir
         elif surely_off(spread(b, 0.3, 2.0), camera):
             out[i] = ([], LazyBounds(_layers_outer(b), functools.partial(_one_sphere_bbox, projected.pixels(first + i),
                                                                          colours[i]), solid=True,
-                                     inner=(b[0] - 1, b[1] - 1, b[2] + 1, b[3] + 1)))
+                                     inner=_layers_inner(b)))
     whole, ids = projected.whole(len(spheres), CIRCLE_SAMPLES, first)  # the unclipped ones
     picks = [k for k, i in enumerate(ids) if out[i] is None]
     together = [ids[k] for k in picks]
