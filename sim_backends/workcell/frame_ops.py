@@ -4,8 +4,11 @@ A `StaticScene` holds everything of a cell that never moves (table, quiet zones,
 clutter, targets, boxes and their holes) as one `PolygonBatch`, built once per static geometry, with
 what paints each polygon. `static_layer` projects it for a pose, together with the polygons of the
 objects it is given (./object_draws.py) in the same pass, and paints the table layer and the boxes
-(in depth order). The ops, their order and their colours are those of ./painter.py's
-one-polygon-at-a-time builders, bit for bit.
+(in depth order). The scene's items whose bounding sphere lies wholly off the image or behind the
+camera (a marker with its quiet zone, a flat item, a box) are left out of that pass: they would paint
+nothing, and a box that paints nothing is never redrawn (`plan`: the batch of the items kept). The
+ops, their order and their colours are those of ./painter.py's one-polygon-at-a-time builders, bit for
+bit.
 """
 
 from __future__ import annotations

@@ -356,12 +356,15 @@ def draws_of(polygons: ObjectPolygons, projected: ProjectedBatch, first: int, po
         else:
             sides = polygons.sides_facing[4 * cube:4 * cube + 4]
             kept = [j for j in range(4) if sides[j]] + [4]  # the sides facing the camera, then the top
-            colours = found.shapes[cube].colours[shading]
-            ops = [(projected.fixed(base + j), colours[j]) for j in kept if shows[base + j]]
             bbox = grown([bounds[base + j] for j in kept])
+            if bbox is not None and on_image(bbox, camera):
+                colours = found.shapes[cube].colours[shading]
+                ops = [(projected.fixed(base + j), colours[j]) for j in kept if shows[base + j]]
+            else:  # no bounds: nothing shows; bounds off the image: no op of it paints a pixel
+                ops = []
             cube += 1
             base += 5
-        if isinstance(bbox, tuple) and not on_image(bbox, camera):
+        if obj.kind == "sphere" and isinstance(bbox, tuple) and not on_image(bbox, camera):
             ops = []
         draws.append(ObjectDraw(next(ranges), ops, bbox))
     return draws

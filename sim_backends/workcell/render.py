@@ -11,7 +11,7 @@ coordinates at pixel centres), as in `PinholeCamera.project`.
 Painter's order: the flat things on the table (table, markers, cable, clutter, targets) first,
 then boxes and objects from the farthest to the nearest (distance from the camera to each item's
 centre; correct for cameras above the boxes' tops). The table layer and the boxes form the static
-layer of a pose, painted once per pose (./frame_ops.py projects all its polygons in one numpy pass);
+layer of a pose, painted once per pose (./frame_ops.py projects its polygons that can show in one numpy pass);
 a box is painted again over an object only where an object drawn before it overlaps it. A
 `RenderCache` per camera keeps that layer, the objects that did not move and the frame painted up to
 the first item that changed (./render_cache.py); `reference_render` paints everything from scratch,
