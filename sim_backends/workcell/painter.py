@@ -358,17 +358,17 @@ def covers_image(pts: np.ndarray, camera: PinholeCamera) -> bool:
                (-m, camera.height - 1 + m))
     p = pts.tolist()
     n = len(p)
-    turns = [(p[(i + 1) % n][0] - p[i][0]) * (p[(i + 2) % n][1] - p[(i + 1) % n][1])
-             - (p[(i + 1) % n][1] - p[i][1]) * (p[(i + 2) % n][0] - p[(i + 1) % n][0]) for i in range(n)]
+    ex = [b[0] - a[0] for a, b in zip(p, p[1:] + p[:1], strict=True)]  # edge i: from p[i] to p[i + 1]
+    ey = [b[1] - a[1] for a, b in zip(p, p[1:] + p[:1], strict=True)]
+    turns = [ex[i] * ey[i + 1 - n] - ey[i] * ex[i + 1 - n] for i in range(n)]
     sign = 1.0 if sum(turns) > 0 else -1.0
     if any(sign * t < 0 for t in turns):  # not convex
         return False
-    for i in range(n):
-        (ax, ay), (bx, by) = p[i], p[(i + 1) % n]
-        length = math.hypot(bx - ax, by - ay)
+    for (ax, ay), dx, dy in zip(p, ex, ey, strict=True):
+        length = math.hypot(dx, dy)
         if length == 0.0:
             continue
-        if any(sign * ((bx - ax) * (cy - ay) - (by - ay) * (cx - ax)) < m * length for cx, cy in corners):
+        if any(sign * (dx * (cy - ay) - dy * (cx - ax)) < m * length for cx, cy in corners):
             return False
     return True
 

@@ -209,20 +209,18 @@ def _paint_from(base: np.ndarray, frame: _Frame, start: int,
 
 def _paint_range(image: np.ndarray, frame: _Frame, start: int, stop: int,
                  drawn: list[Bounds | LazyBounds]) -> None:
+    """Paint the items from `start` to `stop`: an object's ops (noting its bounds), or a box again where an
+    object painted before it overlaps it (no ops: a redraw paints nothing)."""
+    keys, layer, draws = frame.keys, frame.layer, frame.draws
     for pos in range(start, stop):
-        _paint_item(image, frame, pos, drawn)
-
-
-def _paint_item(image: np.ndarray, frame: _Frame, pos: int, drawn: list[Bounds | LazyBounds]) -> None:
-    """Paint the item at `pos`: an object's ops (noting its bounds), or a box again where an object
-    painted before it overlaps it."""
-    key = frame.keys[pos]
-    if isinstance(key, int):
-        ops = frame.layer.box_ops[key]
-        if ops and drawn and frame.layer.box_bounds.overlaps(key, drawn):  # no ops: a redraw paints nothing
-            fill_fixed(image, ops)
-        return
-    draw = frame.draws[pos]
-    fill_fixed(image, draw.ops)
-    if draw.bbox is not None:
-        drawn.append(draw.bbox)
+        key = keys[pos]
+        if isinstance(key, int):
+            ops = layer.box_ops[key]
+            if ops and drawn and layer.box_bounds.overlaps(key, drawn):
+                fill_fixed(image, ops)
+            continue
+        draw = draws[pos]
+        if draw.ops:
+            fill_fixed(image, draw.ops)
+        if draw.bbox is not None:
+            drawn.append(draw.bbox)
