@@ -68,15 +68,16 @@ def silhouettes(pose: np.ndarray, spheres: Sequence[SceneObject], samples: int,
         centres = np.array([object_centre(o) for o in spheres])
     to_cam = pose[:3, 3] - centres
     lengths = np.sqrt(row_dots(to_cam, to_cam)).tolist()
-    ws = [[c / d for c in row] for row, d in zip(to_cam.tolist(), lengths, strict=True)]
-    e1 = np.array([[0.0, w[2], -w[1]] if abs(w[0]) < 0.9 else [-w[2], 0.0, w[0]] for w in ws])
+    ws = [(x / d, y / d, z / d) for (x, y, z), d in zip(to_cam.tolist(), lengths, strict=True)]
+    e1 = np.array([[0.0, w2, -w1] if abs(w0) < 0.9 else [-w2, 0.0, w0] for w0, w1, w2 in ws])
     e1 = e1 / np.sqrt(row_dots(e1, e1))[:, None]
     middles, radii, e2 = [], [], []
-    for o, centre, d, w, (a, b, c) in zip(spheres, centres.tolist(), lengths, ws, e1.tolist(), strict=True):
-        e2.append([w[1] * c - w[2] * b, w[2] * a - w[0] * c, w[0] * b - w[1] * a])
+    for o, (x, y, z), d, (w0, w1, w2), (a, b, c) in zip(spheres, centres.tolist(), lengths, ws, e1.tolist(),
+                                                        strict=True):
+        e2.append([w1 * c - w2 * b, w2 * a - w0 * c, w0 * b - w1 * a])
         rr = min(o.size / 2, 0.999 * d)
         step = rr * rr / d
-        middles.append([p + step * q for p, q in zip(centre, w, strict=True)])
+        middles.append([x + step * w0, y + step * w1, z + step * w2])
         radii.append(rr * math.sqrt(1.0 - (rr / d) ** 2))
     cos, sin = unit_circle(samples)
     # middle + radius * (cos * e1 + sin * e2) with the samples along the last axis (a long inner loop),

@@ -506,7 +506,12 @@ def project_batch(pose: np.ndarray, camera: PinholeCamera, batch: PolygonBatch, 
                     deferred = frozenset(np.flatnonzero(later).tolist())
         done, ids, found = _clip_alone(batch, pc[:end], np.flatnonzero(todo).tolist(), camera, step_px)
         corners[ids] = found
-        done = {**dict.fromkeys(np.flatnonzero(clipped).tolist(), (_EMPTY, _NO_FIXED)), **done}
-    bounds: list[Bounds | None] = [None if x0 != x0 else (x0, y0, x1, y1) for x0, y0, x1, y1 in corners.tolist()]
+        empty = [i for i in np.flatnonzero(clipped).tolist() if i not in done]
+        done = {**dict.fromkeys(empty, (_EMPTY, _NO_FIXED)), **done}
+    else:
+        empty = []
+    bounds: list[Bounds | None] = list(map(tuple, corners.tolist()))  # type: ignore[arg-type]
+    for i in empty:  # the clipped polygons of which nothing is left: NaN corners
+        bounds[i] = None
     return ProjectedBatch(vertices, in_front, outlines, fixed, edges, bounds, corners, done, deferred,
                           (batch, pc[:end], camera, step_px) if deferred else None)
