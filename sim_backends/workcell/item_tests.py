@@ -130,6 +130,7 @@ _SLACK = 1e-9
 
 
 _FRUSTA: dict[PinholeCamera, np.ndarray | None] = {}
+_FRUSTUM_MEMORY = 16
 
 
 def frustum(camera: PinholeCamera) -> np.ndarray | None:
@@ -137,8 +138,10 @@ def frustum(camera: PinholeCamera) -> np.ndarray | None:
     projects more than `_CULL_MARGIN_PX` off the image (x = hi[0] z, x = lo[0] z, y = hi[1] z, y = lo[1] z,
     normals pointing away from the image), then -z; None when culling is not sound for the camera
     (distortion moves points across the image's edges; a focal length <= 0 flips them)."""
-    if camera in _FRUSTA:
+    try:  # one look-up: another thread may clear the memory meanwhile
         return _FRUSTA[camera]
+    except KeyError:
+        pass
     found = None
     if not camera.distorted and camera.fx > 0 and camera.fy > 0:
         m = _CULL_MARGIN_PX
@@ -147,7 +150,7 @@ def frustum(camera: PinholeCamera) -> np.ndarray | None:
         normals = [[1.0, 0.0, -hx], [-1.0, 0.0, lx], [0.0, 1.0, -hy], [0.0, -1.0, ly]]
         found = np.array([[v / math.sqrt(a * a + b * b + c * c) for v in (a, b, c)] for a, b, c in normals]
                          + [[0.0, 0.0, -1.0]]).T
-    if len(_FRUSTA) >= 16:
+    if len(_FRUSTA) >= _FRUSTUM_MEMORY:
         _FRUSTA.clear()
     _FRUSTA[camera] = found
     return found
