@@ -144,7 +144,8 @@ class _Plan:
         return found
 
 
-_PLAN_MEMORY = 256
+_PLAN_MEMORY = 64
+"""Plans a scene keeps (a camera sees a few dozen sets of items along a run), and layouts a plan keeps."""
 
 
 def plan(scene: StaticScene, keep: np.ndarray) -> _Plan:
