@@ -16,6 +16,7 @@ import numpy as np
 
 from sim_backends.pinhole import PinholeCamera
 from sim_backends.workcell.painter import MARGIN_PX, Colour, on_image, overlap
+from sim_backends.workcell.projection import NEAR
 
 Bounds = tuple[float, float, float, float]
 FixedOp = tuple[np.ndarray, Colour]
@@ -33,8 +34,8 @@ def grown(bounds: Sequence[Bounds | None]) -> Bounds | None:
     real = [b for b in bounds if b is not None]
     if not real:
         return None
-    return (min(b[0] for b in real) - 1, min(b[1] for b in real) - 1,
-            max(b[2] for b in real) + 1, max(b[3] for b in real) + 1)
+    x0, y0, x1, y1 = zip(*real, strict=True)
+    return (min(x0) - 1, min(y0) - 1, max(x1) + 1, max(y1) + 1)
 
 
 def facing(pose: np.ndarray, normals: np.ndarray, points: np.ndarray) -> np.ndarray:
@@ -63,11 +64,15 @@ def shown(corners: np.ndarray, camera: PinholeCamera) -> list[bool]:
 
 @dataclass
 class LazyBounds:
-    """Bounds made only when asked for (`exact`), known meanwhile to lie within `outer`."""
+    """Bounds made only when asked for (`exact`), known meanwhile to lie within `outer` and to hold `inner`;
+    `solid`: known to be real bounds (x0 <= x1, y0 <= y1), so that whatever holds `outer` overlaps them."""
 
     outer: Bounds
     make: Callable[[], Bounds]
     made: list[Bounds] = field(default_factory=list)
+    solid: bool = False
+    inner: Bounds | None = None
+    """Bounds known to lie within the bounds (what overlaps them overlaps the bounds)."""
 
     def exact(self) -> Bounds:
         """The bounds, made the first time."""
@@ -76,16 +81,31 @@ class LazyBounds:
         return self.made[0]
 
 
+def _holds(a: Bounds, b: Bounds) -> bool:
+    """Whether bounds `a` hold bounds `b`."""
+    return a[0] <= b[0] and a[1] <= b[1] and a[2] >= b[2] and a[3] >= b[3]
+
+
 def overlaps_any(bbox: Bounds, drawn: Sequence[Bounds | LazyBounds]) -> bool:
-    """`painter.overlap` of `bbox` with any of `drawn`; lazy bounds made only when their `outer` overlaps
-    (what lies within `outer` overlaps nothing `outer` does not)."""
+    """`painter.overlap` of `bbox` with any of `drawn`; lazy bounds made only when nothing else decides:
+    what lies within their `outer` overlaps nothing `outer` does not, solid bounds within an `outer` that
+    `bbox` holds overlap `bbox`, and so do bounds holding an `inner` that `bbox` overlaps."""
+    pending = []
     for d in drawn:
         if isinstance(d, LazyBounds):
-            if overlap(bbox, d.outer) and overlap(bbox, d.exact()):
+            outer = d.outer
+            if not overlap(bbox, outer):
+                continue
+            if d.made:
+                if overlap(bbox, d.made[0]):
+                    return True
+            elif (d.solid and _holds(bbox, outer)) or (d.inner is not None and overlap(bbox, d.inner)):
                 return True
+            else:
+                pending.append(d)
         elif overlap(bbox, d):
             return True
-    return False
+    return any(overlap(bbox, d.exact()) for d in pending)
 
 
 def spread(bounds: Bounds, factor: float, margin: float) -> Bounds:
@@ -98,3 +118,64 @@ def spread(bounds: Bounds, factor: float, margin: float) -> Bounds:
 def surely_off(bounds: Bounds, camera: PinholeCamera) -> bool:
     """`not painter.on_image(bounds)`: what lies within `bounds` changes no pixel."""
     return not on_image(bounds, camera)
+
+
+# --- what lies wholly off the image, before projecting it ---------------------------------------------
+
+_CULL_MARGIN_PX = MARGIN_PX + 8.0
+"""How far off the image [px] every point of an item must project for it to be left out of a frame's
+projection: beyond `painter.on_image`'s margin, with room to spare for rounding."""
+_SLACK = 1e-9
+"""Relative growth of the bounding spheres and the camera's box for the tests (rounding is ~1e-16)."""
+
+
+_FRUSTA: dict[PinholeCamera, np.ndarray | None] = {}
+_FRUSTUM_MEMORY = 16
+
+
+def frustum(camera: PinholeCamera) -> np.ndarray | None:
+    """(3, 5) unit normals (camera frame) of the planes through the camera centre beyond which every point
+    projects more than `_CULL_MARGIN_PX` off the image (x = hi[0] z, x = lo[0] z, y = hi[1] z, y = lo[1] z,
+    normals pointing away from the image), then -z; None when culling is not sound for the camera
+    (distortion moves points across the image's edges; a focal length <= 0 flips them)."""
+    try:  # one look-up: another thread may clear the memory meanwhile
+        return _FRUSTA[camera]
+    except KeyError:
+        pass
+    found = None
+    if not camera.distorted and camera.fx > 0 and camera.fy > 0:
+        m = _CULL_MARGIN_PX
+        lx, ly = (-m - camera.cx) / camera.fx, (-m - camera.cy) / camera.fy
+        hx, hy = (camera.width - 1 + m - camera.cx) / camera.fx, (camera.height - 1 + m - camera.cy) / camera.fy
+        normals = [[1.0, 0.0, -hx], [-1.0, 0.0, lx], [0.0, 1.0, -hy], [0.0, -1.0, ly]]
+        found = np.array([[v / math.sqrt(a * a + b * b + c * c) for v in (a, b, c)] for a, b, c in normals]
+                         + [[0.0, 0.0, -1.0]]).T
+    if len(_FRUSTA) >= _FRUSTUM_MEMORY:
+        _FRUSTA.clear()
+    _FRUSTA[camera] = found
+    return found
+
+
+def bounding_sphere(points: np.ndarray) -> tuple[np.ndarray, float]:
+    """A sphere (centre (3,), radius) holding every point (N, 3), the radius grown for rounding."""
+    centre = (points.min(axis=0) + points.max(axis=0)) / 2
+    radius = float(np.sqrt(((points - centre) ** 2).sum(axis=1)).max())
+    return centre, radius * (1.0 + _SLACK) + _SLACK
+
+
+def cull_limits(radii: np.ndarray) -> np.ndarray:
+    """(spheres, 5) what `beyond` compares the spheres' distances from `frustum`'s planes with: a sphere
+    lies wholly beyond a plane when its centre lies more than its radius beyond it, and wholly behind the
+    near plane when -z > radius - near."""
+    limits = np.repeat(np.asarray(radii, dtype=float)[:, None], 5, axis=1)
+    limits[:, 4] -= NEAR
+    return limits
+
+
+def beyond(pose: np.ndarray, centres: np.ndarray, limits: np.ndarray, planes: np.ndarray) -> np.ndarray:
+    """Per sphere (world centres (k, 3), `cull_limits` (k, 5)), bool: wholly behind the near plane or wholly
+    beyond one of the `frustum` planes of the camera at `pose`. Then every polygon inside it projects to
+    nothing or to pixels more than `_CULL_MARGIN_PX` off the image, clipped or not (a clip keeps convex
+    combinations of a polygon's points), so that nothing of it is `shown` and no marker on it is warped
+    (the radii are grown far past the rounding of these products)."""
+    return ((centres - pose[:3, 3]) @ (pose[:3, :3] @ planes) > limits).any(axis=1)

@@ -68,15 +68,16 @@ def silhouettes(pose: np.ndarray, spheres: Sequence[SceneObject], samples: int,
         centres = np.array([object_centre(o) for o in spheres])
     to_cam = pose[:3, 3] - centres
     lengths = np.sqrt(row_dots(to_cam, to_cam)).tolist()
-    ws = [[c / d for c in row] for row, d in zip(to_cam.tolist(), lengths, strict=True)]
-    e1 = np.array([[0.0, w[2], -w[1]] if abs(w[0]) < 0.9 else [-w[2], 0.0, w[0]] for w in ws])
+    ws = [(x / d, y / d, z / d) for (x, y, z), d in zip(to_cam.tolist(), lengths, strict=True)]
+    e1 = np.array([[0.0, w2, -w1] if abs(w0) < 0.9 else [-w2, 0.0, w0] for w0, w1, w2 in ws])
     e1 = e1 / np.sqrt(row_dots(e1, e1))[:, None]
     middles, radii, e2 = [], [], []
-    for o, centre, d, w, (a, b, c) in zip(spheres, centres.tolist(), lengths, ws, e1.tolist(), strict=True):
-        e2.append([w[1] * c - w[2] * b, w[2] * a - w[0] * c, w[0] * b - w[1] * a])
+    for o, (x, y, z), d, (w0, w1, w2), (a, b, c) in zip(spheres, centres.tolist(), lengths, ws, e1.tolist(),
+                                                        strict=True):
+        e2.append([w1 * c - w2 * b, w2 * a - w0 * c, w0 * b - w1 * a])
         rr = min(o.size / 2, 0.999 * d)
         step = rr * rr / d
-        middles.append([p + step * q for p, q in zip(centre, w, strict=True)])
+        middles.append([x + step * w0, y + step * w1, z + step * w2])
         radii.append(rr * math.sqrt(1.0 - (rr / d) ** 2))
     cos, sin = unit_circle(samples)
     # middle + radius * (cos * e1 + sin * e2) with the samples along the last axis (a long inner loop),
@@ -164,25 +165,35 @@ def _object_set(objects: Sequence[SceneObject]) -> ObjectSet:
 
 
 _SETS: dict[tuple[SceneObject, ...], ObjectSet] = {}
+_SETS_BY_ID: dict[tuple[int, ...], tuple[tuple[SceneObject, ...], ObjectSet]] = {}
 _SET_MEMORY = 16
 _last_set: tuple[tuple[SceneObject, ...], ObjectSet] | None = None
 
 
 def object_set(objects: Sequence[SceneObject]) -> ObjectSet:
     """The `ObjectSet` of `objects`, made once per tuple of objects (the same tuple as last time known at
-    once) and for any other sequence every time."""
+    once, a new tuple of the same objects by their ids, which the entry keeps alive, or else by content) and
+    for any other sequence every time."""
     global _last_set
     if not isinstance(objects, tuple):
         return _object_set(objects)
     last = _last_set
     if last is not None and last[0] is objects:
         return last[1]
-    found = _SETS.get(objects)
-    if found is None:
-        found = _object_set(objects)
-        if len(_SETS) >= _SET_MEMORY:
-            _SETS.clear()
-        _SETS[objects] = found
+    ids = tuple(map(id, objects))
+    known = _SETS_BY_ID.get(ids)
+    if known is not None:
+        found = known[1]
+    else:
+        found = _SETS.get(objects)
+        if found is None:
+            found = _object_set(objects)
+            if len(_SETS) >= _SET_MEMORY:
+                _SETS.clear()
+            _SETS[objects] = found
+        if len(_SETS_BY_ID) >= _SET_MEMORY:
+            _SETS_BY_ID.clear()
+        _SETS_BY_ID[ids] = (objects, found)
     _last_set = (objects, found)
     return found
 
@@ -259,6 +270,42 @@ def _one_sphere_bbox(outline: np.ndarray, colours: list[Colour]) -> Bounds:
     return bbox
 
 
+_LAYER_SPAN = 0.3 * (1 - float(LAYER_SCALES.min()))
+_LAYER_REACH = tuple(_LAYER_SPAN * max(0.0, sign * float(t)) + 1e-9 for sign in (-1.0, 1.0) for t in TOWARD_LIGHT)
+"""How far [in radii] a sphere's shading layers reach past its outline towards -u, -v, +u, +v."""
+
+
+def _layers_outer(b: Bounds) -> Bounds:
+    """Bounds holding the bbox of the shading layers of a sphere whose outline has bounds `b`. A layer point
+    is (1 - s) c + s o + 0.3 r (1 - s) TOWARD_LIGHT (`painter.sphere_layers`: the centroid c, an outline
+    point o, the radius r = max |o - c|); its first two terms lie within `b` (c and o do), its last one,
+    r being at most the diagonal of `b`, reaches `_LAYER_REACH` diagonals past it; the bbox adds 1 px, the
+    margin covers rounding (`_ROUNDING`)."""
+    x0, y0, x1, y1 = b
+    d = math.hypot(x1 - x0, y1 - y0)
+    grow = [reach * d + 1.0 for reach in _LAYER_REACH]
+    return (_below(x0 - grow[0]), _below(y0 - grow[1]), _above(x1 + grow[2]), _above(y1 + grow[3]))
+
+
+def _layers_inner(b: Bounds) -> Bounds:
+    """Bounds within the bbox of the shading layers of a sphere whose outline has bounds `b`: the largest
+    layer is the outline itself, as c + 1 * (o - c) (within rounding of o), and the bbox adds 1 px."""
+    x0, y0, x1, y1 = b
+    return (_above(x0 - 1.0), _above(y0 - 1.0), _below(x1 + 1.0), _below(y1 + 1.0))
+
+
+_ROUNDING = 1e-9
+"""Relative margin [of a coordinate, at least 1 px] for the rounding of the layers' arithmetic (a few ulps)."""
+
+
+def _below(v: float) -> float:
+    return v - _ROUNDING * max(1.0, abs(v))
+
+
+def _above(v: float) -> float:
+    return v + _ROUNDING * max(1.0, abs(v))
+
+
 def _sphere_draws(spheres: Sequence[SceneObject], projected: ProjectedBatch, first: int, shading: bool,
                   camera: PinholeCamera) -> list[SphereDraw]:
     """Ops and bbox of each sphere, whose outlines are the polygons of `projected` from `first` on. A
@@ -273,12 +320,14 @@ def _sphere_draws(spheres: Sequence[SceneObject], projected: ProjectedBatch, fir
     for i, b in enumerate(bounds):
         if b is None:
             out[i] = ([], None)
-        elif surely_off(outer := spread(b, 0.3, 2.0), camera):
-            out[i] = ([], LazyBounds(outer, functools.partial(_one_sphere_bbox, projected.pixels(first + i),
-                                                              colours[i])))
-    whole = projected.leading(len(spheres), CIRCLE_SAMPLES, first)  # the first ones, unclipped
-    together = [i for i in range(len(whole)) if out[i] is None]
-    layers = _layers(whole if len(together) == len(whole) else whole[together]) if together else None
+        elif surely_off(spread(b, 0.3, 2.0), camera):
+            out[i] = ([], LazyBounds(_layers_outer(b), functools.partial(_one_sphere_bbox, projected.pixels(first + i),
+                                                                         colours[i]), solid=True,
+                                     inner=_layers_inner(b)))
+    whole, ids = projected.whole(len(spheres), CIRCLE_SAMPLES, first)  # the unclipped ones
+    picks = [k for k, i in enumerate(ids) if out[i] is None]
+    together = [ids[k] for k in picks]
+    layers = _layers(whole if len(picks) == len(whole) else whole[picks]) if together else None
     if layers is not None:
         for i, draw in zip(together, _shaded_draws(layers, [colours[i] for i in together]), strict=True):
             out[i] = draw
@@ -308,12 +357,15 @@ def draws_of(polygons: ObjectPolygons, projected: ProjectedBatch, first: int, po
         else:
             sides = polygons.sides_facing[4 * cube:4 * cube + 4]
             kept = [j for j in range(4) if sides[j]] + [4]  # the sides facing the camera, then the top
-            colours = found.shapes[cube].colours[shading]
-            ops = [(projected.fixed(base + j), colours[j]) for j in kept if shows[base + j]]
             bbox = grown([bounds[base + j] for j in kept])
+            if bbox is not None and on_image(bbox, camera):
+                colours = found.shapes[cube].colours[shading]
+                ops = [(projected.fixed(base + j), colours[j]) for j in kept if shows[base + j]]
+            else:  # no bounds: nothing shows; bounds off the image: no op of it paints a pixel
+                ops = []
             cube += 1
             base += 5
-        if isinstance(bbox, tuple) and not on_image(bbox, camera):
+        if obj.kind == "sphere" and isinstance(bbox, tuple) and not on_image(bbox, camera):
             ops = []
         draws.append(ObjectDraw(next(ranges), ops, bbox))
     return draws

@@ -153,13 +153,15 @@ class PolygonBatch:
         return len(self.edges) - 1
 
 
-@functools.lru_cache(maxsize=64)
-def _layout(sizes: tuple[int, ...]) -> tuple[np.ndarray, tuple[int, ...], np.ndarray]:
+def layout_of(sizes: tuple[int, ...]) -> tuple[np.ndarray, tuple[int, ...], np.ndarray]:
     """`PolygonBatch`'s starts, edges and sizes for polygons of `sizes` vertices."""
     sizes_array = np.array(sizes, np.intp)
     starts = np.zeros(len(sizes) + 1, np.intp)
     np.cumsum(sizes_array, out=starts[1:])
     return starts, tuple(starts.tolist()), sizes_array
+
+
+_layout = functools.lru_cache(maxsize=64)(layout_of)
 
 
 Bounds = tuple[float, float, float, float]
@@ -215,13 +217,17 @@ class ProjectedBatch:
         found = self._clipped.get(i)
         return found[1] if found is not None else self._fixed[self._edges[i]:self._edges[i + 1]]
 
-    def leading(self, count: int, size: int, first: int = 0) -> np.ndarray:
-        """The outlines (m, size, 2) of the longest run of the `count` polygons from `first` on that are
-        whole (not clipped) and have `size` vertices each."""
-        m, edges = 0, self._edges
-        while m < count and first + m not in self._clipped and edges[first + m + 1] - edges[first + m] == size:
-            m += 1
-        return self._outlines[edges[first]:edges[first] + m * size].reshape(m, size, 2)
+    def whole(self, count: int, size: int, first: int = 0) -> tuple[np.ndarray, list[int]]:
+        """The outlines (m, size, 2) of those of the `count` polygons from `first` on that are whole (not
+        clipped) and have `size` vertices each, and their positions among the `count`."""
+        edges, clipped = self._edges, self._clipped
+        ids = [k for k in range(count) if first + k not in clipped and edges[first + k + 1] - edges[first + k] == size]
+        if len(ids) == count and (count == 0 or edges[first + count] - edges[first] == count * size):
+            return self._outlines[edges[first]:edges[first + count]].reshape(count, size, 2), ids
+        if ids and edges[first + ids[-1] + 1] - edges[first] == (ids[-1] + 1) * size:  # one block, some clipped
+            block = self._outlines[edges[first]:edges[first + ids[-1] + 1]].reshape(ids[-1] + 1, size, 2)
+            return block[ids], ids
+        return np.concatenate([self.pixels(first + k)[None] for k in ids]) if ids else np.empty((0, size, 2)), ids
 
 
 _NO_FIXED = np.empty((0, 2), np.int32)
@@ -270,9 +276,12 @@ def _clip_rect_rows(xy: list[list[float]], lo: list[float], hi: list[float]) -> 
     for axis, bound, low in ((0, lo[0], True), (0, hi[0], False), (1, lo[1], True), (1, hi[1], False)):
         if not xy:
             return xy
-        d = [p[axis] - bound for p in xy] if low else [-(p[axis] - bound) for p in xy]
-        if min(d) < 0:
-            xy = _cut(xy, d)
+        v = [p[axis] for p in xy]
+        if low:  # some d = v - bound < 0, that is some v < bound (finite floats: the difference has the sign)
+            if min(v) < bound:
+                xy = _cut(xy, [c - bound for c in v])
+        elif max(v) > bound:
+            xy = _cut(xy, [-(c - bound) for c in v])
     return xy
 
 
@@ -321,6 +330,17 @@ def _pixel_map(camera: PinholeCamera) -> tuple[np.ndarray, np.ndarray, list[floa
     """(fx, fy), (cx, cy) and the guard box as Python lists, per camera."""
     lo, hi = guard_box(camera)
     return np.array([camera.fx, camera.fy]), np.array([camera.cx, camera.cy]), lo.tolist(), hi.tolist()
+
+
+@functools.lru_cache(maxsize=16)
+def _spans_map(camera: PinholeCamera) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """For polygons' normalised bounds (x0, y0, x1, y1): the signs and limits that test them against the
+    guard box (signs * bounds < limits: x0 < lo[0], y0 < lo[1], x1 > hi[0], y1 > hi[1]; multiplying by -1 is
+    exact), and the scale and offset that make them pixels (fx * x + cx, ...)."""
+    lo, hi = guard_box(camera)
+    fx, fy, cx, cy = camera.fx, camera.fy, camera.cx, camera.cy
+    return (np.array([1.0, 1.0, -1.0, -1.0]), np.array([lo[0], lo[1], -hi[0], -hi[1]]), np.array([fx, fy, fx, fy]),
+            np.array([cx, cy, cx, cy]))
 
 
 def _pieces(xy: np.ndarray, d: np.ndarray, step: float) -> np.ndarray:
@@ -381,18 +401,30 @@ def _pixels(xy: np.ndarray, camera: PinholeCamera) -> np.ndarray:
     return out
 
 
-def _wholly_beyond(pc: np.ndarray, batch: PolygonBatch, lo: Sequence[float], hi: Sequence[float]) -> np.ndarray:
-    """Per polygon (bool): every vertex (camera coordinates, behind the camera too) lies beyond one of the
-    planes through the camera centre x = lo[0] z, x = hi[0] z, y = lo[1] z, y = hi[1] z, so that every point
-    of the polygon in front of the camera has x / z < lo[0], or > hi[0], ... (a polygon's points are
-    convex combinations of its vertices)."""
-    x, y, z = pc[:, 0], pc[:, 1], pc[:, 2]
-    firsts = batch.starts[:-1]
-    out = np.logical_and.reduceat(x < lo[0] * z, firsts)
-    out |= np.logical_and.reduceat(x > hi[0] * z, firsts)
-    out |= np.logical_and.reduceat(y < lo[1] * z, firsts)
-    out |= np.logical_and.reduceat(y > hi[1] * z, firsts)
-    return out
+@functools.lru_cache(maxsize=16)
+def _planes(camera: PinholeCamera, margin_px: float) -> np.ndarray:
+    """(3, 8) the normals (camera frame) of the planes through the camera centre past which a point lies
+    beyond the guard band with `_PAST_GUARD_PX` to spare (columns 0-3), or more than `margin_px` off the image
+    (columns 4-7): a point p is past plane k when p . normal_k > 0 (x < lo[0] z, x > hi[0] z, y < lo[1] z,
+    y > hi[1] z)."""
+    _, _, lo, hi = _pixel_map(camera)
+    past = (_PAST_GUARD_PX / camera.fx, _PAST_GUARD_PX / camera.fy)
+    guard = ([lo[0] - past[0], lo[1] - past[1]], [hi[0] + past[0], hi[1] + past[1]])
+    boxes = [guard, _off_image_box(camera, margin_px)]
+    columns = []
+    for low, high in boxes:
+        columns += [[-1.0, 0.0, low[0]], [1.0, 0.0, -high[0]], [0.0, -1.0, low[1]], [0.0, 1.0, -high[1]]]
+    return np.array(columns).T
+
+
+def _wholly_beyond(pc: np.ndarray, batch: PolygonBatch, planes: np.ndarray) -> np.ndarray:
+    """(polygons, boxes) bool: every vertex of the polygon (camera coordinates, behind the camera too) lies
+    past one of the four planes of a box of `_planes`, so that every point of the polygon in front of the
+    camera has x / z < lo[0], or > hi[0], ... (a polygon's points are convex combinations of its vertices).
+    The signs come from one matrix product, whose rounding can only tip a vertex that lies on a plane to
+    the nanometre: the boxes have room to spare for that."""
+    past = np.logical_and.reduceat((pc @ planes) > 0.0, batch.starts[:-1], axis=0)
+    return past.reshape(len(past), -1, 4).any(axis=2)
 
 
 def _off_image_box(camera: PinholeCamera, margin_px: float) -> tuple[list[float], list[float]]:
@@ -436,8 +468,9 @@ def project_batch(pose: np.ndarray, camera: PinholeCamera, batch: PolygonBatch, 
         in_front = pc[:, 2] >= NEAR
         if n:
             low, high = np.minimum.reduceat(xy[:end], firsts, axis=0), np.maximum.reduceat(xy[:end], firsts, axis=0)
-            lo, hi = guard_box(camera)
-            outside = (low < lo).any(axis=1) | (high > hi).any(axis=1)  # some vertex beyond the guard band
+            spans = np.concatenate((low, high), axis=1)
+            signs, limits, scale, offset = _spans_map(camera)
+            outside = (spans * signs < limits).any(axis=1)  # some vertex beyond the guard band (low < lo, high > hi)
             clipped = outside | ~np.logical_and.reduceat(in_front[:end], firsts)
         else:
             clipped = np.zeros(0, bool)
@@ -450,7 +483,7 @@ def project_batch(pose: np.ndarray, camera: PinholeCamera, batch: PolygonBatch, 
         if not distorted and n and camera.fx > 0 and camera.fy > 0:
             # cx + fx * x is monotonic in x (fx > 0; IEEE rounding is monotonic): the bounds of the
             # pixels are the pixels of the bounds
-            corners = np.concatenate((low * focal + centre, high * focal + centre), axis=1)
+            corners = spans * scale + offset  # (low * focal + centre, high * focal + centre)
         elif not clipped.all():
             corners = np.concatenate((np.minimum.reduceat(outlines, starts[:-1], axis=0),
                                       np.maximum.reduceat(outlines, starts[:-1], axis=0)), axis=1)
@@ -464,19 +497,21 @@ def project_batch(pose: np.ndarray, camera: PinholeCamera, batch: PolygonBatch, 
         if wanted is not None:
             todo &= wanted
         if todo.any() and camera.fx > 0 and camera.fy > 0:
-            _, _, lo, hi = _pixel_map(camera)
-            past = (_PAST_GUARD_PX / camera.fx, _PAST_GUARD_PX / camera.fy)
-            todo &= ~_wholly_beyond(pc[:end], batch, [lo[0] - past[0], lo[1] - past[1]],
-                                    [hi[0] + past[0], hi[1] + past[1]])  # nothing left inside the guard band
-        if deferrable is not None and not distorted and camera.fx > 0 and camera.fy > 0:
-            later = todo & deferrable
-            if later.any():
-                later &= _wholly_beyond(pc[:end], batch, *_off_image_box(camera, margin_px))
-                todo &= ~later
-                deferred = frozenset(np.flatnonzero(later).tolist())
+            beyond = _wholly_beyond(pc[:end], batch, _planes(camera, margin_px))
+            todo &= ~beyond[:, 0]  # nothing left inside the guard band
+            if deferrable is not None and not distorted:
+                later = todo & deferrable & beyond[:, 1]
+                if later.any():
+                    todo &= ~later
+                    deferred = frozenset(np.flatnonzero(later).tolist())
         done, ids, found = _clip_alone(batch, pc[:end], np.flatnonzero(todo).tolist(), camera, step_px)
         corners[ids] = found
-        done = {**dict.fromkeys(np.flatnonzero(clipped).tolist(), (_EMPTY, _NO_FIXED)), **done}
-    bounds: list[Bounds | None] = [None if x0 != x0 else (x0, y0, x1, y1) for x0, y0, x1, y1 in corners.tolist()]
+        empty = [i for i in np.flatnonzero(clipped).tolist() if i not in done]
+        done = {**dict.fromkeys(empty, (_EMPTY, _NO_FIXED)), **done}
+    else:
+        empty = []
+    bounds: list[Bounds | None] = list(map(tuple, corners.tolist()))  # type: ignore[arg-type]
+    for i in empty:  # the clipped polygons of which nothing is left: NaN corners
+        bounds[i] = None
     return ProjectedBatch(vertices, in_front, outlines, fixed, edges, bounds, corners, done, deferred,
                           (batch, pc[:end], camera, step_px) if deferred else None)

@@ -172,16 +172,23 @@ class RenderCache:
 
 def _items(cell: WorkCell, layer: StaticLayer, pose: np.ndarray, camera: PinholeCamera, shading: bool) -> _Frame:
     """The frame's items in painting order, with the objects' draws (made once per object and layer)."""
-    known = layer.objects
-    found = [known.get(o) for o in cell.objects]
-    missing = [k for k, draw in enumerate(found) if draw is None]
-    if missing:
-        if len(known) + len(missing) > _OBJECT_MEMORY:
-            known.clear()
-        new = [cell.objects[k] for k in missing]
-        for k, obj, draw in zip(missing, new, object_draws(pose, camera, new, shading), strict=True):
-            known[obj] = found[k] = draw
-    draws = cast(list[ObjectDraw], found)
+    made = layer.made
+    if made is not None and made[0] is cell.objects:  # the objects the layer was made with: no look-ups
+        draws = made[1]
+    else:
+        known = layer.objects
+        if made is not None:
+            layer.made = None
+            known.update(zip(made[0], made[1], strict=True))
+        found = [known.get(o) for o in cell.objects]
+        missing = [k for k, draw in enumerate(found) if draw is None]
+        if missing:
+            if len(known) + len(missing) > _OBJECT_MEMORY:
+                known.clear()
+            new = [cell.objects[k] for k in missing]
+            for k, obj, draw in zip(missing, new, object_draws(pose, camera, new, shading), strict=True):
+                known[obj] = found[k] = draw
+        draws = cast(list[ObjectDraw], found)
     nb = len(layer.box_ops)
     distances = layer.box_distance + [d.distance for d in draws]
     order = sorted(range(len(distances)), key=distances.__getitem__, reverse=True)
@@ -202,20 +209,18 @@ def _paint_from(base: np.ndarray, frame: _Frame, start: int,
 
 def _paint_range(image: np.ndarray, frame: _Frame, start: int, stop: int,
                  drawn: list[Bounds | LazyBounds]) -> None:
+    """Paint the items from `start` to `stop`: an object's ops (noting its bounds), or a box again where an
+    object painted before it overlaps it (no ops: a redraw paints nothing)."""
+    keys, layer, draws = frame.keys, frame.layer, frame.draws
     for pos in range(start, stop):
-        _paint_item(image, frame, pos, drawn)
-
-
-def _paint_item(image: np.ndarray, frame: _Frame, pos: int, drawn: list[Bounds | LazyBounds]) -> None:
-    """Paint the item at `pos`: an object's ops (noting its bounds), or a box again where an object
-    painted before it overlaps it."""
-    key = frame.keys[pos]
-    if isinstance(key, int):
-        ops = frame.layer.box_ops[key]
-        if ops and drawn and frame.layer.box_bounds.overlaps(key, drawn):  # no ops: a redraw paints nothing
-            fill_fixed(image, ops)
-        return
-    draw = frame.draws[pos]
-    fill_fixed(image, draw.ops)
-    if draw.bbox is not None:
-        drawn.append(draw.bbox)
+        key = keys[pos]
+        if isinstance(key, int):
+            ops = layer.box_ops[key]
+            if ops and drawn and layer.box_bounds.overlaps(key, drawn):
+                fill_fixed(image, ops)
+            continue
+        draw = draws[pos]
+        if draw.ops:
+            fill_fixed(image, draw.ops)
+        if draw.bbox is not None:
+            drawn.append(draw.bbox)
