@@ -91,6 +91,10 @@ def run(seeds: int = 20, realtime_seconds: float = 2.0, verbose: bool = True,
         if realtime_seconds <= 0:
             return figures
         rt = run_realtime(realtime_seconds, directory)
+        stops = [f for f in rt.faults if f.device != "bench/clock"]
+        if verbose and stops:  # the period limit ends it; anything else is why its figures are short
+            print(f"bench_run: real time stopped at period {rt.periods}: {stops[0].device}: {stops[0].cause}",
+                  file=sys.stderr)
     stats = rt.clock_stats
     return {
         **figures,

@@ -65,21 +65,21 @@ class EmulatedPlant(Plant):
 
     def connect(self, *, realtime: bool, faults: Any = None) -> ArmDriver:
         """Start the emulated arm behind its transport (lockstep or real time) and open its driver. On the
-        wall clock each camera then renders in its own thread at `REALTIME_FPS` (the newest frame is
+        wall clock each camera first starts: it renders in its own thread at `REALTIME_FPS` (the newest frame is
         read, as from a physical camera's grabber), rendered in a child process (./render_process.py), so
         that rendering never delays a control period, not even for the interpreter lock; lockstep renders
         in the period, when a frame is read."""
-        self.arm, driver = self.stack.enter_context(emulated_arm(
-            self.bench.driver, mode="realtime" if realtime else "lockstep", period_s=self.bench.period_s,
-            faults=faults))
-        self.driver = driver
-        if realtime:
+        if realtime:  # the cameras first: a child interpreter's start is host silence to an enabled arm's watchdog
             self.render_process = self.stack.enter_context(RenderProcess(self.render_specs))
             for name, synthetic in self.synthetic.items():
                 synthetic.renderer = self.render_process.renderer(name, self.scene, self.camera_poses[name])
             for faulty in self.faulty.values():
                 faulty.camera = self.stack.enter_context(LatestFrameCamera(faulty.camera, pace_fps=REALTIME_FPS))
                 faulty.camera.read()  # its first frame before the loop starts, as a physical camera's
+        self.arm, driver = self.stack.enter_context(emulated_arm(
+            self.bench.driver, mode="realtime" if realtime else "lockstep", period_s=self.bench.period_s,
+            faults=faults))
+        self.driver = driver
         return driver
 
     @property
