@@ -223,7 +223,8 @@ def test_ctrl_c_stops_the_arm_and_exits_130(tmp_path: Path) -> None:
     bench, twin = bench_pair(tmp_path, "pulse_card_5dof.toml")
     out = tmp_path / "out.toml"
     proc = subprocess.Popen([sys.executable, "-m", "hil", "calibrate", "hand-eye", "--bench", str(bench), "--twin",
-                             str(twin), "--out", str(out), "--recording", str(tmp_path / "cut.mcap")],
+                             str(twin), "--out", str(out), "--recording", str(tmp_path / "cut.mcap"),
+                             "--speed", "0.05"],  # slow moves: the signal lands mid-procedure, not after it
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     assert proc.stderr is not None
     lines = []
