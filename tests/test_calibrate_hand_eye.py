@@ -225,7 +225,9 @@ def test_ctrl_c_stops_the_arm_and_exits_130(tmp_path: Path) -> None:
     proc = subprocess.Popen([sys.executable, "-m", "hil", "calibrate", "hand-eye", "--bench", str(bench), "--twin",
                              str(twin), "--out", str(out), "--recording", str(tmp_path / "cut.mcap"),
                              "--speed", "0.05"],  # slow moves: the signal lands mid-procedure, not after it
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            # a terminal's Ctrl-C: SIGINT as a shell leaves it, whatever this process inherited
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     assert proc.stderr is not None
     lines = []
     for line in proc.stderr:
