@@ -64,11 +64,12 @@ class EmulatedPlant(Plant):
         self._judged = 0
 
     def connect(self, *, realtime: bool, faults: Any = None) -> ArmDriver:
-        """Start the emulated arm behind its transport (lockstep or real time) and open its driver. On the
-        wall clock each camera first starts: it renders in its own thread at `REALTIME_FPS` (the newest frame is
-        read, as from a physical camera's grabber), rendered in a child process (./render_process.py), so
-        that rendering never delays a control period, not even for the interpreter lock; lockstep renders
-        in the period, when a frame is read."""
+        """Start the emulated arm behind its transport (lockstep or real time) and open its driver.
+
+        On the wall clock the cameras start first, before the arm is enabled: each is read by its own grabber
+        thread at `REALTIME_FPS` (the newest frame, as from a physical camera) and rendered in a child process
+        (./render_process.py), so that rendering never delays a control period, not even for the interpreter
+        lock. Lockstep renders in the period, when a frame is read."""
         if realtime:  # the cameras first: a child interpreter's start is host silence to an enabled arm's watchdog
             self.render_process = self.stack.enter_context(RenderProcess(self.render_specs))
             for name, synthetic in self.synthetic.items():

@@ -11,9 +11,10 @@ vision worker, the recorder and any native thread (OpenCV's), goes back to the n
 renders, detects or encodes, and one of those workers moves the bytes of a pty. At 100 Hz on this 2-core
 machine that stalled the device exchange by 2-7 ms one period in 20, and overran 9 periods in 6,000;
 with the workers on the normal scheduler (and the emulated cameras rendering in their own process,
-hil/emulated/render_process.py), none in 6,000. The kernel's real-time throttling (by default 95 % of
-each second) keeps a runaway loop from locking the machine. Without the permission (no root, no
-CAP_SYS_NICE) or off Linux the run goes on at normal priority; the run's start line says which it got.
+hil/emulated/render_process.py), 3 in 9,000 (`hil bench bench_run`'s real-time part). The kernel's
+real-time throttling (by default 95 % of each second) keeps a runaway loop from locking the machine.
+Without the permission (no root, no CAP_SYS_NICE) or off Linux the run goes on at normal priority; the
+run's start line says which it got.
 The interpreter's switch interval is shortened for the run too (`switch_interval`), so that a thread
 holding the interpreter lets the woken control thread have it within 0.2 ms.
 """
