@@ -20,8 +20,10 @@ from control.kinematics import (
     ToolPose,
     TsaiGeometry,
     forward,
+    forward_shared,
     jacobian,
     link_frames,
+    link_matrices,
     rotation_log,
     solve_dls,
     solve_tsai,
@@ -120,6 +122,35 @@ def test_fk_matches_independent_product_tsai() -> None:
     for q in _random_q(rng, arm, 300):
         np.testing.assert_allclose(forward(arm, q), _tsai_oracle(q, 0.31, 0.27, 0.19, 0.07), atol=1e-14)
         np.testing.assert_allclose(forward(TSAI_5DOF, q), _tsai_oracle(q, G.d1, G.a1, G.a2, G.d2), atol=1e-14)
+
+
+@pytest.mark.parametrize("arm", ARMS, ids=lambda a: a.name)
+def test_fk_remembers_its_answers_without_sharing_them(arm: DHArm) -> None:
+    """A repeated joint vector gets the first answer's bits, in a new writable array; past FK_MEMO_SIZE
+    joint vectors (the memo starts again) every answer is still the plain product's."""
+    rng = np.random.default_rng(3)
+    qs = list(_random_q(rng, arm, 40))
+    for q in qs + qs[::-1] + qs:
+        a = link_matrices(arm, q)
+        plain = a[0]
+        for i in range(1, arm.n):
+            plain = plain @ a[i]
+        t = forward(arm, q)
+        assert t.tobytes() == plain.tobytes() and t.flags.writeable
+        t[:] = 0.0  # the caller's to keep: the next answer is not touched
+        assert forward(arm, q.copy()).tobytes() == plain.tobytes()
+        assert not forward_shared(arm, q).flags.writeable
+
+
+def test_tool_pose_is_the_fk_matrix_read_as_arrays() -> None:
+    rng = np.random.default_rng(4)
+    for q in _random_q(rng, TSAI_5DOF, 200):
+        t = forward(TSAI_5DOF, q)
+        approach = t[:3, 2]
+        pitch = math.atan2(approach[2], approach[0] * math.cos(q[0]) + approach[1] * math.sin(q[0]))
+        plain = ToolPose(float(t[0, 3]), float(t[1, 3]), float(t[2, 3]), wrap_angle(math.atan2(t[1, 0], t[0, 0])),
+                         pitch)
+        assert tool_pose(TSAI_5DOF, q) == plain
 
 
 def test_fk_matches_independent_product_ra605() -> None:

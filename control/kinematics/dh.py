@@ -10,7 +10,10 @@ frame i-1. All joints are revolute. Metres and radians.
 
 Speed: A_i is linear in (cos, sin) of its angle, A_i = c_i P_i + s_i Q_i + K_i with
 P, Q, K constant per arm. They are precomputed once per arm, so one forward pass is a
-few array operations and n small matrix products.
+few array operations and n small matrix products. An arm also remembers its last few
+`forward` results by joint vector (`FK_MEMO_SIZE`): a control period asks for the pose at the
+same joints several times (the controller at the planned joints, the bench at the true ones,
+the camera renderer again at those), and a repeat is a copy of the first answer.
 """
 
 from __future__ import annotations
@@ -23,6 +26,9 @@ from numpy.typing import ArrayLike
 
 _EYE4 = np.eye(4)
 _EYE4.setflags(write=False)
+
+FK_MEMO_SIZE = 16
+"""How many `forward` results (by joint vector) an arm keeps; when full it starts again empty."""
 
 
 @dataclass(frozen=True)
@@ -70,6 +76,7 @@ class DHArm:
     _lower: np.ndarray = field(init=False, repr=False)
     _upper: np.ndarray = field(init=False, repr=False)
     _tool_is_identity: bool = field(init=False, repr=False)
+    _fk_memo: dict[bytes, np.ndarray] = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         if not self.links:
@@ -91,6 +98,7 @@ class DHArm:
         object.__setattr__(self, "links", links)
         object.__setattr__(self, "tool", tool)
         object.__setattr__(self, "_tool_is_identity", bool(np.array_equal(tool, _EYE4)))
+        object.__setattr__(self, "_fk_memo", {})
         for key, value in arrays.items():
             value.setflags(write=False)
             object.__setattr__(self, key, value)
@@ -125,19 +133,39 @@ def _joint_vector(arm: DHArm, q: ArrayLike) -> np.ndarray:
 
 def link_matrices(arm: DHArm, q: ArrayLike) -> np.ndarray:
     """The n link transforms A_i(q_i), shape (n, 4, 4)."""
-    theta = _joint_vector(arm, q) + arm._offset
+    return _link_matrices(arm, _joint_vector(arm, q))
+
+
+def _link_matrices(arm: DHArm, q: np.ndarray) -> np.ndarray:
+    theta = q + arm._offset
     c = np.cos(theta)[:, None, None]
     s = np.sin(theta)[:, None, None]
     return c * arm._p + s * arm._q + arm._k
 
 
 def forward(arm: DHArm, q: ArrayLike) -> np.ndarray:
-    """Base-to-tool transform A_1 ... A_n @ tool (4x4) at joint angles q."""
-    a = link_matrices(arm, q)
-    t = a[0]
-    for i in range(1, arm.n):
-        t = t @ a[i]
-    return t if arm._tool_is_identity else t @ arm.tool
+    """Base-to-tool transform A_1 ... A_n @ tool (4x4) at joint angles q (a new array each call)."""
+    return forward_shared(arm, q).copy()
+
+
+def forward_shared(arm: DHArm, q: ArrayLike) -> np.ndarray:
+    """`forward`, read-only and possibly the array an earlier call returned: for a caller that only reads it."""
+    q = _joint_vector(arm, q)
+    key = q.tobytes()  # the same bytes are the same angles: the same products, to the bit
+    memo = arm._fk_memo
+    t = memo.get(key)
+    if t is None:
+        a = _link_matrices(arm, q)
+        t = a[0]
+        for i in range(1, len(a)):
+            t = t @ a[i]
+        if not arm._tool_is_identity:
+            t = t @ arm.tool
+        t.setflags(write=False)
+        if len(memo) >= FK_MEMO_SIZE:
+            memo.clear()  # not an LRU: one dict operation at a time, safe for a caller in another thread
+        memo[key] = t
+    return t
 
 
 def link_frames(arm: DHArm, q: ArrayLike) -> np.ndarray:

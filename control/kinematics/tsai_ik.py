@@ -43,7 +43,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from control.kinematics.arms import TsaiGeometry, tsai_arm
-from control.kinematics.dh import DHArm, forward
+from control.kinematics.dh import DHArm, forward_shared
 from control.kinematics.rotations import wrap_angle
 
 ELBOW_UP = 1
@@ -106,18 +106,19 @@ def tool_pose(arm_or_geometry: DHArm | TsaiGeometry, q: ArrayLike) -> ToolPose:
     """The ToolPose of a Tsai-type 5-DOF arm at joint angles q, from forward kinematics."""
     arm = _arm_of(arm_or_geometry) if isinstance(arm_or_geometry, TsaiGeometry) else arm_or_geometry
     q = np.asarray(q, dtype=float)
-    t = forward(arm, q)
-    approach = t[:3, 2]
+    (r0, r1, r2, _r3) = forward_shared(arm, q).tolist()  # the numbers as floats: the same arithmetic
     c1, s1 = math.cos(q[0]), math.sin(q[0])
-    pitch = math.atan2(approach[2], approach[0] * c1 + approach[1] * s1)
-    yaw = wrap_angle(math.atan2(t[1, 0], t[0, 0]))
-    return ToolPose(float(t[0, 3]), float(t[1, 3]), float(t[2, 3]), yaw, pitch)
+    pitch = math.atan2(r2[2], r0[2] * c1 + r1[2] * s1)  # the approach axis, column 2
+    yaw = wrap_angle(math.atan2(r1[0], r0[0]))
+    return ToolPose(r0[3], r1[3], r2[3], yaw, pitch)
 
 
 def _fit_limits(value: float, lower: float, upper: float, near: float | None) -> float | None:
     """value, value - 2pi or value + 2pi inside [lower, upper] (closest to near); one outside by at most
     `LIMIT_TOLERANCE` is put on the limit (the pose then misses by as little); else None."""
     turns = (value, value - 2.0 * math.pi, value + 2.0 * math.pi)
+    if lower <= value <= upper and not lower <= turns[1] <= upper and not lower <= turns[2] <= upper:
+        return value  # the one candidate (the common case, without the lists below)
     candidates = [v for v in turns if lower <= v <= upper]
     if not candidates:
         candidates = [min(max(v, lower), upper) for v in turns
@@ -159,7 +160,7 @@ def solve_tsai(
     if qc is not None and qc.shape != (5,):
         raise ValueError(f"q_current must have 5 joint angles, got shape {qc.shape}")
     values = (pose.x, pose.y, pose.z, pose.yaw, pose.pitch)
-    if not all(math.isfinite(v) for v in values):
+    if not all(map(math.isfinite, values)):
         return IKResult(False, None, f"invalid pose: non-finite value in {pose}")
     if abs(wrap_angle(pose.pitch - PITCH_DOWN)) > _PITCH_TOL:
         return IKResult(
@@ -196,18 +197,19 @@ def solve_tsai(
     q4 = PITCH_DOWN - q2 - q3
     q5 = q1 - pose.yaw
 
-    q = np.empty(5)
+    q = []
     problems = []
+    near = (None,) * 5 if qc is None else qc.tolist()
     for i, value in enumerate((q1, q2, q3, q4, q5)):
         wrapped = wrap_angle(value)
-        fitted = _fit_limits(wrapped, g.lower[i], g.upper[i], None if qc is None else float(qc[i]))
+        fitted = _fit_limits(wrapped, g.lower[i], g.upper[i], near[i])
         if fitted is None:
             problems.append(
                 f"joint '{g.joint_names[i]}' would need {wrapped * _DEG:.1f} deg, outside its limits "
                 f"[{g.lower[i] * _DEG:.1f}, {g.upper[i] * _DEG:.1f}] deg"
             )
         else:
-            q[i] = fitted
+            q.append(fitted)
     if problems:
         return IKResult(False, None, f"out of joint limits ({branch}): " + "; ".join(problems))
-    return IKResult(True, q, "")
+    return IKResult(True, np.array(q), "")

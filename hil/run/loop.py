@@ -92,6 +92,7 @@ class BenchLoop:
         self.target_detector = parts.target_detector
         # known when the plant places the camera itself; else solved by the table calibration
         self.overhead_pose: np.ndarray | None = self.plant.overhead_pose
+        self._camera_at: tuple[bytes, GripperCameraMount, np.ndarray] | None = None  # see _camera_pose_at
         self.plant.set_gripper_camera_pose(self.gripper_pose)
         self.state: JointState = self.driver.read()
         self.jaw_target = self.state.gripper if self.state.gripper is not None else 0.0
@@ -102,7 +103,18 @@ class BenchLoop:
 
     def gripper_pose(self) -> np.ndarray:
         """The gripper camera's world pose from FK of the TRUE joint angles and its true mount."""
-        return self.true_mount.camera_pose(forward(self.arm.dh, self.plant.true_joints(self.state)))
+        return self._camera_pose_at(forward(self.arm.dh, self.plant.true_joints(self.state))).copy()
+
+    def _camera_pose_at(self, tool: np.ndarray) -> np.ndarray:
+        """The true mount's camera pose for a tool pose (read-only), kept for the tool pose it was computed
+        at: the period's frames and the renderer's reads until the arm moves ask for the same (from any
+        thread)."""
+        key, mount, known = tool.tobytes(), self.true_mount, self._camera_at
+        if known is None or known[0] != key or known[1] is not mount:
+            camera = mount.camera_pose(tool)
+            camera.setflags(write=False)
+            known = self._camera_at = (key, mount, camera)
+        return known[2]
 
     def log(self, level: str, source: str, message: str) -> None:
         """An /events entry stamped with the current period."""
@@ -141,7 +153,7 @@ class BenchLoop:
         true = forward(self.arm.dh, self.plant.true_joints(self.state))
         self.plant.advance(true)
         t3 = now()
-        frames = [("world", "tool", true), ("world", "camera_gripper", self.true_mount.camera_pose(true))]
+        frames = [("world", "tool", true), ("world", "camera_gripper", self._camera_pose_at(true))]
         if self.overhead_pose is not None:
             frames.append(("world", "camera_overhead", self.overhead_pose))
         self.telemetry.period(q_target, q_cmd, self.state, self.jaw_target, frames)

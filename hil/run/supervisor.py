@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from control.joint_safety import clamp_to_limits, limit_step
-from control.kinematics import DHArm, tool_pose
+from control.kinematics import DHArm, forward_shared
 from drivers.errors import BenchFault
 
 BLACK_LEVEL = 8
@@ -49,11 +49,11 @@ class Supervisor:
         the arm to a fraction of `max_step`.
         """
         clamped, violations = clamp_to_limits(q_target, self.lower, self.upper, self.names)
-        worst = [v for v in violations if abs(v.value - v.limit) > self.limit_tolerance]
+        worst = [v for v in violations if abs(v.value - v.limit) > self.limit_tolerance] if violations else None
         if worst:
             raise SafetyStop("supervisor/joint_limits", f"target outside the joint limits: {worst[0]}")
         q_cmd, limited = limit_step(clamped, q_planned, self.max_step)
-        z = tool_pose(self.arm, q_cmd).position[2]
+        z = float(forward_shared(self.arm, q_cmd)[2, 3])  # the tool point's height (tool_pose's z, without its angles)
         if z < -self.table_margin:
             raise SafetyStop("supervisor/workspace",
                              f"tool point {z * 1e3:.1f} mm is below the table plane "
