@@ -12,11 +12,15 @@ tool moves less far along the path it was asked to follow.
 
 from __future__ import annotations
 
+import math
+import operator
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
+
+from control.scalar_math import clip_floats
 
 __all__ = ["LimitViolation", "clamp_to_limits", "limit_step"]
 
@@ -37,16 +41,19 @@ class LimitViolation:
         return f"{label}: target {self.value:.6g} {rel} limit {self.limit:.6g}"
 
 
-def _joint_vector(name: str, value: object, n: int | None = None) -> np.ndarray:
+def _joint_vector(name: str, value: object, n: int | None = None) -> tuple[np.ndarray, list[float]]:
+    """The checked joint vector, and its values as floats (a few joints cost less as floats than as arrays,
+    with the same rounding: control/scalar_math.py)."""
     arr = np.asarray(value, dtype=float)
     if arr.ndim != 1:
         raise ValueError(f"{name} must be a 1-D joint vector, got shape {arr.shape}")
     if n is not None and arr.shape[0] != n:
         raise ValueError(f"{name} has {arr.shape[0]} joints, expected {n}")
-    if not np.isfinite(arr).all():
+    values: list[float] = arr.tolist()
+    if not all(map(math.isfinite, values)):
         bad = np.flatnonzero(~np.isfinite(arr))
         raise ValueError(f"{name} is not finite at joint(s) {bad.tolist()}: {arr[bad].tolist()}")
-    return arr
+    return arr, values
 
 
 def clamp_to_limits(q: np.ndarray, lower: np.ndarray, upper: np.ndarray,
@@ -56,22 +63,24 @@ def clamp_to_limits(q: np.ndarray, lower: np.ndarray, upper: np.ndarray,
     All vectors have the same length; lower <= upper; `names` (optional) labels the joints in the
     violations. Raises ValueError on non-finite values or inconsistent shapes.
     """
-    qv = _joint_vector("q", q)
+    qv, qs = _joint_vector("q", q)
     n = qv.shape[0]
-    lo = _joint_vector("lower", lower, n)
-    hi = _joint_vector("upper", upper, n)
-    if (lo > hi).any():
+    lo, los = _joint_vector("lower", lower, n)
+    hi, his = _joint_vector("upper", upper, n)
+    if any(map(operator.gt, los, his)):
         raise ValueError(f"lower > upper at joint(s) {np.flatnonzero(lo > hi).tolist()}")
     if names is not None and len(names) != n:
         raise ValueError(f"names has {len(names)} entries, expected {n}")
     violations: list[LimitViolation] = []
-    for i in range(n):
-        name = names[i] if names is not None else None
-        if qv[i] < lo[i]:
-            violations.append(LimitViolation(i, name, float(qv[i]), float(lo[i]), "lower"))
-        elif qv[i] > hi[i]:
-            violations.append(LimitViolation(i, name, float(qv[i]), float(hi[i]), "upper"))
-    return np.clip(qv, lo, hi), violations
+    if all(map(operator.le, los, qs)) and all(map(operator.le, qs, his)) and 0.0 not in los and 0.0 not in his:
+        return qv.copy(), violations  # every joint inside limits that are not zero: np.clip gives q itself
+    for i, (value, a, b) in enumerate(zip(qs, los, his, strict=True)):
+        if value < a:
+            violations.append(LimitViolation(i, names[i] if names is not None else None, value, a, "lower"))
+        elif value > b:
+            violations.append(LimitViolation(i, names[i] if names is not None else None, value, b, "upper"))
+    clipped = clip_floats(qs, los, his)
+    return (np.clip(qv, lo, hi) if clipped is None else np.array(clipped)), violations
 
 
 def limit_step(q_target: np.ndarray, q_current: np.ndarray, max_step: float | np.ndarray) -> tuple[np.ndarray, bool]:
@@ -81,18 +90,24 @@ def limit_step(q_target: np.ndarray, q_current: np.ndarray, max_step: float | np
     by one factor so that the most constrained joint lands exactly on its bound and the direction
     is kept (see the module docstring). Returns the new target and whether it was limited.
     """
-    qt = _joint_vector("q_target", q_target)
+    qt, targets = _joint_vector("q_target", q_target)
     n = qt.shape[0]
-    qc = _joint_vector("q_current", q_current, n)
-    bound = np.asarray(max_step, dtype=float)
-    if bound.ndim == 0:
-        bound = np.full(n, float(bound))
-    if bound.shape != (n,):
-        raise ValueError(f"max_step must be a scalar or have {n} entries, got shape {bound.shape}")
-    if np.isnan(bound).any() or (bound <= 0.0).any():
-        raise ValueError(f"max_step must be positive (or +inf), got {bound.tolist()}")
-    step = qt - qc
-    ratio = float(np.max(np.abs(step) / bound)) if n else 0.0
+    _qc, currents = _joint_vector("q_current", q_current, n)
+    if type(max_step) is float:  # the usual bound, one for every joint: what np.full(n, max_step) holds
+        bounds: list[float] = [max_step] * n
+    else:
+        bound = np.asarray(max_step, dtype=float)
+        bounds = [float(bound)] * n if bound.ndim == 0 else bound.tolist()
+        if bound.ndim != 0 and bound.shape != (n,):
+            raise ValueError(f"max_step must be a scalar or have {n} entries, got shape {bound.shape}")
+    if not all(b > 0.0 for b in bounds):  # NaN is not > 0 either
+        raise ValueError(f"max_step must be positive (or +inf), got {bounds}")
+    # the array operations on floats (control/scalar_math.py): step, |step| / bound, its max, the scaled step
+    step = list(map(operator.sub, targets, currents))
+    ratios = list(map(operator.truediv, map(abs, step), bounds))
+    ratio = max(ratios) if n else 0.0
+    if math.isnan(sum(ratios)):  # np.max propagates a NaN (an infinite step over an infinite bound)
+        ratio = math.nan
     if ratio <= 1.0:
         return qt.copy(), False
-    return qc + step / ratio, True
+    return np.array([c + s / ratio for c, s in zip(currents, step, strict=True)]), True

@@ -22,6 +22,8 @@ from typing import Literal, overload
 
 import numpy as np
 
+from control.scalar_math import clip_float
+
 __all__ = [
     "TABLE_V_F1",
     "TABLE_V_F1_IDEAL",
@@ -107,6 +109,21 @@ def _as_magnitude(e: float | np.ndarray) -> np.ndarray:
     return arr
 
 
+def _scalar_magnitude(e: float) -> float:
+    """`_as_magnitude` of one float: the same checks and messages, without an array."""
+    if math.isnan(e):
+        raise ValueError("reactive function: error magnitude is NaN")
+    if e < 0.0:
+        raise ValueError(f"reactive function: error magnitude must be >= 0, got min {float(e)!r}")
+    return e
+
+
+def _rise_scalar(x: float) -> float:
+    """`_rise` of one float: numpy's sine (not math.sin, which may round differently), the same product."""
+    s = np.sin(0.5 * np.pi * x)
+    return float(s * s)
+
+
 def _rise(x: np.ndarray) -> np.ndarray:
     """(cos(pi (x - 1)) + 1) / 2 for x in [0, 1], written as sin^2(pi x / 2).
 
@@ -127,6 +144,11 @@ def ideal_s(e: float | np.ndarray, p: ReactiveParams) -> float | np.ndarray:
     `e` is an error magnitude (>= 0; NaN or negative raise ValueError); scalar in, float out,
     arrays element-wise. Only e_max and s_max are used: eq. 6 has no dead band.
     """
+    if isinstance(e, float):  # one error: the same operations on the float (see `_scalar_magnitude`)
+        x = _scalar_magnitude(e) / p.e_max
+        x = 1.0 if x > 1.0 else x  # np.minimum(x, 1.0), x not NaN
+        out = p.s_max * _rise_scalar(x)
+        return float(p.s_max if out > p.s_max else out)
     arr = _as_magnitude(e)
     x = np.minimum(arr / p.e_max, 1.0)
     out = np.minimum(p.s_max * _rise(x), p.s_max)
@@ -145,6 +167,16 @@ def hardware_aware_s(e: float | np.ndarray, p: ReactiveParams) -> float | np.nda
     Scalar in, float out; arrays element-wise.
     """
     p.check_hardware_aware()
+    if isinstance(e, float):  # one error: the branches of the np.where below, on the float
+        m = _scalar_magnitude(e)
+        if m <= p.epsilon:
+            return 0.0
+        if m <= p.e_min:
+            return float(p.s_min)
+        if m >= p.e_max:
+            return float(p.s_max)
+        x = clip_float((m - p.e_min) / (p.e_max - p.e_min), 0.0, 1.0)
+        return float(clip_float((p.s_max - p.s_min) * _rise_scalar(x) + p.s_min, p.s_min, p.s_max))
     arr = _as_magnitude(e)
     x = np.clip((arr - p.e_min) / (p.e_max - p.e_min), 0.0, 1.0)
     ramp = np.clip((p.s_max - p.s_min) * _rise(x) + p.s_min, p.s_min, p.s_max)
@@ -198,4 +230,6 @@ class ReactiveFunction:
 
     def converged(self, e: float) -> bool:
         """True when the error magnitude `e` is within the tolerance epsilon."""
+        if isinstance(e, float):
+            return _scalar_magnitude(e) <= self.params.epsilon
         return float(_as_magnitude(e)) <= self.params.epsilon

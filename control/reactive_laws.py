@@ -59,12 +59,24 @@ TABLE_V_THETA_REF = 0.0
 
 def _vector(name: str, value: object, sizes: tuple[int, ...]) -> np.ndarray:
     arr = np.asarray(value, dtype=float)
+    _checked_floats(name, arr, sizes)
+    return arr
+
+
+def _floats(name: str, value: object, sizes: tuple[int, ...]) -> list[float]:
+    """`_vector`'s checks, and its numbers as floats (a reactive step computes on these: a few numbers
+    cost less as floats than as arrays, and +, -, *, / round the same either way)."""
+    return _checked_floats(name, np.asarray(value, dtype=float), sizes)
+
+
+def _checked_floats(name: str, arr: np.ndarray, sizes: tuple[int, ...]) -> list[float]:
     if arr.ndim != 1 or arr.shape[0] not in sizes:
         want = " or ".join(f"({n},)" for n in sizes)
         raise ValueError(f"{name} must have shape {want}, got {arr.shape}")
-    if not np.isfinite(arr).all():
-        raise ValueError(f"{name} must be finite, got {arr.tolist()}")
-    return arr
+    values: list[float] = arr.tolist()
+    if not all(map(math.isfinite, values)):
+        raise ValueError(f"{name} must be finite, got {values}")
+    return values
 
 
 def _finite(name: str, value: float) -> float:
@@ -163,10 +175,15 @@ def pose_update(x_e: np.ndarray, theta_e: float, v: np.ndarray, omega: float, ts
     """
     x = _vector("x_e", x_e, (3,))
     vel = _vector("v", v, (3,))
+    dt = _time_step(ts)
+    return x + dt * vel, _finite("theta_e", theta_e) + dt * _finite("omega", omega)
+
+
+def _time_step(ts: float) -> float:
     dt = _finite("ts", ts)
     if dt <= 0.0:
         raise ValueError(f"ts must be positive, got {ts!r}")
-    return x + dt * vel, _finite("theta_e", theta_e) + dt * _finite("omega", omega)
+    return dt
 
 
 @dataclass(frozen=True)
@@ -183,10 +200,10 @@ class DesiredPose:
     pitch: float = -math.pi / 2
 
     @classmethod
-    def from_position(cls, x_d: np.ndarray, yaw: float, pitch: float = -math.pi / 2) -> DesiredPose:
+    def from_position(cls, x_d: np.ndarray | list[float], yaw: float, pitch: float = -math.pi / 2) -> DesiredPose:
         """From a position vector (3,) [m] and a yaw [rad]."""
-        p = _vector("x_d", x_d, (3,))
-        return cls(float(p[0]), float(p[1]), float(p[2]), float(yaw), float(pitch))
+        x, y, z = _floats("x_d", x_d, (3,))
+        return cls(x, y, z, float(yaw), float(pitch))
 
     def as_vector(self) -> np.ndarray:
         """P_d = [X_d, Y_d, Z_d, theta_d, theta_p], shape (5,)."""
@@ -239,10 +256,24 @@ def ibvs_step(x_ref: np.ndarray, x_obs: np.ndarray, theta_c: float, theta_ref: f
 def pbvs_step(x_t: np.ndarray, x_e: np.ndarray, theta_s: float, theta_e: float, f2: Speed, f3: Speed,
               ts: float, *, period: float, pitch: float = -math.pi / 2) -> ReactiveStep:
     """One position-based reactive step (eqs. 8-10) towards world target `x_t` (3,) [m]."""
-    e_w = _vector("x_t", x_t, (3,)) - _vector("x_e", x_e, (3,))
-    v, norm, speed = _direction_times_speed(e_w, f2)
+    # the operations and checks of pbvs_velocity, pose_update and DesiredPose.from_position, on the
+    # three coordinates as floats (control/scalar_math.py): one step every control period
+    (t0, t1, t2), (x0, x1, x2) = _floats("x_t", x_t, (3,)), _floats("x_e", x_e, (3,))
+    e_w = [t0 - x0, t1 - x1, t2 - x2]
+    norm = math.hypot(*e_w)
+    if norm == 0.0:
+        v, speed = [0.0, 0.0, 0.0], 0.0
+    else:
+        speed = float(f2(norm))
+        v = [(e_w[0] / norm) * speed, (e_w[1] / norm) * speed, (e_w[2] / norm) * speed]
     e_th = orientation_error_pbvs(theta_s, theta_e, period=period)
     omega = angular_velocity(e_th, f3)
-    x_d, theta_d = pose_update(x_e, theta_e, v, omega, ts)
+    if not all(map(math.isfinite, v)):
+        raise ValueError(f"v must be finite, got {v}")
+    dt = _time_step(ts)
+    x_d = [x0 + dt * v[0], x1 + dt * v[1], x2 + dt * v[2]]
+    theta_d = _finite("theta_e", theta_e) + dt * _finite("omega", omega)
+    if not all(map(math.isfinite, x_d)):
+        raise ValueError(f"x_d must be finite, got {x_d}")
     return ReactiveStep("pbvs", e_w, norm, speed, e_th, v, omega,
-                        DesiredPose.from_position(x_d, theta_d, pitch))
+                        DesiredPose(x_d[0], x_d[1], x_d[2], float(theta_d), float(pitch)))

@@ -174,8 +174,9 @@ def _finite_vector(owner: str, name: str, value: object, size: int) -> np.ndarra
         raise ValueError(f"{owner}.{name} must be a vector of {size} numbers, got {value!r}") from None
     if arr.shape != (size,):
         raise ValueError(f"{owner}.{name} must have shape ({size},), got {arr.shape}")
-    if not np.isfinite(arr).all():
-        raise ValueError(f"{owner}.{name} must be finite, got {arr.tolist()}")
+    values = arr.tolist()
+    if not all(map(math.isfinite, values)):  # np.isfinite(arr).all(), on a few floats
+        raise ValueError(f"{owner}.{name} must be finite, got {values}")
     arr.flags.writeable = False
     return arr
 
@@ -280,6 +281,8 @@ class PickPlaceConfig:
 
     def timeout_for(self, state: TaskState) -> int:
         """Periods `state` may last before the task FAILS."""
+        if not self.state_timeouts:  # the usual case, without hashing the state (a Python-level Enum hash)
+            return self.state_timeout_periods
         return self.state_timeouts.get(state, self.state_timeout_periods)
 
     def z_place(self, kind: ObjectKind) -> float:
@@ -322,7 +325,7 @@ def _optional_vector(value: object, size: int) -> np.ndarray | None:
     arr = np.array(value, dtype=float)
     if arr.shape != (size,):
         raise ValueError(f"TaskObservation.object_pixel must have shape ({size},) or be None, got {arr.shape}")
-    if not np.isfinite(arr).all():
+    if not all(map(math.isfinite, arr.tolist())):
         return None
     arr.flags.writeable = False
     return arr
@@ -358,8 +361,9 @@ class TaskObservation:
         if self.object_angle is not None:
             angle = float(self.object_angle)
             object.__setattr__(self, "object_angle", angle if math.isfinite(angle) else None)
-        for name in ("stationary", "gripper_closed", "gripper_open"):
-            object.__setattr__(self, name, bool(getattr(self, name)))
+        object.__setattr__(self, "stationary", bool(self.stationary))
+        object.__setattr__(self, "gripper_closed", bool(self.gripper_closed))
+        object.__setattr__(self, "gripper_open", bool(self.gripper_open))
         if self.gripper_closed and self.gripper_open:
             raise ValueError(f"{owner}: gripper_closed and gripper_open cannot both be True")
         if self.stationary_periods is not None:
@@ -644,10 +648,14 @@ PICK_PLACE_STATES: tuple[StateRow, ...] = (
 """The pick-and-place, one row per state, in sequence order (the machine starts at the first)."""
 
 _ROWS: dict[TaskState, StateRow] = {row.state: row for row in PICK_PLACE_STATES}
+#: the same rows by member name (a str hash is cached; an Enum's is a Python call): looked up twice a period
+_ROWS_BY_NAME: dict[str, StateRow] = {row.state._name_: row for row in PICK_PLACE_STATES}
 
 
 def state_row(state: TaskState) -> StateRow:
     """The row of `state` in `PICK_PLACE_STATES`."""
+    if type(state) is TaskState:
+        return _ROWS_BY_NAME[state._name_]
     return _ROWS[state]
 
 
@@ -777,7 +785,7 @@ class PickPlaceStateMachine:
 
     @staticmethod
     def _finite(pose: DesiredPose) -> bool:
-        return bool(np.isfinite(pose.as_vector()).all())
+        return all(map(math.isfinite, (pose.x, pose.y, pose.z, pose.yaw, pose.pitch)))  # of as_vector()
 
     def _command(self, law: LawStep, transition: Transition | None = None) -> TaskCommand:
         """The period's command: the law's pose, the state's gripper command, the internals."""

@@ -99,3 +99,35 @@ def test_limit_step_bad_bound(bad: float | np.ndarray) -> None:
         limit_step(np.ones(3), np.zeros(3), bad)
     with pytest.raises(ValueError, match="max_step must be a scalar or have 3 entries"):
         limit_step(np.ones(3), np.zeros(3), np.ones(2))
+
+
+# --- the float computations are the array formulas, to the bit ----------------------------------
+
+def _plain_limit_step(q_target: np.ndarray, q_current: np.ndarray, max_step: float | np.ndarray) -> np.ndarray:
+    """limit_step as first written, on arrays."""
+    bound = np.asarray(max_step, dtype=float)
+    if bound.ndim == 0:
+        bound = np.full(q_target.shape[0], float(bound))
+    step = q_target - q_current
+    ratio = float(np.max(np.abs(step) / bound))
+    return q_target.copy() if ratio <= 1.0 else q_current + step / ratio
+
+
+_signed = st.one_of(st.floats(-5.0, 5.0), st.sampled_from([0.0, -0.0, 1e-300, -1e-300]))
+_joints = hnp.arrays(np.float64, 5, elements=_signed)
+
+
+@given(_joints, _joints, st.one_of(st.floats(1e-6, 3.0), hnp.arrays(np.float64, 5, elements=st.floats(1e-6, 3.0))))
+def test_limit_step_is_the_array_formula(q: np.ndarray, current: np.ndarray, bound: float | np.ndarray) -> None:
+    out, limited = limit_step(q, current, bound)
+    assert out.tobytes() == _plain_limit_step(q, current, bound).tobytes()
+    assert limited == (float(np.max(np.abs(q - current) / bound)) > 1.0)
+
+
+@given(_joints, st.sampled_from([(LOWER, UPPER), (np.array([-2.0, 0.0, -0.0, -1.5, -3.0]),
+                                                  np.array([0.0, 1.5, 0.5, -0.0, 3.0]))]))
+def test_clamp_is_np_clip_to_the_bit(q: np.ndarray, limits: tuple[np.ndarray, np.ndarray]) -> None:
+    """Signed zeros included: with a zero limit the clamp is np.clip itself."""
+    lower, upper = limits
+    out, _violations = clamp_to_limits(q, lower, upper)
+    assert out.tobytes() == np.clip(q, lower, upper).tobytes()

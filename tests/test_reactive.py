@@ -234,3 +234,33 @@ def test_bad_error_magnitude_raises(bad: float | np.ndarray) -> None:
         ideal_s(bad, TABLE_V_F1)
     with pytest.raises(ValueError, match="error magnitude"):
         hardware_aware_s(bad, TABLE_V_F1)
+
+
+# --- one error as a float: the same bits as the array form ------------------------------------
+
+def _bits(x: float) -> bytes:
+    return np.float64(x).tobytes()
+
+
+@given(hw_params(), st.lists(st.floats(0.0, 2e3), min_size=1, max_size=20))
+def test_a_float_error_gives_the_array_forms_bits(p: ReactiveParams, errors: list[float]) -> None:
+    """The scalar fast paths of eqs. 6-7 (a control period's one error) are the array computation's,
+    to the bit, at the band edges too."""
+    edges = [p.epsilon, p.e_min, p.e_max, float(np.nextafter(p.e_min, math.inf)),
+             float(np.nextafter(p.e_max, 0.0)), 0.0, math.inf]
+    values = errors + edges
+    hw_array, ideal_array = hardware_aware_s(np.array(values), p), ideal_s(np.array(values), p)
+    for i, e in enumerate(values):
+        assert _bits(hardware_aware_s(e, p)) == _bits(hw_array[i])
+        assert _bits(ideal_s(e, p)) == _bits(ideal_array[i])
+        assert type(hardware_aware_s(e, p)) is float and type(ideal_s(e, p)) is float
+
+
+@pytest.mark.parametrize("bad", [math.nan, -1.0])
+def test_a_float_error_is_refused_as_an_array_one(bad: float) -> None:
+    for f in (hardware_aware_s, ideal_s):
+        with pytest.raises(ValueError) as scalar:
+            f(bad, TABLE_V_F2)
+        with pytest.raises(ValueError) as array:
+            f(np.array(bad), TABLE_V_F2)
+        assert str(scalar.value) == str(array.value)

@@ -185,3 +185,32 @@ def test_pbvs_step_converges_on_a_kinematic_tool() -> None:
         x, th = step.desired.as_vector()[:3], step.desired.yaw
     assert np.linalg.norm(target - x) <= TABLE_V_F2.epsilon
     assert abs(wrap_to_period(hole - th, CUBE_PERIOD)) <= TABLE_V_F3.epsilon
+
+
+_coordinate = st.floats(-1.0, 1.0)
+
+
+@given(st.tuples(_coordinate, _coordinate, _coordinate), st.tuples(_coordinate, _coordinate, _coordinate), angles,
+       angles, st.sampled_from([CUBE_PERIOD, NO_SYMMETRY_PERIOD]))
+def test_pbvs_step_is_its_laws_composed(target: tuple[float, ...], x: tuple[float, ...], theta_s: float,
+                                        theta_e: float, period: float) -> None:
+    """pbvs_step (on floats) gives the bits of pbvs_velocity, pose_update and from_position on arrays."""
+    x_t, x_e = np.array(target), np.array(x)
+    step = pbvs_step(x_t, x_e, theta_s, theta_e, F2, F3, 0.02, period=period)
+    e_w = x_t - x_e
+    v = pbvs_velocity(e_w, F2)
+    omega = angular_velocity(orientation_error_pbvs(theta_s, theta_e, period=period), F3)
+    x_d, theta_d = pose_update(x_e, theta_e, v, omega, 0.02)
+    desired = DesiredPose.from_position(x_d, theta_d)
+    assert step.position_error.tobytes() == e_w.tobytes() and step.velocity.tobytes() == v.tobytes()
+    assert step.position_error_norm == math.hypot(*e_w) and step.angular_velocity == omega
+    assert step.desired.as_vector().tobytes() == desired.as_vector().tobytes()
+
+
+def test_pbvs_step_refuses_what_its_laws_refuse() -> None:
+    with pytest.raises(ValueError, match="x_t must have shape"):
+        pbvs_step(np.zeros(2), np.zeros(3), 0.0, 0.0, F2, F3, 0.02, period=CUBE_PERIOD)
+    with pytest.raises(ValueError, match=r"x_e must be finite, got \[nan, 0.0, 0.0\]"):
+        pbvs_step(np.zeros(3), np.array([math.nan, 0.0, 0.0]), 0.0, 0.0, F2, F3, 0.02, period=CUBE_PERIOD)
+    with pytest.raises(ValueError, match="ts must be positive"):
+        pbvs_step(np.ones(3), np.zeros(3), 0.0, 0.0, F2, F3, 0.0, period=CUBE_PERIOD)

@@ -10,6 +10,7 @@ records. Controllers are chosen by name from the scenario file (`control.control
 
 from __future__ import annotations
 
+import operator
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
@@ -83,7 +84,14 @@ class ControllerInput:
     @property
     def stationary(self) -> bool:
         """At rest: no joint moving and nothing queued in the device (planned == positions)."""
-        return bool((self.velocities == 0.0).all() and np.array_equal(self.planned, self.positions))
+        velocities, planned, positions = self.velocities, self.planned, self.positions
+        if (type(velocities) is type(planned) is type(positions) is np.ndarray and planned.shape == positions.shape
+                and velocities.ndim == planned.ndim == 1
+                and velocities.dtype == planned.dtype == positions.dtype == np.float64):
+            # the same comparisons on a few floats (no cast between dtypes to mind)
+            return (not any(velocities.tolist())  # every one == 0.0 (a NaN is truthy, and not == 0.0)
+                    and all(map(operator.eq, planned.tolist(), positions.tolist())))
+        return bool((velocities == 0.0).all() and np.array_equal(planned, positions))
 
 
 @dataclass(frozen=True)

@@ -92,8 +92,8 @@ class TsaiController(Controller):
         # the pose the accepted motion ends at: on a queueing real-time card that is ahead of positions
         tool = tool_pose(self.setup.arm, inp.planned)
         closed, open_ = jaw_reports(inp.gripper)  # the driver's measured closure, not the world's
-        obs = TaskObservation(x_e=tool.position, theta_e=tool.yaw, stationary=inp.stationary, object_pixel=pixel,
-                              object_angle=angle, gripper_closed=closed, gripper_open=open_)
+        obs = TaskObservation(x_e=[tool.x, tool.y, tool.z], theta_e=tool.yaw, stationary=inp.stationary,
+                              object_pixel=pixel, object_angle=angle, gripper_closed=closed, gripper_open=open_)
         command = machine.step(obs, inp.period_s)
         events: tuple[Event, ...] = ()
         if command.transition is not None:
@@ -127,8 +127,8 @@ class TsaiController(Controller):
 def _reactive_internals(step: ReactiveStep) -> list[Internal]:
     """The reactive law's internals on the recording's contract groups (what replay plots)."""
     group = "image_error" if step.mode == "ibvs" else "world_error"
-    return [Internal(group, _ERROR_FIELDS[group], (*map(float, step.position_error), step.position_error_norm)),
-            Internal("reactive_velocity", _VELOCITY_FIELDS, (*map(float, step.velocity), step.angular_velocity))]
+    return [Internal(group, _ERROR_FIELDS[group], (*step.position_error.tolist(), step.position_error_norm)),
+            Internal("reactive_velocity", _VELOCITY_FIELDS, (*step.velocity.tolist(), step.angular_velocity))]
 
 
 class TsaiHardwareAware(TsaiController):
