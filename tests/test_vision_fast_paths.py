@@ -2,12 +2,24 @@
 
 from __future__ import annotations
 
+import math
+
 import cv2
 import numpy as np
 import pytest
 
 from control.vision.classifier import ShapeClassifier
-from control.vision.contours import Blob, blobs_from_masks, blobs_from_windows, soft_region
+from control.vision.contours import (
+    Blob,
+    blobs_from_masks,
+    blobs_from_windows,
+    fill_contour,
+    region_centroid,
+    soft_region,
+)
+from control.vision.features import appearance_features, appearance_ring
+from control.vision.orientation import _golden_section, estimate_orientation_projection, modification_rule
+from control.vision.pipeline import _largest_component, top_face
 from control.vision.segmentation import (
     DEFAULT_COLOURS,
     ColourClass,
@@ -89,3 +101,175 @@ def test_soft_region_is_the_plain_formula(frames: list[np.ndarray]) -> None:
             assert np.array_equal(soft, _plain_soft_region(frame, blob))
             checked += 1
     assert checked > 30
+
+
+def _plain_top_face(blob: Blob, hsv: np.ndarray, contrast: float = 0.15) -> Blob | None:
+    """top_face as first written: numpy means, every component labelled."""
+    x, y, w, h = blob.bbox
+    value = hsv[y:y + h, x:x + w, 2]
+    inside = value[blob.region]
+    if inside.size < 16:
+        return None
+    threshold, _t = cv2.threshold(inside.reshape(-1, 1), 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
+    high, low = inside[inside > threshold], inside[inside <= threshold]
+    if high.size == 0 or low.size == 0 or float(high.mean() - low.mean()) < contrast * float(high.mean()):
+        return None
+    bright = (blob.region & (value > threshold)).astype(np.uint8)
+    count, components, stats, _c = cv2.connectedComponentsWithStats(bright, connectivity=8)
+    if count < 2:
+        return None
+    face = components == 1 + int(stats[1:, cv2.CC_STAT_AREA].argmax())
+    contours, _h = cv2.findContours(face.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    fx, fy, fw, fh = (int(v) for v in cv2.boundingRect(contours[0]))
+    region = face[fy:fy + fh, fx:fx + fw]
+    centroid = region_centroid(region, (fx + x, fy + y, fw, fh))
+    if centroid is None:
+        return None
+    return Blob(blob.colour, contours[0] + np.array([x, y], np.int32), float(np.count_nonzero(region)), centroid,
+                (fx + x, fy + y, fw, fh), region, blob.hole)
+
+
+def test_top_face_is_the_labelled_one(frames: list[np.ndarray]) -> None:
+    faces = 0
+    for frame in frames:
+        hsv = to_hsv(frame)
+        for blob in blobs_from_windows(segment_windows(hsv), 80.0, drop_border=True):
+            fast, plain = top_face(blob, hsv), _plain_top_face(blob, hsv)
+            assert (fast is None) == (plain is None)
+            if fast is not None and plain is not None:
+                faces += 1
+                assert (fast.area, fast.centroid, fast.bbox, fast.hole) == (plain.area, plain.centroid, plain.bbox,
+                                                                             plain.hole)
+                assert np.array_equal(fast.contour, plain.contour) and np.array_equal(fast.region, plain.region)
+    assert faces > 5
+
+
+def test_the_largest_component_is_the_labelled_one() -> None:
+    """One component: the mask and its one top-level contour; several (nested ones too): the labelling's."""
+    rng = np.random.default_rng(5)
+    shapes = set()
+    for i in range(3000):
+        mask = (rng.random(tuple(rng.integers(3, 40, 2))) < rng.uniform(0.2, 0.95) * (i > 0)).astype(np.uint8)
+        if rng.random() < 0.5:
+            mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8))
+        count, components, stats, _c = cv2.connectedComponentsWithStats(mask, connectivity=8)
+        face, contour = _largest_component(mask)
+        shapes.add(min(count, 3))
+        if count < 2:
+            assert face is None
+            continue
+        plain = components == 1 + int(stats[1:, cv2.CC_STAT_AREA].argmax())
+        traced, _h = cv2.findContours(plain.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+        assert face is not None and np.array_equal(face, plain) and np.array_equal(contour, traced[0])
+    assert shapes == {1, 2, 3}
+
+
+def _plain_appearance(contour: np.ndarray, hsv: np.ndarray, inner: bool = False) -> np.ndarray:
+    """appearance_features as first written, with numpy means (whole-frame HSV)."""
+    height, width = hsv.shape[:2]
+    x, y, w, h = cv2.boundingRect(contour)
+    ring = appearance_ring(w, h)
+    x0, y0, x1, y1 = max(x - ring, 0), max(y - ring, 0), min(x + w + ring, width), min(y + h + ring, height)
+    inside = fill_contour(contour, (x0, y0, x1 - x0, y1 - y0))
+    kernel = np.ones((2 * ring + 1, 2 * ring + 1), np.uint8)
+    around = cv2.dilate(inside.astype(np.uint8), kernel).astype(bool) & ~inside
+    roi = hsv[y0:y1, x0:x1]
+    if not inside.any():
+        return np.array([0.0, 0.0, 0.0, float(inner)])
+    value_in = float(roi[..., 2][inside].mean()) / 255.0
+    sat_in = float(roi[..., 1][inside].mean()) / 255.0
+    value_out = float(roi[..., 2][around].mean()) / 255.0 if around.any() else value_in
+    return np.array([value_in, sat_in, value_in - value_out, float(inner)])
+
+
+def test_appearance_features_are_the_numpy_means(frames: list[np.ndarray]) -> None:
+    checked = 0
+    for frame in frames:
+        hsv = to_hsv(frame)
+        for blob in blobs_from_windows(segment_windows(hsv), 80.0, drop_border=True):
+            fast = appearance_features(blob.contour, hsv, blob.hole)
+            assert fast.tobytes() == _plain_appearance(blob.contour, hsv, blob.hole).tobytes()
+            checked += 1
+    assert checked > 30
+
+
+def _plain_projection(mask: np.ndarray) -> tuple[float, float | None, int]:
+    """estimate_orientation_projection(mask, "square") as first written: np.nonzero, mean, .max() and .min()."""
+    pad = 4
+    img = np.zeros((mask.shape[0] + 2 * pad, mask.shape[1] + 2 * pad))
+    img[pad:-pad, pad:-pad] = mask.astype(np.float64)
+    img = cv2.GaussianBlur(img, (0, 0), 1.0)
+    h = img.shape[0] - 2 * pad
+    inside = img >= 0.5
+    pts = []
+    for axis in (1, 0):
+        a, b = (img[:, :-1], img[:, 1:]) if axis == 1 else (img[:-1, :], img[1:, :])
+        ia, ib = (inside[:, :-1], inside[:, 1:]) if axis == 1 else (inside[:-1, :], inside[1:, :])
+        rows, cols = np.nonzero(ia != ib)
+        av, bv = a[rows, cols], b[rows, cols]
+        t = (0.5 - av) / (bv - av)
+        u = cols + t if axis == 1 else cols.astype(np.float64)
+        v = rows.astype(np.float64) if axis == 1 else rows + t
+        pts.append(np.column_stack([u - pad, (h - 1) - (v - pad)]))
+    points = np.concatenate(pts)
+    idx = cv2.convexHull((points - points.mean(axis=0)).astype(np.float32), returnPoints=False)
+    hull = points[np.asarray(idx).reshape(-1)]
+
+    def width(theta: float) -> float:
+        proj = hull @ np.array([math.cos(theta), math.sin(theta)])
+        return float(proj.max() - proj.min())
+
+    step = math.pi / 180
+    thetas = -math.pi / 2 + step * np.arange(180)
+    proj = hull @ np.vstack([np.cos(thetas), np.sin(thetas)])
+    k = int(np.argmin(proj.max(axis=0) - proj.min(axis=0)))
+    theta_hat, iterations = _golden_section(width, float(thetas[k]) - step, float(thetas[k]) + step, 1e-6)
+    return modification_rule((theta_hat + math.pi / 2) % math.pi - math.pi / 2), width(theta_hat), iterations
+
+
+def test_projection_orientation_is_the_plain_search(frames: list[np.ndarray]) -> None:
+    checked = 0
+    for frame in frames:
+        for blob in blobs_from_windows(segment_windows(to_hsv(frame)), 80.0, drop_border=True):
+            for mask in (soft_region(frame, blob)[0], blob.region):
+                try:
+                    plain = _plain_projection(mask)
+                except ValueError:
+                    continue
+                fast = estimate_orientation_projection(mask, "square")
+                assert (fast.angle_rad, fast.d_min, fast.iterations) == plain
+                checked += 1
+    assert checked > 30
+
+
+def test_predict_refuses_a_non_finite_row_as_the_pipeline_does() -> None:
+    data = generate(3, 3, "tsai")
+    model = ShapeClassifier("tsai").fit(data.features, data.labels)
+    bad = data.features[:2].copy()
+    bad[1, 0] = np.nan
+    with pytest.raises(ValueError, match="NaN"):
+        model.predict(bad)
+    with pytest.raises(ValueError, match="NaN"):
+        model.pipeline.predict(bad)
+
+
+def test_one_colour_windows_are_the_many_colour_ones(frames: list[np.ndarray]) -> None:
+    """A class segmented alone (the tracker's case: inRange) gives its window of the look-up-table pass."""
+    windows = 0
+    for frame in frames:
+        hsv = to_hsv(frame)
+        for origin in ((0, 0), (37, 21)):
+            part = hsv[origin[1]:origin[1] + 300, origin[0]:origin[0] + 400]
+            shape = hsv.shape[:2]
+            together = {w.colour: w for w in segment_windows(part, DEFAULT_COLOURS + MANY[:1], origin=origin,
+                                                             image_shape=shape)}
+            for c in DEFAULT_COLOURS:
+                alone = segment_windows(part, (c,), origin=origin, image_shape=shape)
+                if c.name not in together:
+                    assert alone == []
+                    continue
+                (w,) = alone
+                windows += 1
+                assert (w.colour, w.origin, w.image_shape) == (c.name, together[c.name].origin, shape)
+                assert np.array_equal(w.mask, together[c.name].mask) and w.mask.dtype == np.uint8
+    assert windows > 20

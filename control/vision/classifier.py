@@ -114,16 +114,29 @@ class ShapeClassifier:
 
         The same labels as `self.pipeline.predict`, which spends most of a call on scikit-learn's
         per-call input checks: the scaling step's arithmetic is done here (`_scaled`) and the SVC's
-        own `predict` is called once on all rows.
+        own `predict` is called once on all rows, with scikit-learn's finiteness check and parameter
+        validation switched off (`sklearn.config_context`) when the rows are finite (a row that is not
+        goes through the checks, which refuse it as before).
         """
         x = self._inputs(features)
-        return [] if x is None else [str(v) for v in self.pipeline.named_steps["svm"].predict(self._scaled(x))]
+        if x is None:
+            return []
+        scaled, svm = self._scaled(x), self._step("svm")
+        if not np.isfinite(scaled).all():
+            return [str(v) for v in svm.predict(scaled)]
+        with sklearn.config_context(assume_finite=True, skip_parameter_validation=True):
+            return [str(v) for v in svm.predict(scaled)]
+
+    def _step(self, name: str) -> Any:
+        """The pipeline's step `name` (what `named_steps[name]` is, without building its Bunch every call)."""
+        return dict(self.pipeline.steps)[name]
 
     def _scaled(self, x: np.ndarray) -> np.ndarray:
         """The scaling step's output on the SVM's columns: `StandardScaler.transform`'s arithmetic on a
-        float64 copy (subtract the mean, then divide by the scale), without its validation."""
-        scaler = self.pipeline.named_steps["scale"]
-        out = np.array(x, dtype=np.float64)
+        float64 copy (subtract the mean, then divide by the scale), without its validation; C-ordered, as
+        the SVC wants it (its input check would copy it otherwise)."""
+        scaler = self._step("scale")
+        out = np.array(x, dtype=np.float64, order="C")
         if scaler.with_mean:
             out -= scaler.mean_
         if scaler.with_std:

@@ -17,9 +17,9 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from control.vision.segmentation import MaskWindow
+from control.vision.segmentation import MaskWindow, square_kernel
 
-_SQUARE5 = np.ones((5, 5), np.uint8)
+_SQUARE5 = square_kernel(5)
 
 
 @dataclass(frozen=True, eq=False)
@@ -44,13 +44,13 @@ def fill_contour(contour: np.ndarray, bbox: tuple[int, int, int, int]) -> np.nda
     """The filled contour (border included) as a bool array of the bbox's size."""
     x, y, w, h = bbox
     roi = np.zeros((h, w), dtype=np.uint8)
-    cv2.drawContours(roi, [contour], 0, 255, thickness=cv2.FILLED, offset=(-x, -y))
-    return roi > 0
+    cv2.drawContours(roi, [contour], 0, 1, thickness=cv2.FILLED, offset=(-x, -y))
+    return roi.view(bool)  # drawn as 1: the bool array (roi > 0) is, without another pass
 
 
 def region_centroid(region: np.ndarray, bbox: tuple[int, int, int, int]) -> tuple[float, float] | None:
     """Eq. 11: mean (u, v) of the True pixels of `region` placed at `bbox`; None when empty."""
-    m = cv2.moments(region.astype(np.uint8), binaryImage=True)
+    m = cv2.moments(region.view(np.uint8) if region.dtype == bool else region.astype(np.uint8), binaryImage=True)
     if m["m00"] <= 0:
         return None
     return (bbox[0] + m["m10"] / m["m00"], bbox[1] + m["m01"] / m["m00"])
@@ -73,7 +73,8 @@ def find_blobs(mask: np.ndarray, colour: str, min_area: float = 60.0, max_area: 
     `image_shape` (H, W; default the mask's own): the blobs are then in image pixels, exactly as
     `find_blobs` of the image-sized mask gives them when the image is 0 around the window.
     """
-    binary = (mask > 0).astype(np.uint8)
+    # findContours takes any non-zero pixel as 1: a uint8 mask is already its own (mask > 0)
+    binary = mask if mask.dtype == np.uint8 else (mask > 0).astype(np.uint8)
     shape = binary.shape if image_shape is None else image_shape
     ox, oy = origin
     mode = cv2.RETR_CCOMP if holes else cv2.RETR_EXTERNAL
@@ -116,7 +117,7 @@ def blobs_from_windows(windows: Iterable[MaskWindow], min_area: float = 60.0, ma
             for b in find_blobs(w.mask, w.colour, min_area, max_area, holes, drop_border, w.origin, w.image_shape)]
 
 
-def _mean_colour(pixels: np.ndarray, where: np.ndarray) -> np.ndarray:
+def mean_colour(pixels: np.ndarray, where: np.ndarray) -> np.ndarray:
     """Mean colour (float64, per channel) of the uint8 pixels where the uint8 mask `where` is non-zero.
 
     The exact integer sum divided by the count: what numpy's float64 mean of the same pixels gives
@@ -144,18 +145,19 @@ def soft_region(image_bgr: np.ndarray, blob: Blob, pad: int = 4) -> tuple[np.nda
     inside[y - y0:y - y0 + h, x - x0:x - x0 + w] = blob.region
     near = cv2.dilate(inside, _SQUARE5)
     core = cv2.erode(inside, _SQUARE5)
-    ring = cv2.subtract(cv2.dilate(inside, np.ones((2 * pad + 1, 2 * pad + 1), np.uint8)), near)
+    ring = cv2.subtract(cv2.dilate(inside, square_kernel(2 * pad + 1)), near)
     hard = inside.astype(np.float64)
     if not cv2.countNonZero(core) or not cv2.countNonZero(ring):
         return hard, (x0, y0)
-    crop = image_bgr[y0:y1, x0:x1]
-    fg, bg = _mean_colour(crop, core), _mean_colour(crop, ring)
+    crop = np.ascontiguousarray(image_bgr[y0:y1, x0:x1])  # OpenCV's masked passes are faster on whole rows
+    fg, bg = mean_colour(crop, core), mean_colour(crop, ring)
     direction = fg - bg
     norm2 = float(direction @ direction)
     if norm2 < 10.0 ** 2:  # under ~10 grey levels apart: no usable edge contrast
         return hard, (x0, y0)
     # pixel - bg per channel (IEEE subtraction, as numpy's broadcast gives it, without its 3-wide inner loop)
     offset = cv2.subtract(crop.astype(np.float64), (float(bg[0]), float(bg[1]), float(bg[2]), 0.0))
-    alpha = np.clip((offset @ direction) / norm2, 0.0, 1.0)
+    alpha = (offset @ direction) / norm2
+    np.clip(alpha, 0.0, 1.0, out=alpha)
     alpha[near == 0] = 0.0
     return alpha, (x0, y0)

@@ -18,7 +18,8 @@ import math
 import cv2
 import numpy as np
 
-from control.vision.contours import fill_contour
+from control.vision.contours import fill_contour, mean_colour
+from control.vision.segmentation import square_kernel
 
 FEATURE_VERSION = 1
 FEATURE_NAMES: tuple[str, ...] = (
@@ -32,13 +33,14 @@ GEOMETRIC_FEATURE_NAMES: tuple[str, ...] = FEATURE_NAMES[:10]
 POLY_EPSILON = 0.03
 _MAX_VERTICES = 12
 _HU_FLOOR = 1e-6
+_HU_CEILING = -np.log10(_HU_FLOOR)
 
 
 def _log_hu(moments: dict[str, float]) -> np.ndarray:
     # Hu 3-7 vanish for the symmetric shapes here and their logs are pure pixel noise; the
     # floor keeps hu2 (zero for a circle or a square) from running off to the same noise
     hu = cv2.HuMoments(moments).ravel()[:2]
-    return np.minimum(-np.log10(np.abs(hu) + _HU_FLOOR), -np.log10(_HU_FLOOR))
+    return np.minimum(-np.log10(np.abs(hu) + _HU_FLOOR), _HU_CEILING)
 
 
 def geometric_features(contour: np.ndarray) -> np.ndarray:
@@ -54,11 +56,12 @@ def geometric_features(contour: np.ndarray) -> np.ndarray:
     tri_area, _tri = cv2.minEnclosingTriangle(pts)
     vertices = len(cv2.approxPolyDP(pts, POLY_EPSILON * perimeter, True))
     depth = 0.0
-    hull_idx = cv2.convexHull(contour.reshape(-1, 1, 2).astype(np.int32), returnPoints=False)
+    points = contour.reshape(-1, 1, 2).astype(np.int32)
+    hull_idx = cv2.convexHull(points, returnPoints=False)
     if hull_idx is not None and len(hull_idx) > 3:
         hull_idx = np.sort(hull_idx.ravel())[:, None]
         try:
-            defects = cv2.convexityDefects(contour.reshape(-1, 1, 2).astype(np.int32), hull_idx)
+            defects = cv2.convexityDefects(points, hull_idx)
         except cv2.error:
             defects = None
         if defects is not None and len(defects):
@@ -95,15 +98,15 @@ def appearance_features(contour: np.ndarray, hsv: np.ndarray, inner: bool = Fals
     ring = appearance_ring(w, h)
     x0, y0 = max(x - ring, ox), max(y - ring, oy)
     x1, y1 = min(x + w + ring, ox + width), min(y + h + ring, oy + height)
-    inside = fill_contour(contour, (x0, y0, x1 - x0, y1 - y0))
-    kernel = np.ones((2 * ring + 1, 2 * ring + 1), np.uint8)
-    around = cv2.dilate(inside.astype(np.uint8), kernel).astype(bool) & ~inside
-    roi = hsv[y0 - oy:y1 - oy, x0 - ox:x1 - ox]
-    if not inside.any():
+    inside = fill_contour(contour, (x0, y0, x1 - x0, y1 - y0)).view(np.uint8)  # 0/1
+    around = cv2.subtract(cv2.dilate(inside, square_kernel(2 * ring + 1)), inside)  # dilated, not inside (0/1)
+    n_in = cv2.countNonZero(inside)
+    if not n_in:
         return np.array([0.0, 0.0, 0.0, float(inner)])
-    value_in = float(roi[..., 2][inside].mean()) / 255.0
-    sat_in = float(roi[..., 1][inside].mean()) / 255.0
-    value_out = float(roi[..., 2][around].mean()) / 255.0 if around.any() else value_in
+    roi = np.ascontiguousarray(hsv[y0 - oy:y1 - oy, x0 - ox:x1 - ox])  # the masked passes run on whole rows
+    _h, sat, value = mean_colour(roi, inside)  # numpy's means of the pixels, from exact sums
+    value_in, sat_in = float(value) / 255.0, float(sat) / 255.0
+    value_out = float(mean_colour(roi, around)[2]) / 255.0 if cv2.countNonZero(around) else value_in
     return np.array([value_in, sat_in, value_in - value_out, float(inner)])
 
 

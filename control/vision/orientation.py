@@ -23,6 +23,7 @@ second moments are isotropic) and `cv2.minAreaRect` on the same sub-pixel bounda
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -106,7 +107,13 @@ def boundary_points(mask: np.ndarray, level: float = 0.5, smooth_sigma: float = 
     if not smooth_sigma >= 0.0:
         raise ValueError(f"smooth_sigma must be >= 0, got {smooth_sigma}")
     pad = 1 + math.ceil(3.0 * smooth_sigma)
-    unit = _unit_image(mask)
+    arr = np.asarray(mask)
+    if arr.dtype == np.float64 and arr.ndim == 2 and min(arr.shape) >= 1:  # `_unit_image` would copy it as is
+        if not np.isfinite(arr).all():
+            raise ValueError("mask must be finite")
+        unit = arr
+    else:
+        unit = _unit_image(arr)
     img = np.zeros((unit.shape[0] + 2 * pad, unit.shape[1] + 2 * pad))
     img[pad:-pad, pad:-pad] = unit
     if smooth_sigma > 0.0:
@@ -119,7 +126,8 @@ def boundary_points(mask: np.ndarray, level: float = 0.5, smooth_sigma: float = 
         b = img[:, 1:] if axis == 1 else img[1:, :]
         ia = inside[:, :-1] if axis == 1 else inside[:-1, :]
         ib = inside[:, 1:] if axis == 1 else inside[1:, :]
-        rows, cols = np.nonzero(ia != ib)
+        # np.nonzero(ia != ib), in the same (row-major) order: the flat indices are cheaper to find
+        rows, cols = np.divmod(np.flatnonzero(ia != ib), ia.shape[1])
         av, bv = a[rows, cols], b[rows, cols]
         t = (level - av) / (bv - av)
         u = cols + t if axis == 1 else cols.astype(np.float64)
@@ -145,14 +153,42 @@ def projection_width(points: np.ndarray, theta: float) -> float:
     return _width(pts, theta)
 
 
+#: the reductions behind ndarray.max and .min, called directly (the golden section calls them ~50 times)
+_MAX, _MIN = np.maximum.reduce, np.minimum.reduce
+
+
 def _width(points: np.ndarray, theta: float) -> float:
-    proj = points @ np.array([math.cos(theta), math.sin(theta)])
-    return float(proj.max() - proj.min())
+    return _width_on(points)(theta)
 
 
-def _widths(hull: np.ndarray, thetas: np.ndarray) -> np.ndarray:
-    proj = hull @ np.vstack([np.cos(thetas), np.sin(thetas)])
-    return proj.max(axis=0) - proj.min(axis=0)
+def _width_on(points: np.ndarray) -> Callable[[float], float]:
+    """`_width` on `points` as a function of theta, filling one direction vector in place (the golden
+    section evaluates it ~25 times: the same product and reductions, less to allocate)."""
+    direction = np.empty(2)
+
+    def width(theta: float) -> float:
+        direction[0], direction[1] = math.cos(theta), math.sin(theta)
+        proj = points @ direction
+        return float(_MAX(proj) - _MIN(proj))
+
+    return width
+
+
+def _widths(hull: np.ndarray, thetas: np.ndarray, directions: np.ndarray | None = None) -> np.ndarray:
+    """d at each of `thetas`; `directions`, if given, is their (cos, sin) stack (`_bracket`'s)."""
+    proj = hull @ (np.vstack([np.cos(thetas), np.sin(thetas)]) if directions is None else directions)
+    return _MAX(proj, axis=0) - _MIN(proj, axis=0)
+
+
+@functools.lru_cache(maxsize=8)
+def _bracket(count: int) -> tuple[np.ndarray, np.ndarray, float]:
+    """The bracketing's `count` angles on [-90, 90) deg, their (cos, sin) stack and the step (read-only, made once)."""
+    step = math.pi / count
+    thetas = -math.pi / 2 + step * np.arange(count)
+    directions = np.vstack([np.cos(thetas), np.sin(thetas)])
+    thetas.setflags(write=False)
+    directions.setflags(write=False)
+    return thetas, directions, step
 
 
 def modification_rule(theta_hat: float) -> float:
@@ -220,7 +256,7 @@ def _source_points(source: np.ndarray, smooth_sigma: float) -> np.ndarray:
 
 
 def _hull(points: np.ndarray) -> np.ndarray:
-    centre = points.mean(axis=0)
+    centre = np.add.reduce(points, axis=0) / points.shape[0]  # points.mean(axis=0), without its wrapper
     idx = cv2.convexHull((points - centre).astype(np.float32), returnPoints=False)
     return points[np.asarray(idx).reshape(-1)]
 
@@ -246,13 +282,11 @@ def estimate_orientation_projection(source: np.ndarray, shape: Shape = "square",
     hull = _hull(_source_points(source, smooth_sigma))
     # Initial bracketing: sample d on [-90, 90) deg; the lowest sample (the first one on ties)
     # and its neighbours bracket the minimum, on which d is unimodal.
-    count = max(4, math.ceil(180.0 / bracket_step_deg))
-    step = math.pi / count
-    thetas = -math.pi / 2 + step * np.arange(count)
-    k = int(np.argmin(_widths(hull, thetas)))
-    theta_hat, iterations = _golden_section(lambda t: _width(hull, t),
-                                            float(thetas[k]) - step, float(thetas[k]) + step, tol_rad)
-    d_min = _width(hull, theta_hat)
+    thetas, directions, step = _bracket(max(4, math.ceil(180.0 / bracket_step_deg)))
+    k = int(np.argmin(_widths(hull, thetas, directions)))
+    width = _width_on(hull)
+    theta_hat, iterations = _golden_section(width, float(thetas[k]) - step, float(thetas[k]) + step, tol_rad)
+    d_min = width(theta_hat)
     return OrientationEstimate(_reduce(theta_hat, shape, period), "projection", d_min, iterations)
 
 

@@ -23,7 +23,14 @@ from control.vision.contours import Blob, blobs_from_windows, region_centroid, s
 from control.vision.features import FEATURE_NAMES, shape_features
 from control.vision.orientation import estimate_orientation_projection
 from control.vision.scratch import FrameScratch
-from control.vision.segmentation import DEFAULT_COLOURS, ColourClass, MorphologyParams, segment_windows, to_hsv
+from control.vision.segmentation import (
+    DEFAULT_COLOURS,
+    ColourClass,
+    MorphologyParams,
+    segment_windows,
+    square_kernel,
+    to_hsv,
+)
 
 #: (blob, predicted label, the BGR frame) -> orientation [rad] in the image, or None when undefined (a sphere)
 OrientationFn = Callable[[Blob, str, np.ndarray], float | None]
@@ -83,7 +90,7 @@ def _darkening(hole: Blob, hsv: np.ndarray, origin: tuple[int, int] = (0, 0)) ->
     x1, y1 = min(x + w + pad, ox + hsv.shape[1]), min(y + h + pad, oy + hsv.shape[0])
     inside = np.zeros((y1 - y0, x1 - x0), bool)
     inside[y - y0:y - y0 + h, x - x0:x - x0 + w] = hole.region
-    ring = cv2.dilate(inside.astype(np.uint8), np.ones((2 * pad + 1, 2 * pad + 1), np.uint8)).astype(bool) & ~inside
+    ring = cv2.dilate(inside.astype(np.uint8), square_kernel(2 * pad + 1)).astype(bool) & ~inside
     value = hsv[y0 - oy:y1 - oy, x0 - ox:x1 - ox, 2]
     if not ring.any():
         return 0.0
@@ -134,22 +141,49 @@ def top_face(blob: Blob, hsv: np.ndarray, contrast: float = 0.15, origin: tuple[
     if inside.size < 16:
         return None
     threshold, _t = cv2.threshold(inside.reshape(-1, 1), 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
-    high, low = inside[inside > threshold], inside[inside <= threshold]
-    if high.size == 0 or low.size == 0 or float(high.mean() - low.mean()) < contrast * float(high.mean()):
+    above = inside > threshold
+    n_high = int(np.count_nonzero(above))
+    n_low = inside.size - n_high
+    if n_high == 0 or n_low == 0:
+        return None
+    # the means of the two sides: exact integer sums over their counts, which is what numpy's mean of
+    # uint8 gives (its float64 sum of integers is exact), for one gather and two sums instead of five passes
+    sum_high = cv2.sumElems(inside[above])[0]
+    mean_high, mean_low = sum_high / n_high, (cv2.sumElems(inside)[0] - sum_high) / n_low
+    if mean_high - mean_low < contrast * mean_high:
         return None
     bright = (blob.region & (value > threshold)).astype(np.uint8)
-    count, components, stats, _c = cv2.connectedComponentsWithStats(bright, connectivity=8)
-    if count < 2:
+    face, contour = _largest_component(bright)
+    if face is None:
         return None
-    face = components == 1 + int(stats[1:, cv2.CC_STAT_AREA].argmax())
-    contours, _h = cv2.findContours(face.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
-    fx, fy, fw, fh = (int(v) for v in cv2.boundingRect(contours[0]))
+    fx, fy, fw, fh = (int(v) for v in cv2.boundingRect(contour))
     region = face[fy:fy + fh, fx:fx + fw]
     centroid = region_centroid(region, (fx + x, fy + y, fw, fh))
     if centroid is None:
         return None
-    return Blob(blob.colour, contours[0] + np.array([x, y], np.int32), float(np.count_nonzero(region)), centroid,
+    return Blob(blob.colour, contour + np.array([x, y], np.int32), float(np.count_nonzero(region)), centroid,
                 (fx + x, fy + y, fw, fh), region, blob.hole)
+
+
+def _largest_component(mask: np.ndarray) -> tuple[np.ndarray | None, np.ndarray]:
+    """The largest 8-connected component of a 0/1 uint8 mask (bool) and its outer contour; (None, _) when empty.
+
+    A mask of one component (the usual lit face) is that component, and its outer border is the one
+    top-level contour of `RETR_CCOMP` (each 8-connected component has exactly one, a component in
+    another's hole included): no labelling pass is needed. Otherwise the components are labelled and
+    the largest (the first on ties) is traced on its own.
+    """
+    contours, hierarchy = cv2.findContours(mask, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_NONE)
+    if hierarchy is not None:
+        outer = [c for c, link in zip(contours, hierarchy[0], strict=True) if link[3] < 0]
+        if len(outer) == 1:
+            return mask.astype(bool), outer[0]
+    count, components, stats, _c = cv2.connectedComponentsWithStats(mask, connectivity=8)
+    if count < 2:
+        return None, np.empty((0, 1, 2), np.int32)
+    face = components == 1 + int(stats[1:, cv2.CC_STAT_AREA].argmax())
+    traced, _h = cv2.findContours(face.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    return face, traced[0]
 
 
 def feature_matrix(blobs: list[Blob], hsv: np.ndarray, origin: tuple[int, int] = (0, 0)) -> np.ndarray:

@@ -8,6 +8,8 @@ has two ranges whose masks are OR-ed. Each mask is cleaned by a morphological op
 bit per range, which ranges each pixel falls in (all ranges at once), and each colour's mask is
 cut from that to the bounding region of its pixels, grown by the morphology's reach, where it is
 cleaned. The result is pixel for pixel the full-frame `colour_mask` (outside the region both are 0).
+One class alone (a tracked object's colour) takes its ranges' `cv2.inRange` masks instead of the
+tables: the same pixels in fewer passes.
 """
 
 from __future__ import annotations
@@ -91,12 +93,20 @@ def morphology_reach(morphology: MorphologyParams) -> int:
     return sum(2 * (k // 2) for k in (morphology.open_px, morphology.close_px) if k > 1)
 
 
+@functools.lru_cache(maxsize=64)
+def square_kernel(size: int) -> np.ndarray:
+    """The size x size structuring element of ones (uint8), read-only and made once per size."""
+    kernel = np.ones((size, size), np.uint8)
+    kernel.setflags(write=False)
+    return kernel
+
+
 def clean_mask(mask: np.ndarray, morphology: MorphologyParams = MorphologyParams()) -> np.ndarray:
     """The opening then the closing of a binary mask (uint8 0/255)."""
     if morphology.open_px > 1:
-        mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, np.ones((morphology.open_px, morphology.open_px), np.uint8))
+        mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, square_kernel(morphology.open_px))
     if morphology.close_px > 1:
-        mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, np.ones((morphology.close_px, morphology.close_px), np.uint8))
+        mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, square_kernel(morphology.close_px))
     return mask
 
 
@@ -157,7 +167,7 @@ def _range_bits(hsv: np.ndarray, luts: tuple[np.ndarray, np.ndarray, np.ndarray]
 
 def _span(bits_along: np.ndarray, wanted: int) -> tuple[int, int] | None:
     """[first, last + 1) of the indices whose bits meet `wanted`, or None."""
-    hit = np.flatnonzero(bits_along & wanted)
+    hit = (bits_along & wanted).nonzero()[0]  # np.flatnonzero of the 1-D bits, without its wrappers
     return (int(hit[0]), int(hit[-1]) + 1) if hit.size else None
 
 
@@ -174,12 +184,15 @@ def segment_windows(hsv: np.ndarray, classes: Sequence[ColourClass] = DEFAULT_CO
     height, width = hsv.shape[:2]
     shape = (height, width) if image_shape is None else image_shape
     classes = tuple(classes)
+    reach = morphology.open_px + 2 * morphology.close_px  # zero margin the cleaning needs (>= its reach)
+    bounds = _byte_bounds(classes[0]) if len(classes) == 1 else None
+    if bounds is not None:
+        return _one_colour_window(hsv, classes[0].name, bounds, morphology, reach, origin, shape)
     table = _range_table(classes)
     scratch = scratch or FrameScratch()
     groups = [_range_bits(hsv, luts, scratch, g) for g, luts in enumerate(table.luts)]
     columns = [np.bitwise_or.reduce(g, axis=0) for g in groups]
     rows = [np.bitwise_or.reduce(g, axis=1) for g in groups]
-    reach = morphology.open_px + 2 * morphology.close_px  # zero margin the cleaning needs (>= its reach)
     out = []
     for colour, wanted, luts in zip(classes, table.bits, table.masks, strict=True):
         xs = [s for col, w in zip(columns, wanted, strict=True) if w and (s := _span(col, w))]
@@ -196,6 +209,35 @@ def segment_windows(hsv: np.ndarray, classes: Sequence[ColourClass] = DEFAULT_CO
         assert mask is not None
         out.append(MaskWindow(colour.name, clean_mask(mask, morphology), (origin[0] + x0, origin[1] + y0), shape))
     return out
+
+
+@functools.lru_cache(maxsize=32)
+def _byte_bounds(colour: ColourClass) -> tuple[tuple[np.ndarray, np.ndarray], ...] | None:
+    """The class's ranges as `cv2.inRange` bounds (uint8), or None if a bound is not a byte (an integer 0..255)."""
+    if not all(isinstance(v, int | np.integer) and 0 <= v <= 255 for lo, hi in colour.ranges for v in (*lo, *hi)):
+        return None
+    return tuple((np.array(lo, np.uint8), np.array(hi, np.uint8)) for lo, hi in colour.ranges)
+
+
+def _one_colour_window(hsv: np.ndarray, name: str, bounds: tuple[tuple[np.ndarray, np.ndarray], ...],
+                       morphology: MorphologyParams, reach: int, origin: tuple[int, int],
+                       shape: tuple[int, int]) -> list[MaskWindow]:
+    """`segment_windows` of one colour class (a tracked object's): its ranges' `cv2.inRange` masks OR-ed, which
+    is pixel for pixel what the look-up tables mark (a pixel is in a range when each channel is), cut to the
+    same bounding region grown by the same reach and cleaned the same way; fewer passes than the tables."""
+    mask = None
+    for lo, hi in bounds:
+        hit = cv2.inRange(hsv, lo, hi)
+        mask = hit if mask is None else cv2.bitwise_or(mask, hit, dst=mask)
+    assert mask is not None
+    xs, ys = _span(np.bitwise_or.reduce(mask, axis=0), 255), _span(np.bitwise_or.reduce(mask, axis=1), 255)
+    if xs is None or ys is None:
+        return []
+    height, width = mask.shape
+    x0, x1 = max(xs[0] - reach, 0), min(xs[1] + reach, width)
+    y0, y1 = max(ys[0] - reach, 0), min(ys[1] + reach, height)
+    window = np.ascontiguousarray(mask[y0:y1, x0:x1])
+    return [MaskWindow(name, clean_mask(window, morphology), (origin[0] + x0, origin[1] + y0), shape)]
 
 
 def full_mask(window: MaskWindow) -> np.ndarray:
