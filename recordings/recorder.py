@@ -125,9 +125,12 @@ def _flatten(prefix: str, value: Any, out: dict[str, str]) -> None:
 
 
 def _t_ns(t: float) -> int:
-    if not (t >= 0.0 and math.isfinite(t)) or round(t * 1e9) >= _UINT64:
+    if not (t >= 0.0 and math.isfinite(t)):
         raise ValueError(f"time {t!r} s is not a finite non-negative number of seconds")
-    return round(t * 1e9)
+    ns = round(t * 1e9)
+    if ns >= _UINT64:
+        raise ValueError(f"time {t!r} s is not a finite non-negative number of seconds")
+    return ns
 
 
 def _period(period: int) -> int:

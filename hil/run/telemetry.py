@@ -27,8 +27,8 @@ class Telemetry:
     def internals(self, items: Iterable[Internal]) -> None:
         """A controller's named internals, one /controller/<group> message each."""
         period, now = self.clock.periods, self.clock.now()
-        for item in items:
-            self.recorder.internals(item.group, period, now, list(item.names), list(item.values))
+        for item in items:  # the names as the tuple they are: the recorder compares them to the group's at once
+            self.recorder.internals(item.group, period, now, item.names, item.values)
 
     def gripper_frame(self, age_s: float, shift_px: float) -> None:
         """How old the gripper frame a controller used was, and how far latency compensation moved it."""
