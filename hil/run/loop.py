@@ -21,7 +21,7 @@ from typing import TypeVar
 import numpy as np
 
 from control.controllers import Controller, ControllerInput, ControllerOutput
-from control.kinematics import ToolPose, forward, yaw_of
+from control.kinematics import ToolPose, forward_shared, yaw_of
 from control.task import GripperCommand, PickPlaceTask, gripper_closure
 from control.vision.latency import reproject_on_plane, rotate_image_angle
 from control.vision.pipeline import Detection
@@ -103,7 +103,7 @@ class BenchLoop:
 
     def gripper_pose(self) -> np.ndarray:
         """The gripper camera's world pose from FK of the TRUE joint angles and its true mount."""
-        return self._camera_pose_at(forward(self.arm.dh, self.plant.true_joints(self.state))).copy()
+        return self._camera_pose_at(forward_shared(self.arm.dh, self.plant.true_joints(self.state))).copy()
 
     def _camera_pose_at(self, tool: np.ndarray) -> np.ndarray:
         """The true mount's camera pose for a tool pose (read-only), kept for the tool pose it was computed
@@ -150,7 +150,7 @@ class BenchLoop:
         if self.state.faults and self.driver.last_error is not None:
             # a latched device fault is reported by read (the data stays readable); it ends the run
             raise self.driver.last_error
-        true = forward(self.arm.dh, self.plant.true_joints(self.state))
+        true = forward_shared(self.arm.dh, self.plant.true_joints(self.state))  # read-only: only read below
         self.plant.advance(true)
         t3 = now()
         frames = [("world", "tool", true), ("world", "camera_gripper", self._camera_pose_at(true))]
@@ -255,7 +255,7 @@ class BenchLoop:
         shift = 0.0
         if np.array_equal(q_then, self.state.planned):  # the arm has not moved since the exposure
             return det, shift
-        then, ahead = forward(self.arm.dh, q_then), forward(self.arm.dh, self.state.planned)
+        then, ahead = forward_shared(self.arm.dh, q_then), forward_shared(self.arm.dh, self.state.planned)
         moved = reproject_on_plane(pixel, self.parts.gripper_matrix, self.parts.gripper_dist,
                                    self.mount.camera_pose(then), self.mount.camera_pose(ahead), plane_z)
         if moved is not None:
