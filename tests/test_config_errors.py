@@ -63,6 +63,7 @@ def _assert_line(message: str, where: str, key: str, expected: str, got: str) ->
     ({"bench.cameras.overhead.width": 8}, "bench.cameras.overhead.width", "a value >= 16", "8"),
     ({"bench.cameras.gripper.latency_s": 2.0}, "bench.cameras.gripper.latency_s", r"a value <= 1\.0", r"2\.0"),
     ({"bench.period_s": 0}, "bench.period_s", r"a value > 0\.0", "0"),
+    ({"bench.hold_cpu_wakeup": "yes"}, "bench.hold_cpu_wakeup", "true or false", "'yes'"),
     ({"bench.kind": "virtual"}, "bench.kind", "'emulated' or 'physical'", "'virtual'"),
     ({"bench.cameras.overhead.distortion": [0.0] * 6}, "bench.cameras.overhead.distortion",
      "a list of at most 5 items", r"\[0\.0, 0\.0, 0\.0, 0\.0, 0\.0, 0\.0\]"),

@@ -33,6 +33,7 @@ from hil.emulated.serve import until_signal
 from hil.run.cameras import DEFAULT_OBJECT_TOP, pinhole_model, twin_gripper_mount
 from hil.run.config import BenchConfig, ScenarioConfig
 from hil.run.config_files import BenchConfigError, set_toml_values
+from hil.run.cpu_wakeup import cpu_wakeup_held
 from hil.run.fault_plan import CAMERA_FAULTS, UNPLUG, WIRE_FAULTS, FaultPlan
 from hil.run.realtime_priority import realtime_priority
 from hil.run.tasks import make_workcell
@@ -197,6 +198,8 @@ def serve_bench(bench: BenchConfig, scenario: ScenarioConfig, *, seed: int | Non
     with contextlib.ExitStack() as stack:
         # the stand-in for hardware answers like hardware: on the real-time scheduler where allowed
         print(f"emulated bench: {stack.enter_context(realtime_priority())}", file=sys.stderr, flush=True)
+        if bench.hold_cpu_wakeup:  # its device exchanges wake CPUs as the card's would not
+            print(f"emulated bench: {stack.enter_context(cpu_wakeup_held())}", file=sys.stderr, flush=True)
         twin = BenchTwin(bench, scenario, seed=seed, fps=fps, faults=faults, plan=plan, board=board,
                          board_camera=board_camera, board_motion=board_motion, cell=cell)
         return _serve(twin, fps, write_bench, placements)

@@ -23,6 +23,7 @@ from drivers.errors import BenchFault
 from hil.run.cameras import DEFAULT_OBJECT_TOP, twin_gripper_mount
 from hil.run.clocks import LockstepClock, RealtimeClock
 from hil.run.config import BenchConfig, ScenarioConfig
+from hil.run.cpu_wakeup import cpu_wakeup_held
 from hil.run.detector import target_detector
 from hil.run.fault_plan import CAMERA_FAULTS, UNPLUG, WIRE_FAULTS, FaultAt, FaultPlan
 from hil.run.jobs import job_class
@@ -86,10 +87,13 @@ def run_bench(bench: BenchConfig, scenario: ScenarioConfig, out: Path, *, seed: 
     job.count_into(result)
     attachments = {"bench.toml": bench.path.read_text(), "scenario.toml": scenario.path.read_text()}
     with contextlib.ExitStack() as stack:
-        scheduling = ""
+        held = []
         if use_realtime:  # before any thread starts: they all inherit it
-            scheduling = f" ({stack.enter_context(realtime_priority())})"
+            held.append(stack.enter_context(realtime_priority()))
             stack.enter_context(switch_interval(REALTIME_SWITCH_INTERVAL_S))
+        if bench.hold_cpu_wakeup:  # every pty hop and period boundary wakes a CPU: keep them from halting
+            held.append(stack.enter_context(cpu_wakeup_held()))
+        scheduling = f" ({', '.join(held)})" if held else ""
         plant = plant_cls(twin or bench, cell, stack, seed=seed, now=clock.now)  # opens the cameras, not the arm
         run_info = {"clock": clock.name, "seed": seed, "driver": bench.driver.get("driver", ""),
                     "device": plant.device, "bench_kind": bench.kind, "scenario": str(scenario.path),

@@ -100,6 +100,8 @@ class BenchConfig:
     model: Path | None
     gripper_twin_tilt: tuple[float, float, float] = (0.0, 0.0, 0.0)
     """A twin's gripper camera turned from the straight-down mount: a rotation vector [rad] (emulated_tilt_deg)."""
+    hold_cpu_wakeup: bool = True
+    """Hold the CPUs' wake-up latency at 0 while the bench runs (hil/run/cpu_wakeup.py)."""
 
     @property
     def emulated(self) -> bool:
@@ -153,6 +155,7 @@ def load_bench(path: str | Path | None = None) -> BenchConfig:
         table_margin=bench.limits.table_margin,
         model=Path(bench.vision.model).expanduser() if bench.vision.model else None,
         gripper_twin_tilt=(math.radians(tx), math.radians(ty), math.radians(tz)),
+        hold_cpu_wakeup=bench.hold_cpu_wakeup,
     )
 
 
