@@ -32,6 +32,7 @@ from control.vision.shape_model_file import (
     retrain_hint,
     write_model_file,
 )
+from control.vision.svc_direct import DirectSVCPredict
 
 __all__ = ["LABEL_SETS", "LABEL_SET_FEATURES", "MODEL_FORMAT", "MODEL_VERSION", "ModelError", "ShapeClassifier"]
 
@@ -69,6 +70,7 @@ class ShapeClassifier:
             ("svm", SVC(kernel="rbf", C=c, gamma=gamma, class_weight="balanced", random_state=seed)),
         ])
         self._fitted = False
+        self._direct: DirectSVCPredict | None = None
 
     def fit(self, features: np.ndarray, labels: Sequence[str]) -> ShapeClassifier:
         """Train on an (n, len(FEATURE_NAMES)) array and n labels from this label set."""
@@ -96,6 +98,7 @@ class ShapeClassifier:
         self._training = StoredModel({}, inputs, label_index, decision)
         self.samples = len(inputs)
         self._fitted = True
+        self._direct = DirectSVCPredict.of(self._step("svm"))
         return decision
 
     def _inputs(self, features: np.ndarray) -> np.ndarray | None:
@@ -114,9 +117,10 @@ class ShapeClassifier:
 
         The same labels as `self.pipeline.predict`, which spends most of a call on scikit-learn's
         per-call input checks: the scaling step's arithmetic is done here (`_scaled`) and the SVC's
-        own `predict` is called once on all rows, with scikit-learn's finiteness check and parameter
-        validation switched off (`sklearn.config_context`) when the rows are finite (a row that is not
-        goes through the checks, which refuse it as before).
+        own `predict` is called once on all rows; rows that are finite go straight to its LIBSVM model
+        (`DirectSVCPredict`), or, for a model that cannot, through `SVC.predict` with scikit-learn's finiteness
+        check and parameter validation switched off (`sklearn.config_context`); a row that is not finite goes
+        through the checks, which refuse it as before.
         """
         x = self._inputs(features)
         if x is None:
@@ -124,6 +128,9 @@ class ShapeClassifier:
         scaled, svm = self._scaled(x), self._step("svm")
         if not np.isfinite(scaled).all():
             return [str(v) for v in svm.predict(scaled)]
+        direct = self._direct
+        if direct is not None and direct.serves(svm) and scaled.shape[1] == direct.n_features:
+            return [str(v) for v in direct.predict(scaled)]
         with sklearn.config_context(assume_finite=True, skip_parameter_validation=True):
             return [str(v) for v in svm.predict(scaled)]
 
