@@ -18,7 +18,12 @@ from control.vision.contours import (
     soft_region,
 )
 from control.vision.features import appearance_features, appearance_ring
-from control.vision.orientation import _golden_section, estimate_orientation_projection, modification_rule
+from control.vision.orientation import (
+    _golden_section,
+    boundary_points,
+    estimate_orientation_projection,
+    modification_rule,
+)
 from control.vision.pipeline import _largest_component, top_face
 from control.vision.segmentation import (
     DEFAULT_COLOURS,
@@ -240,6 +245,41 @@ def test_projection_orientation_is_the_plain_search(frames: list[np.ndarray]) ->
                 assert (fast.angle_rad, fast.d_min, fast.iterations) == plain
                 checked += 1
     assert checked > 30
+
+
+def _plain_boundary_points(mask: np.ndarray, sigma: float) -> np.ndarray:
+    """boundary_points of a float mask as first written: np.nonzero per axis, column_stack, concatenate."""
+    pad = 1 + math.ceil(3.0 * sigma)
+    img = np.zeros((mask.shape[0] + 2 * pad, mask.shape[1] + 2 * pad))
+    img[pad:-pad, pad:-pad] = mask.astype(np.float64)
+    if sigma > 0.0:
+        img = cv2.GaussianBlur(img, (0, 0), sigma)
+    h = img.shape[0] - 2 * pad
+    inside = img >= 0.5
+    pts = []
+    for axis in (1, 0):
+        a, b = (img[:, :-1], img[:, 1:]) if axis == 1 else (img[:-1, :], img[1:, :])
+        ia, ib = (inside[:, :-1], inside[:, 1:]) if axis == 1 else (inside[:-1, :], inside[1:, :])
+        rows, cols = np.nonzero(ia != ib)
+        av, bv = a[rows, cols], b[rows, cols]
+        t = (0.5 - av) / (bv - av)
+        u = cols + t if axis == 1 else cols.astype(np.float64)
+        v = rows.astype(np.float64) if axis == 1 else rows + t
+        pts.append(np.column_stack([u - pad, (h - 1) - (v - pad)]))
+    return np.concatenate(pts)
+
+
+def test_boundary_points_are_the_stacked_per_axis_crossings(frames: list[np.ndarray]) -> None:
+    checked = 0
+    for frame in frames:
+        for blob in blobs_from_windows(segment_windows(to_hsv(frame)), 80.0, drop_border=True):
+            for mask in (soft_region(frame, blob)[0], blob.region.astype(np.float64)):
+                for sigma in (0.0, 1.0, 1.7):
+                    fast, plain = boundary_points(mask, smooth_sigma=sigma), _plain_boundary_points(mask, sigma)
+                    assert fast.shape == plain.shape and fast.dtype == plain.dtype and fast.tobytes() == plain.tobytes()
+                    checked += 1
+    assert checked > 90
+    assert boundary_points(np.zeros((5, 5))).shape == (0, 2)
 
 
 def test_predict_refuses_a_non_finite_row_as_the_pipeline_does() -> None:

@@ -120,20 +120,23 @@ def boundary_points(mask: np.ndarray, level: float = 0.5, smooth_sigma: float = 
         img = cv2.GaussianBlur(img, (0, 0), smooth_sigma)
     h = img.shape[0] - 2 * pad
     inside = img >= level
-    pts: list[np.ndarray] = []
-    for axis in (1, 0):  # crossings along rows (u varies), then along columns (v varies)
+    # the crossings along rows (u varies), then along columns (v varies): np.nonzero(ia != ib) in the same
+    # (row-major) order, as flat indices (cheaper to find), each axis's points written into its rows of one
+    # (N, 2) array (what stacking the two columns and concatenating the axes gives)
+    along_rows = (inside[:, :-1] != inside[:, 1:]).ravel().nonzero()[0]
+    along_cols = (inside[:-1, :] != inside[1:, :]).ravel().nonzero()[0]
+    pts = np.empty((along_rows.size + along_cols.size, 2))
+    for axis, flat, out in ((1, along_rows, pts[:along_rows.size]), (0, along_cols, pts[along_rows.size:])):
         a = img[:, :-1] if axis == 1 else img[:-1, :]
         b = img[:, 1:] if axis == 1 else img[1:, :]
-        ia = inside[:, :-1] if axis == 1 else inside[:-1, :]
-        ib = inside[:, 1:] if axis == 1 else inside[1:, :]
-        # np.nonzero(ia != ib), in the same (row-major) order: the flat indices are cheaper to find
-        rows, cols = np.divmod(np.flatnonzero(ia != ib), ia.shape[1])
+        rows, cols = np.divmod(flat, a.shape[1])
         av, bv = a[rows, cols], b[rows, cols]
         t = (level - av) / (bv - av)
         u = cols + t if axis == 1 else cols.astype(np.float64)
         v = rows.astype(np.float64) if axis == 1 else rows + t
-        pts.append(np.column_stack([u - pad, (h - 1) - (v - pad)]))
-    return np.concatenate(pts) if pts else np.empty((0, 2))
+        out[:, 0] = u - pad
+        out[:, 1] = (h - 1) - (v - pad)
+    return pts
 
 
 def _as_points(points: np.ndarray) -> np.ndarray:
