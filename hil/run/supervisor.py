@@ -13,6 +13,7 @@ import numpy as np
 
 from control.joint_safety import clamp_to_limits, limit_step
 from control.kinematics import DHArm, forward_shared
+from control.kinematics.tool_height import HEIGHT_ERROR_BOUND, tool_height
 from drivers.errors import BenchFault
 
 BLACK_LEVEL = 8
@@ -53,8 +54,13 @@ class Supervisor:
         if worst:
             raise SafetyStop("supervisor/joint_limits", f"target outside the joint limits: {worst[0]}")
         q_cmd, limited = limit_step(clamped, q_planned, self.max_step)
-        z = float(forward_shared(self.arm, q_cmd)[2, 3])  # the tool point's height (tool_pose's z, without its angles)
-        if z < -self.table_margin:
+        floor = -self.table_margin
+        # the tool point's height on floats decides when it is clear of the floor by more than its error
+        # bound; else (and for the message) forward's exact z, as tool_pose has it, decides
+        if tool_height(self.arm, q_cmd.tolist()) >= floor + HEIGHT_ERROR_BOUND:
+            return q_cmd, limited
+        z = float(forward_shared(self.arm, q_cmd)[2, 3])
+        if z < floor:
             raise SafetyStop("supervisor/workspace",
                              f"tool point {z * 1e3:.1f} mm is below the table plane "
                              f"minus {self.table_margin * 1e3:.0f} mm")
