@@ -11,7 +11,7 @@ import pytest
 from control.kinematics import TSAI_GEOMETRY, ToolPose, solve_tsai
 from hil.run.clocks import LockstepClock, RealtimeClock
 from hil.run.config import load_bench
-from hil.run.supervisor import SafetyStop, Supervisor
+from hil.run.supervisor import BLACK_LEVEL, BLACK_SAMPLE_STEP, SafetyStop, Supervisor
 from hil.run.trajectory import READY_POSE
 
 NAMES = ("base", "shoulder", "elbow", "wrist_pitch", "wrist_roll")
@@ -145,3 +145,26 @@ def test_realtime_clock_skips_the_periods_a_stall_missed_instead_of_bursting() -
         clock.tick()
     assert overruns == 1 and clock.overruns == 1  # re-anchored: the three periods after it were on time
     assert clock.periods == 5
+
+
+def test_black_frame_check_is_the_full_sampled_grids() -> None:
+    """The middle sampled row first, then the whole sampled grid: a frame stops exactly when every sampled
+    pixel is below BLACK_LEVEL, with the same message."""
+    sup = _supervisor()
+    rng = np.random.default_rng(3)
+    stops = 0
+    for k in range(400):
+        shape = ((480, 640, 3), (481, 17, 3), (9, 9), (1, 1, 3), (15, 640))[k % 5]
+        image = rng.integers(0, BLACK_LEVEL, size=shape, dtype=np.uint8)
+        if k % 3:  # one bright pixel somewhere (sampled or not)
+            image[tuple(int(rng.integers(0, n)) for n in shape)] = BLACK_LEVEL + int(rng.integers(0, 200))
+        brightest = int(image[::BLACK_SAMPLE_STEP, ::BLACK_SAMPLE_STEP].max())
+        if brightest < BLACK_LEVEL:
+            with pytest.raises(SafetyStop) as info:
+                sup.camera("gripper", 1.0, 1.0, image)
+            assert info.value.cause == (f"black frame (brightest sampled pixel {brightest} of 255): "
+                                        "lens covered or camera failed")
+            stops += 1
+        else:
+            sup.camera("gripper", 1.0, 1.0, image)
+    assert 50 < stops < 350

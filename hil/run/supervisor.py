@@ -76,6 +76,10 @@ class Supervisor:
             raise SafetyStop(f"camera/{name}",
                              f"stale frame: {age * 1e3:.0f} ms old > {self.stale_after_s * 1e3:.0f} ms")
         if image is not None and image.size:
+            # one sampled row (the one at or above the middle) is bright in a lit scene: no need to look at the rest
+            middle = image.shape[0] // 2 // BLACK_SAMPLE_STEP * BLACK_SAMPLE_STEP
+            if int(image[middle, ::BLACK_SAMPLE_STEP].max()) >= BLACK_LEVEL:
+                return
             brightest = int(image[::BLACK_SAMPLE_STEP, ::BLACK_SAMPLE_STEP].max())
             if brightest < BLACK_LEVEL:
                 raise SafetyStop(f"camera/{name}", f"black frame (brightest sampled pixel {brightest} of 255): "
