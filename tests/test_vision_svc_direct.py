@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
-from sklearn.svm import SVC
+from sklearn.svm import SVC, SVR, NuSVC
 
 from control.vision.classifier import ShapeClassifier
 from control.vision.svc_direct import DirectSVCPredict
@@ -50,3 +50,14 @@ def test_a_refit_outside_the_classifier_is_not_served_by_the_old_model() -> None
     model.pipeline.fit(other.features[:, model._columns], other.labels)
     assert not model._direct.serves(svm)
     assert model.predict(data.features) == [str(v) for v in model.pipeline.predict(data.features)]
+
+
+def test_a_nu_svc_is_served_and_a_regressor_is_not() -> None:
+    rng = np.random.default_rng(7)
+    x, y = rng.normal(size=(90, 3)), np.repeat(["a", "b", "c"], 30)
+    nu = NuSVC(nu=0.3).fit(x, y)
+    direct = DirectSVCPredict.of(nu)
+    assert direct is not None
+    probe = np.ascontiguousarray(rng.normal(size=(500, 3)))
+    assert np.array_equal(direct.predict(probe), nu.predict(probe))
+    assert DirectSVCPredict.of(SVR().fit(x, rng.normal(size=90))) is None

@@ -21,6 +21,10 @@ except ImportError:  # pragma: no cover - depends on the installed scikit-learn
     LIBSVM_IMPL = ()
 
 
+#: the LIBSVM types whose predict is a class index, which `SVC.predict` (and NuSVC's) maps through `classes_`
+_CLASSIFIERS = ("c_svc", "nu_svc")
+
+
 class DirectSVCPredict:
     """`svm.predict(x)` for a fitted SVC `svm`, by the call its `_dense_predict` makes."""
 
@@ -36,14 +40,18 @@ class DirectSVCPredict:
     @classmethod
     def of(cls, svm: Any) -> DirectSVCPredict | None:
         """The direct predict of a fitted `svm`, or None when it is not one `SVC.predict` reduces to this call
-        for (a sparse fit, a callable or precomputed kernel, tie breaking, no LIBSVM wrapper)."""
-        if _libsvm is None or getattr(svm, "_impl", None) not in LIBSVM_IMPL or not hasattr(svm, "support_"):
+        for (not a fitted C- or nu-SVC, a sparse fit, a callable or precomputed kernel, tie breaking, a
+        scikit-learn without the LIBSVM wrapper or the fitted attributes this reads)."""
+        if _libsvm is None or getattr(svm, "_impl", None) not in _CLASSIFIERS or not hasattr(svm, "support_"):
             return None
-        if callable(svm.kernel) or svm.kernel == "precomputed" or svm._sparse:
+        try:
+            if callable(svm.kernel) or svm.kernel == "precomputed" or svm._sparse:
+                return None
+            if svm.break_ties:  # argmax of the decision function, or (with "ovo") an error
+                return None
+            return cls(svm)
+        except AttributeError:  # another scikit-learn's private layout
             return None
-        if svm.break_ties:  # argmax of the decision function, or (with "ovo") an error
-            return None
-        return cls(svm)
 
     def serves(self, svm: Any) -> bool:
         """True while this is `svm`'s predict: the same estimator, not refitted since (a fit makes new arrays)."""
