@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import pickle
+
 import numpy as np
 from sklearn.svm import SVC, SVR, NuSVC
 
@@ -61,3 +63,13 @@ def test_a_nu_svc_is_served_and_a_regressor_is_not() -> None:
     probe = np.ascontiguousarray(rng.normal(size=(500, 3)))
     assert np.array_equal(direct.predict(probe), nu.predict(probe))
     assert DirectSVCPredict.of(SVR().fit(x, rng.normal(size=90))) is None
+
+
+def test_a_pickled_classifier_keeps_its_direct_predict() -> None:
+    """A classifier sent to another process (pickled) still serves its SVC directly, with the same labels."""
+    data = generate(3, 3, "tsai")
+    model = ShapeClassifier("tsai").fit(data.features, data.labels)
+    copy = pickle.loads(pickle.dumps(model))
+    assert copy._direct is not None and copy._direct.serves(copy.pipeline.named_steps["svm"])
+    held_out = generate(4, 3, "tsai").features
+    assert copy.predict(held_out) == model.predict(held_out) == [str(v) for v in model.pipeline.predict(held_out)]
