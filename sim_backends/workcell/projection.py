@@ -334,13 +334,13 @@ def _pixel_map(camera: PinholeCamera) -> tuple[np.ndarray, np.ndarray, list[floa
 
 @functools.lru_cache(maxsize=16)
 def _spans_map(camera: PinholeCamera) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """For polygons' normalised bounds (x0, y0, x1, y1): the signs and limits that test them against the
-    guard box (signs * bounds < limits: x0 < lo[0], y0 < lo[1], x1 > hi[0], y1 > hi[1]; multiplying by -1 is
-    exact), and the scale and offset that make them pixels (fx * x + cx, ...)."""
+    """For polygons' normalised bounds as planes (x0, y0, x1, y1) (4, polygons): the signs and limits (4, 1)
+    that test them against the guard box (signs * bounds < limits: x0 < lo[0], y0 < lo[1], x1 > hi[0],
+    y1 > hi[1]; multiplying by -1 is exact), and the scale and offset that make them pixels (fx * x + cx, ...)."""
     lo, hi = guard_box(camera)
     fx, fy, cx, cy = camera.fx, camera.fy, camera.cx, camera.cy
-    return (np.array([1.0, 1.0, -1.0, -1.0]), np.array([lo[0], lo[1], -hi[0], -hi[1]]), np.array([fx, fy, fx, fy]),
-            np.array([cx, cy, cx, cy]))
+    return (np.array([[1.0], [1.0], [-1.0], [-1.0]]), np.array([[lo[0]], [lo[1]], [-hi[0]], [-hi[1]]]),
+            np.array([[fx], [fy], [fx], [fy]]), np.array([[cx], [cy], [cx], [cy]]))
 
 
 def _pieces(xy: np.ndarray, d: np.ndarray, step: float) -> np.ndarray:
@@ -394,7 +394,7 @@ def _relative(points: np.ndarray, origin: np.ndarray) -> np.ndarray:
 
 def _pixels(xy: np.ndarray, camera: PinholeCamera) -> np.ndarray:
     """`PinholeCamera.normalised_to_pixels` (undistorted: cx + fx * x, cy + fy * y) a column at a time."""
-    out = np.empty_like(xy)
+    out = np.empty(xy.shape)
     for k, (f, c) in enumerate(((camera.fx, camera.cx), (camera.fy, camera.cy))):
         np.multiply(xy[:, k], f, out=out[:, k])
         np.add(out[:, k], c, out=out[:, k])
@@ -417,14 +417,20 @@ def _planes(camera: PinholeCamera, margin_px: float) -> np.ndarray:
     return np.array(columns).T
 
 
-def _wholly_beyond(pc: np.ndarray, batch: PolygonBatch, planes: np.ndarray) -> np.ndarray:
-    """(polygons, boxes) bool: every vertex of the polygon (camera coordinates, behind the camera too) lies
-    past one of the four planes of a box of `_planes`, so that every point of the polygon in front of the
-    camera has x / z < lo[0], or > hi[0], ... (a polygon's points are convex combinations of its vertices).
-    The signs come from one matrix product, whose rounding can only tip a vertex that lies on a plane to
-    the nanometre: the boxes have room to spare for that."""
-    past = np.logical_and.reduceat((pc @ planes) > 0.0, batch.starts[:-1], axis=0)
-    return past.reshape(len(past), -1, 4).any(axis=2)
+def _wholly_beyond(pc: np.ndarray, batch: PolygonBatch, polygons: list[int], planes: np.ndarray) -> list[list[bool]]:
+    """Per polygon of `polygons` (batch indices), per box of `_planes`: every vertex of the polygon (camera
+    coordinates, behind the camera too) lies past one of the box's four planes, so that every point of the
+    polygon in front of the camera has x / z < lo[0], or > hi[0], ... (a polygon's points are convex
+    combinations of its vertices). The signs come from one matrix product of those polygons' rows, whose
+    rounding can only tip a vertex that lies on a plane to the nanometre: the boxes have room to spare for
+    that."""
+    edges = batch.edges
+    rows = [pc[edges[i]:edges[i + 1]] for i in polygons]
+    starts = [0]
+    for r in rows[:-1]:
+        starts.append(starts[-1] + len(r))
+    past = np.logical_and.reduceat((np.concatenate(rows) @ planes) > 0.0, starts, axis=0)
+    return past.reshape(len(past), -1, 4).any(axis=2).tolist()
 
 
 def _off_image_box(camera: PinholeCamera, margin_px: float) -> tuple[list[float], list[float]]:
@@ -456,21 +462,24 @@ def project_batch(pose: np.ndarray, camera: PinholeCamera, batch: PolygonBatch, 
     firsts = batch.starts[:-1]
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):  # behind the camera: clipped alone
         if columns:
-            xy = np.empty((len(pc), 2))  # pc[:, :2] / pc[:, 2:3], a column at a time
-            np.divide(pc[:, 0], pc[:, 2], out=xy[:, 0])
-            np.divide(pc[:, 1], pc[:, 2], out=xy[:, 1])
+            planes = np.empty((2, len(pc)))  # pc[:, :2] / pc[:, 2:3] as x and y planes, a column at a time
+            np.divide(pc[:, 0], pc[:, 2], out=planes[0])
+            np.divide(pc[:, 1], pc[:, 2], out=planes[1])
+            xy = planes.T
         else:
             xy = pc[:, :2] / pc[:, 2:3]
+            planes = xy.T
         if distorted:
             vertices = camera.normalised_to_pixels(xy)
         else:  # cx + fx * x, as PinholeCamera.normalised_to_pixels (+ and * commute exactly)
             vertices = _pixels(xy, camera) if columns else xy * focal + centre
         in_front = pc[:, 2] >= NEAR
         if n:
-            low, high = np.minimum.reduceat(xy[:end], firsts, axis=0), np.maximum.reduceat(xy[:end], firsts, axis=0)
-            spans = np.concatenate((low, high), axis=1)
+            # the polygons' bounds as planes (x0, y0, x1, y1) (a reduction along each plane's contiguous rows)
+            spans = np.concatenate((np.minimum.reduceat(planes[:, :end], firsts, axis=1),
+                                    np.maximum.reduceat(planes[:, :end], firsts, axis=1)))
             signs, limits, scale, offset = _spans_map(camera)
-            outside = (spans * signs < limits).any(axis=1)  # some vertex beyond the guard band (low < lo, high > hi)
+            outside = (spans * signs < limits).any(axis=0)  # some vertex beyond the guard band (low < lo, high > hi)
             clipped = outside | ~np.logical_and.reduceat(in_front[:end], firsts)
         else:
             clipped = np.zeros(0, bool)
@@ -483,7 +492,7 @@ def project_batch(pose: np.ndarray, camera: PinholeCamera, batch: PolygonBatch, 
         if not distorted and n and camera.fx > 0 and camera.fy > 0:
             # cx + fx * x is monotonic in x (fx > 0; IEEE rounding is monotonic): the bounds of the
             # pixels are the pixels of the bounds
-            corners = spans * scale + offset  # (low * focal + centre, high * focal + centre)
+            corners = (spans * scale + offset).T  # (low * focal + centre, high * focal + centre)
         elif not clipped.all():
             corners = np.concatenate((np.minimum.reduceat(outlines, starts[:-1], axis=0),
                                       np.maximum.reduceat(outlines, starts[:-1], axis=0)), axis=1)
@@ -496,15 +505,18 @@ def project_batch(pose: np.ndarray, camera: PinholeCamera, batch: PolygonBatch, 
         todo = clipped & np.logical_or.reduceat(in_front[:end], firsts)  # wholly behind: nothing left
         if wanted is not None:
             todo &= wanted
-        if todo.any() and camera.fx > 0 and camera.fy > 0:
-            beyond = _wholly_beyond(pc[:end], batch, _planes(camera, margin_px))
-            todo &= ~beyond[:, 0]  # nothing left inside the guard band
-            if deferrable is not None and not distorted:
-                later = todo & deferrable & beyond[:, 1]
-                if later.any():
-                    todo &= ~later
-                    deferred = frozenset(np.flatnonzero(later).tolist())
-        done, ids, found = _clip_alone(batch, pc[:end], np.flatnonzero(todo).tolist(), camera, step_px)
+        clips = np.flatnonzero(todo).tolist()
+        if clips and camera.fx > 0 and camera.fy > 0:
+            beyond = _wholly_beyond(pc, batch, clips, _planes(camera, margin_px))
+            can_wait = (deferrable[clips].tolist() if deferrable is not None and not distorted
+                        else [False] * len(clips))
+            later = [i for i, (guard, off), wait in zip(clips, beyond, can_wait, strict=True)
+                     if wait and off and not guard]
+            clips = [i for i, (guard, off), wait in zip(clips, beyond, can_wait, strict=True)
+                     if not guard and not (wait and off)]  # nothing left inside the guard band; or can wait
+            if later:
+                deferred = frozenset(later)
+        done, ids, found = _clip_alone(batch, pc[:end], clips, camera, step_px)
         corners[ids] = found
         empty = [i for i in np.flatnonzero(clipped).tolist() if i not in done]
         done = {**dict.fromkeys(empty, (_EMPTY, _NO_FIXED)), **done}
