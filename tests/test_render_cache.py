@@ -16,7 +16,7 @@ from sim_backends.workcell import frame_ops as frame_ops_module
 from sim_backends.workcell import render_cache as render_cache_module
 from sim_backends.workcell.frame_ops import scene_of
 from sim_backends.workcell.item_tests import LazyBounds, facing, overlaps_any, shown
-from sim_backends.workcell.object_draws import object_draws
+from sim_backends.workcell.object_draws import _object_set, _with_moved, object_draws
 from sim_backends.workcell.painter import overlap
 from sim_backends.workcell.projection import project_batch
 from sim_backends.workcell.render import RenderCache, RenderParams, overhead_camera_pose, reference_render, render
@@ -234,3 +234,34 @@ def test_lazy_sphere_bounds_hold_the_layers_bbox_and_decide_overlaps_as_it_does(
             assert bounds.inner is not None
             assert x0 <= bounds.inner[0] and y0 <= bounds.inner[1] and bounds.inner[2] <= x1 and bounds.inner[3] <= y1
     assert lazy > 20
+
+
+def test_an_object_set_made_from_the_last_one_is_the_set_made_from_scratch() -> None:
+    """One or two objects moved (a carried one), or equal objects rebuilt: the set derived from the last
+    set holds what `_object_set` makes of the new objects; more moves, or a kind changed, are left to it."""
+    moves = np.random.default_rng(12)
+    before = CELL.objects
+    found = _object_set(before)
+    for step in range(16):
+        objects = list(before)
+        for k in moves.choice(len(objects), size=step % 3, replace=False).tolist():
+            x, y, z = objects[k].position
+            objects[k] = replace(objects[k], position=(x + float(moves.normal(0, 0.02)), y, z + 0.01 * step),
+                                 yaw=objects[k].yaw + 0.1)
+        if step % 4 == 3:  # equal objects, new instances
+            objects = [replace(o) for o in objects]
+        new = tuple(objects)
+        derived = _with_moved(before, found, new)
+        assert derived is not None
+        fresh = _object_set(new)
+        assert [o.colour for o in derived.spheres] == [o.colour for o in fresh.spheres]
+        assert [s.colours for s in derived.shapes] == [s.colours for s in fresh.shapes]
+        assert (derived.sizes, derived.slots) == (fresh.sizes, fresh.slots)
+        for name in ("sphere_centres", "cube_points", "normals", "face_points", "centres"):
+            assert np.array_equal(getattr(derived, name), getattr(fresh, name)), name
+        before, found = new, derived
+    assert _with_moved(before, found, tuple(replace(o, position=(0.0, 0.0, 0.0)) for o in before)) is None
+    cube = next(k for k, o in enumerate(before) if o.kind == "cube")
+    turned = tuple(replace(o, kind="sphere") if k == cube else o for k, o in enumerate(before))
+    assert _with_moved(before, found, turned) is None
+    assert _with_moved(before, found, before[:-1]) is None

@@ -147,6 +147,8 @@ class ObjectSet:
     sizes: tuple[int, ...]
     centres: np.ndarray
     """(objects, 3) `painter.object_centre` of each object, in order."""
+    slots: tuple[int, ...]
+    """Per object, its index among the spheres or among the cubes."""
 
 
 def _stacked(arrays: list[np.ndarray]) -> np.ndarray:
@@ -157,11 +159,57 @@ def _object_set(objects: Sequence[SceneObject]) -> ObjectSet:
     spheres = [o for o in objects if o.kind == "sphere"]
     shapes = [cube_shape(o) for o in objects if o.kind != "sphere"]
     centres = [object_centre(o) for o in objects]
+    counts = {True: 0, False: 0}
+    slots = []
+    for o in objects:
+        slots.append(counts[o.kind == "sphere"])
+        counts[o.kind == "sphere"] += 1
     return ObjectSet(spheres, np.array([c for c, o in zip(centres, objects, strict=True) if o.kind == "sphere"]
                                        ).reshape(-1, 3), shapes,
                      _stacked([c.points for c in shapes]), _stacked([c.normals for c in shapes]),
                      _stacked([c.face_points for c in shapes]),
-                     (CIRCLE_SAMPLES,) * len(spheres) + (4,) * (5 * len(shapes)), np.array(centres).reshape(-1, 3))
+                     (CIRCLE_SAMPLES,) * len(spheres) + (4,) * (5 * len(shapes)), np.array(centres).reshape(-1, 3),
+                     tuple(slots))
+
+
+_MOVED_AT_MOST = 2
+"""Objects that may differ from the last set's for the new set to be made from it (`_with_moved`)."""
+
+
+def _with_moved(before: tuple[SceneObject, ...], found: ObjectSet,
+                objects: tuple[SceneObject, ...]) -> ObjectSet | None:
+    """The `ObjectSet` of `objects` made from `found`, the set of `before`, when at most `_MOVED_AT_MOST`
+    objects differ and each is of the kind it replaces: the changed objects' rows replaced in copies of the
+    arrays (the same values as `_object_set`'s, without re-stacking the objects that stayed); `found` itself
+    when none differs (equal objects rebuilt); None otherwise."""
+    if len(before) != len(objects):
+        return None
+    moved = [k for k, (a, b) in enumerate(zip(before, objects, strict=True)) if a is not b and a != b]
+    if not moved:
+        return found
+    if len(moved) > _MOVED_AT_MOST or any((before[k].kind == "sphere") != (objects[k].kind == "sphere")
+                                          for k in moved):
+        return None
+    spheres, shapes = list(found.spheres), list(found.shapes)
+    sphere_centres, centres = found.sphere_centres, found.centres.copy()
+    cube_points, normals, face_points = found.cube_points, found.normals, found.face_points
+    if any(objects[k].kind == "sphere" for k in moved):
+        sphere_centres = sphere_centres.copy()
+    if any(objects[k].kind != "sphere" for k in moved):
+        cube_points, normals, face_points = cube_points.copy(), normals.copy(), face_points.copy()
+    for k in moved:
+        obj, j = objects[k], found.slots[k]
+        centres[k] = centre = object_centre(obj)
+        if obj.kind == "sphere":
+            spheres[j] = obj
+            sphere_centres[j] = centre
+        else:
+            shapes[j] = shape = cube_shape(obj)
+            cube_points[20 * j:20 * j + 20] = shape.points
+            normals[4 * j:4 * j + 4] = shape.normals
+            face_points[4 * j:4 * j + 4] = shape.face_points
+    return ObjectSet(spheres, sphere_centres, shapes, cube_points, normals, face_points, found.sizes, centres,
+                     found.slots)
 
 
 _SETS: dict[tuple[SceneObject, ...], ObjectSet] = {}
@@ -172,8 +220,8 @@ _last_set: tuple[tuple[SceneObject, ...], ObjectSet] | None = None
 
 def object_set(objects: Sequence[SceneObject]) -> ObjectSet:
     """The `ObjectSet` of `objects`, made once per tuple of objects (the same tuple as last time known at
-    once, a new tuple of the same objects by their ids, which the entry keeps alive, or else by content) and
-    for any other sequence every time."""
+    once, a new tuple of the same objects by their ids, which the entry keeps alive, one in which a few
+    objects moved from the last set, or else by content) and for any other sequence every time."""
     global _last_set
     if not isinstance(objects, tuple):
         return _object_set(objects)
@@ -185,7 +233,8 @@ def object_set(objects: Sequence[SceneObject]) -> ObjectSet:
     if known is not None:
         found = known[1]
     else:
-        found = _SETS.get(objects)
+        moved = _with_moved(*last, objects) if last is not None else None
+        found = moved if moved is not None else _SETS.get(objects)
         if found is None:
             found = _object_set(objects)
             if len(_SETS) >= _SET_MEMORY:
