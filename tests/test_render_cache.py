@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 from dataclasses import replace
 
+import cv2
 import numpy as np
 import pytest
 
@@ -17,7 +18,7 @@ from sim_backends.workcell import render_cache as render_cache_module
 from sim_backends.workcell.frame_ops import scene_of
 from sim_backends.workcell.item_tests import LazyBounds, facing, overlaps_any, shown
 from sim_backends.workcell.object_draws import _object_set, _with_moved, object_draws
-from sim_backends.workcell.painter import overlap
+from sim_backends.workcell.painter import _marker_image, overlap, warp_marker
 from sim_backends.workcell.projection import project_batch
 from sim_backends.workcell.render import RenderCache, RenderParams, overhead_camera_pose, reference_render, render
 
@@ -265,3 +266,33 @@ def test_an_object_set_made_from_the_last_one_is_the_set_made_from_scratch() -> 
     turned = tuple(replace(o, kind="sphere") if k == cube else o for k, o in enumerate(before))
     assert _with_moved(before, found, turned) is None
     assert _with_moved(before, found, before[:-1]) is None
+
+
+def test_a_marker_warped_in_place_is_the_marker_warped_onto_a_copy_of_its_region() -> None:
+    """`warp_marker` writes into the image's region itself: the pixels of warping onto a copy of the region
+    and putting it back, for markers across the image's edges too."""
+    rng = np.random.default_rng(21)
+    camera = PinholeCamera()
+    marker = CELL.markers[0]
+    for _ in range(12):
+        image = rng.integers(0, 256, (camera.height, camera.width, 3), dtype=np.uint8)
+        centre = rng.uniform([-40.0, -40.0], [camera.width + 40.0, camera.height + 40.0])
+        px = centre + rng.uniform(20.0, 90.0) * np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]]) \
+            + rng.normal(0.0, 4.0, (4, 2))
+        expected = image.copy()
+        x0, y0 = np.floor(px.min(axis=0) - 2).astype(int)
+        x1, y1 = np.ceil(px.max(axis=0) + 2).astype(int)
+        x0, y0, x1, y1 = max(x0, 0), max(y0, 0), min(x1, camera.width), min(y1, camera.height)
+        if x1 > x0 and y1 > y0:
+            cell_px = max(2, round(float(np.linalg.norm(px[1] - px[0])) / 6))
+            pad_cells = round(6 * marker.margin / marker.side * 0.8, 2)
+            pad, side = round(pad_cells * cell_px), 6 * cell_px
+            src = np.array([[pad, pad], [pad + side, pad], [pad + side, pad + side], [pad, pad + side]],
+                           np.float32) - 0.5
+            roi = expected[y0:y1, x0:x1].copy()
+            cv2.warpPerspective(_marker_image(marker.id, cell_px, pad_cells),
+                                cv2.getPerspectiveTransform(src, (px - (x0, y0)).astype(np.float32)),
+                                (x1 - x0, y1 - y0), dst=roi, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_TRANSPARENT)
+            expected[y0:y1, x0:x1] = roi
+        warp_marker(image, camera, marker, px)
+        assert np.array_equal(image, expected)

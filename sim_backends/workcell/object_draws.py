@@ -44,7 +44,7 @@ from sim_backends.workcell.painter import (
     sphere_layers,
     unit_circle,
 )
-from sim_backends.workcell.projection import SCALE, PolygonBatch, ProjectedBatch, project_batch
+from sim_backends.workcell.projection import PolygonBatch, ProjectedBatch, project_batch, to_fixed
 
 
 @dataclass
@@ -302,7 +302,7 @@ def _layers(outlines: np.ndarray) -> np.ndarray | None:
 
 def _shaded_draws(layers: np.ndarray, colours: Sequence[list[Colour]]) -> list[tuple[list[FixedOp], Bounds | None]]:
     """Ops and bbox of spheres from their shading layers as planes (spheres, 2, layers, N)."""
-    fixed = np.round(layers.transpose(0, 2, 3, 1) * SCALE).astype(np.int32, order="C")
+    fixed = to_fixed(layers.transpose(0, 2, 3, 1))
     flat = layers.reshape(len(layers), 2, -1)
     bounds = np.concatenate([flat.min(axis=2) - 1, flat.max(axis=2) + 1], axis=1).tolist()
     return [([(fixed[k, j], c) for j, c in enumerate(cs)], (b[0], b[1], b[2], b[3]))

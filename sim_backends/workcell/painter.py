@@ -406,22 +406,32 @@ def draw_marker(image: np.ndarray, pose: np.ndarray, camera: PinholeCamera, mark
     warp_marker(image, camera, marker, camera.project_points(pose, corners))
 
 
+@functools.lru_cache(maxsize=64)
+def _marker_source_corners(pad: int, side: int) -> np.ndarray:
+    """The corners (4, 2) float32 of a marker image's black square (`pad` px in, `side` px wide), at pixel
+    edges."""
+    return np.array([[pad, pad], [pad + side, pad], [pad + side, pad + side], [pad, pad + side]], np.float32) - 0.5
+
+
 def warp_marker(image: np.ndarray, camera: PinholeCamera, marker: Marker, px: np.ndarray) -> None:
-    """Warp the marker's image onto its pixel corners `px` (4, 2) (the part inside the image)."""
-    x0, y0 = np.floor(px.min(axis=0) - 2).astype(int)
-    x1, y1 = np.ceil(px.max(axis=0) + 2).astype(int)
-    x0, y0, x1, y1 = max(x0, 0), max(y0, 0), min(x1, camera.width), min(y1, camera.height)
+    """Warp the marker's image onto its pixel corners `px` (4, 2) (the part inside the image), in place in
+    the image's region (the transparent border leaves the rest of it alone)."""
+    us, vs = px.T.tolist()
+    x0, y0 = max(math.floor(min(us) - 2), 0), max(math.floor(min(vs) - 2), 0)
+    x1, y1 = min(math.ceil(max(us) + 2), camera.width), min(math.ceil(max(vs) + 2), camera.height)
     if x1 <= x0 or y1 <= y0:
         return
-    side_px = float(np.linalg.norm(px[1] - px[0]))
+    edge = px[1] - px[0]
+    side_px = math.sqrt(float(edge.dot(edge)))  # np.linalg.norm(edge), the same bits
     cell_px = max(2, round(side_px / 6))
     pad_cells = round(6 * marker.margin / marker.side * 0.8, 2)
     src = _marker_image(marker.id, cell_px, pad_cells)
-    pad = round(pad_cells * cell_px)
-    s = 6 * cell_px
-    src_corners = np.array([[pad, pad], [pad + s, pad], [pad + s, pad + s], [pad, pad + s]], np.float32) - 0.5
-    homography = cv2.getPerspectiveTransform(src_corners, (px - (x0, y0)).astype(np.float32))
-    roi = image[y0:y1, x0:x1].copy()
-    cv2.warpPerspective(src, homography, (x1 - x0, y1 - y0), dst=roi, flags=cv2.INTER_LINEAR,
-                        borderMode=cv2.BORDER_TRANSPARENT)
-    image[y0:y1, x0:x1] = roi
+    homography = cv2.getPerspectiveTransform(_marker_source_corners(round(pad_cells * cell_px), 6 * cell_px),
+                                             (px - (x0, y0)).astype(np.float32))
+    roi = image[y0:y1, x0:x1]
+    if cv2.warpPerspective(src, homography, (x1 - x0, y1 - y0), dst=roi, flags=cv2.INTER_LINEAR,
+                           borderMode=cv2.BORDER_TRANSPARENT) is not roi:  # OpenCV wrote to a new array instead:
+        roi = roi.copy()                                                    # warp onto a copy of the region
+        cv2.warpPerspective(src, homography, (x1 - x0, y1 - y0), dst=roi, flags=cv2.INTER_LINEAR,
+                            borderMode=cv2.BORDER_TRANSPARENT)
+        image[y0:y1, x0:x1] = roi

@@ -33,6 +33,14 @@ FAR_GUARD_PX = 20000.0
 _EMPTY = np.empty((0, 2))
 
 
+def to_fixed(pixels: np.ndarray) -> np.ndarray:
+    """Fixed-point vertices (int32, SHIFT fractional bits, C order) of pixels, as `np.round(pixels * SCALE)`
+    gives them (round half to even, which is `np.rint`), with one temporary rounded in place."""
+    scaled = np.multiply(pixels, SCALE)
+    np.rint(scaled, out=scaled)
+    return scaled.astype(np.int32, order="C")
+
+
 def _clip_near(pc: np.ndarray) -> np.ndarray:
     inside = pc[:, 2] >= NEAR
     if inside.all():
@@ -310,7 +318,7 @@ def _clip_alone(batch: PolygonBatch, pc: np.ndarray, todo: list[int], camera: Pi
         corners = []
         for i, xy in left:
             pts = camera.normalised_to_pixels(_subdivide_one(np.array(xy), step_px / camera.fx))
-            done[i] = (pts, np.round(pts * SCALE).astype(np.int32))
+            done[i] = (pts, to_fixed(pts))
             corners.append([*pts.min(axis=0).tolist(), *pts.max(axis=0).tolist()])
         return done, ids, np.array(corners)
     focal, centre, _, _ = _pixel_map(camera)
@@ -318,7 +326,7 @@ def _clip_alone(batch: PolygonBatch, pc: np.ndarray, todo: list[int], camera: Pi
     for _, xy in left:
         starts.append(starts[-1] + len(xy))
     pixels = np.array([p for _, xy in left for p in xy]) * focal + centre  # PinholeCamera.normalised_to_pixels
-    fixed = np.round(pixels * SCALE).astype(np.int32)
+    fixed = to_fixed(pixels)
     for k, i in enumerate(ids):
         done[i] = (pixels[starts[k]:starts[k + 1]], fixed[starts[k]:starts[k + 1]])
     return done, ids, np.concatenate((np.minimum.reduceat(pixels, starts[:-1], axis=0),
@@ -488,7 +496,7 @@ def project_batch(pose: np.ndarray, camera: PinholeCamera, batch: PolygonBatch, 
             outlines, edges = camera.normalised_to_pixels(sub), tuple(starts.tolist())
         else:
             outlines, starts, edges = vertices[:end], batch.starts, batch.edges
-        fixed = np.round(outlines * SCALE).astype(np.int32)
+        fixed = to_fixed(outlines)
         if not distorted and n and camera.fx > 0 and camera.fy > 0:
             # cx + fx * x is monotonic in x (fx > 0; IEEE rounding is monotonic): the bounds of the
             # pixels are the pixels of the bounds
