@@ -368,8 +368,10 @@ def covers_image(pts: np.ndarray, camera: PinholeCamera) -> bool:
         length = math.hypot(dx, dy)
         if length == 0.0:
             continue
-        if any(sign * (dx * (cy - ay) - dy * (cx - ax)) < m * length for cx, cy in corners):
-            return False
+        limit = m * length
+        for cx, cy in corners:
+            if sign * (dx * (cy - ay) - dy * (cx - ax)) < limit:
+                return False
     return True
 
 

@@ -530,7 +530,7 @@ def project_batch(pose: np.ndarray, camera: PinholeCamera, batch: PolygonBatch, 
         done = {**dict.fromkeys(empty, (_EMPTY, _NO_FIXED)), **done}
     else:
         empty = []
-    bounds: list[Bounds | None] = list(map(tuple, corners.tolist()))  # type: ignore[arg-type]
+    bounds: list[Bounds | None] = list(zip(*corners.T.tolist(), strict=True))  # rows as tuples, from 4 lists
     for i in empty:  # the clipped polygons of which nothing is left: NaN corners
         bounds[i] = None
     return ProjectedBatch(vertices, in_front, outlines, fixed, edges, bounds, corners, done, deferred,
