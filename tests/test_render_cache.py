@@ -17,8 +17,8 @@ from sim_backends.workcell import frame_ops as frame_ops_module
 from sim_backends.workcell import render_cache as render_cache_module
 from sim_backends.workcell.frame_ops import scene_of
 from sim_backends.workcell.item_tests import LazyBounds, facing, overlaps_any, shown
-from sim_backends.workcell.object_draws import _object_set, _with_moved, object_draws
-from sim_backends.workcell.painter import _marker_image, overlap, warp_marker
+from sim_backends.workcell.object_draws import _object_set, _with_moved, cube_shape, object_draws
+from sim_backends.workcell.painter import _marker_image, bgr, cube_sides, overlap, side_factor, warp_marker
 from sim_backends.workcell.projection import project_batch
 from sim_backends.workcell.render import RenderCache, RenderParams, overhead_camera_pose, reference_render, render
 
@@ -296,3 +296,21 @@ def test_a_marker_warped_in_place_is_the_marker_warped_onto_a_copy_of_its_region
             expected[y0:y1, x0:x1] = roi
         warp_marker(image, camera, marker, px)
         assert np.array_equal(image, expected)
+
+
+def test_a_cubes_shape_is_the_painters_cube() -> None:
+    """`cube_shape` (numpy for the BLAS products, Python floats for the rest) gives the corners, normals and
+    colours of `painter.cube_sides` and `painter.side_factor`, bit for bit, for cubes anywhere at any yaw."""
+    rng = np.random.default_rng(31)
+    base = next(o for o in CELL.objects if o.kind == "cube")
+    for _ in range(300):
+        cube = replace(base, size=float(rng.uniform(0.01, 0.08)), yaw=float(rng.uniform(-7.0, 7.0)),
+                       position=(float(rng.uniform(-0.6, 0.6)), float(rng.uniform(-0.6, 0.6)),
+                                 float(rng.uniform(0.0, 0.5))))
+        shape = cube_shape(cube)
+        top, sides = cube_sides(cube)
+        assert np.array_equal(shape.points, np.concatenate([face for face, _ in sides] + [top]))
+        assert np.array_equal(shape.normals, np.array([normal for _, normal in sides]))
+        assert np.array_equal(shape.face_points, np.array([face[3] for face, _ in sides]))
+        assert list(shape.colours[1][:4]) == [bgr(cube.colour, side_factor(normal, True)) for _, normal in sides]
+        assert list(shape.colours[0][:4]) == [bgr(cube.colour, side_factor(normal, False)) for _, normal in sides]

@@ -90,24 +90,27 @@ _CORNER_SIGNS = np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]])
 _NEXT = [1, 2, 3, 0]
 
 
-def cube_geometry(cubes: Sequence[SceneObject]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """`painter.cube_sides` of many cubes at once, operation for operation: tops (cubes, 4, 3), sides
-    (cubes, 4, 4, 3) and their outward normals (cubes, 4, 3)."""
-    half = np.array([o.size / 2 for o in cubes])
-    turns = np.array([[[c, s], [-s, c]] for c, s in ((math.cos(o.yaw), math.sin(o.yaw)) for o in cubes)])
-    local = np.matmul(_CORNER_SIGNS * half[:, None, None], turns)  # one BLAS product per cube
-    top = np.empty((len(cubes), 4, 3))
-    top[:, :, :2] = local + np.array([o.position[:2] for o in cubes], dtype=float)[:, None, :]
-    top[:, :, 2] = np.array([o.position[2] + o.size for o in cubes])[:, None]
-    drop = np.zeros((len(cubes), 1, 3))
-    drop[:, 0, 2] = [o.size for o in cubes]
-    bottom = top - drop
-    edge = top[:, _NEXT] - top
-    flat = np.ascontiguousarray(edge[:, :, :2]).reshape(-1, 2)
-    length = np.sqrt(row_dots(flat, flat)).reshape(len(cubes), 4, 1)
-    normals = np.stack([edge[:, :, 1], -edge[:, :, 0], np.zeros(edge.shape[:2])], axis=2) / length
-    sides = np.stack([bottom, bottom[:, _NEXT], top[:, _NEXT], top], axis=2)
+def cube_geometry(cube: SceneObject) -> tuple[list[list[float]], list[list[list[float]]], list[list[float]]]:
+    """`painter.cube_sides` of one cube, operation for operation: its top (4 corners), its sides (4 sides of
+    4 corners) and their outward normals (4), as Python floats. The products whose rounding BLAS decides
+    (the corners turned by the yaw, the edges' lengths) are numpy's as for a stack of cubes; the sums,
+    differences and quotients are the same IEEE operations on Python floats, without numpy's cost per call
+    for a few numbers."""
+    turn = np.array([[[math.cos(cube.yaw), math.sin(cube.yaw)], [-math.sin(cube.yaw), math.cos(cube.yaw)]]])
+    local = np.matmul(_CORNER_SIGNS * np.array([cube.size / 2])[:, None, None], turn)[0].tolist()  # one BLAS product
+    x, y, _ = (float(v) for v in cube.position)
+    z = cube.position[2] + cube.size
+    top = [[u + x, v + y, z] for u, v in local]
+    bottom = [[u - 0.0, v - 0.0, w - cube.size] for u, v, w in top]  # top - (0, 0, size)
+    edge = [[top[j][0] - top[i][0], top[j][1] - top[i][1]] for i, j in enumerate(_NEXT)]
+    length = np.sqrt(row_dots(np.array(edge), np.array(edge))).tolist()
+    normals = [[ey / d, -ex / d, 0.0 / d] for (ex, ey), d in zip(edge, length, strict=True)]
+    sides = [[bottom[i], bottom[j], top[j], top[i]] for i, j in enumerate(_NEXT)]
     return top, sides, normals
+
+
+_TOWARD_LIGHT_ROWS = np.tile(LIGHT, (4, 1))
+"""`LIGHT` once per side of a cube, for the sides' dot products."""
 
 
 @dataclass(frozen=True)
@@ -125,12 +128,13 @@ class CubeShape:
 @functools.lru_cache(maxsize=1024)
 def cube_shape(cube: SceneObject) -> CubeShape:
     """`cube_geometry` and the colours of one cube (`painter.side_factor`: 0.35 + 0.4 * max(0, n . light))."""
-    top, sides, normals = cube_geometry([cube])
-    lit = row_dots(normals[0], np.tile(LIGHT, (4, 1))).tolist()
+    top, sides, normals = cube_geometry(cube)
+    outward = np.array(normals)
+    lit = row_dots(outward, _TOWARD_LIGHT_ROWS).tolist()
     shaded = (*(bgr(cube.colour, 0.35 + 0.4 * max(0.0, dot)) for dot in lit), bgr(cube.colour))
     flat = (*(bgr(cube.colour, 1.0) for _ in lit), bgr(cube.colour))
-    points = np.concatenate((sides[0].reshape(16, 3), top[0]))
-    return CubeShape(points, normals[0], np.ascontiguousarray(sides[0, :, 3]), (flat, shaded))
+    points = np.array([corner for side in sides for corner in side] + top)
+    return CubeShape(points, outward, np.array(top), (flat, shaded))
 
 
 @dataclass(frozen=True)
