@@ -17,8 +17,24 @@ from sim_backends.workcell import frame_ops as frame_ops_module
 from sim_backends.workcell import render_cache as render_cache_module
 from sim_backends.workcell.frame_ops import scene_of
 from sim_backends.workcell.item_tests import LazyBounds, facing, overlaps_any, shown
-from sim_backends.workcell.object_draws import _object_set, _with_moved, cube_shape, object_draws
-from sim_backends.workcell.painter import _marker_image, bgr, cube_sides, overlap, side_factor, warp_marker
+from sim_backends.workcell.object_draws import (
+    _object_set,
+    _one_sphere_bbox,
+    _shaded_draws,
+    _with_moved,
+    cube_shape,
+    object_draws,
+)
+from sim_backends.workcell.painter import (
+    _marker_image,
+    bgr,
+    cube_sides,
+    overlap,
+    side_factor,
+    sphere_colours,
+    sphere_layers,
+    warp_marker,
+)
 from sim_backends.workcell.projection import project_batch
 from sim_backends.workcell.render import RenderCache, RenderParams, overhead_camera_pose, reference_render, render
 
@@ -314,3 +330,14 @@ def test_a_cubes_shape_is_the_painters_cube() -> None:
         assert np.array_equal(shape.face_points, np.array([face[3] for face, _ in sides]))
         assert list(shape.colours[1][:4]) == [bgr(cube.colour, side_factor(normal, True)) for _, normal in sides]
         assert list(shape.colours[0][:4]) == [bgr(cube.colour, side_factor(normal, False)) for _, normal in sides]
+
+
+def test_a_lazy_spheres_bbox_is_the_bbox_of_its_shaded_draw() -> None:
+    """The bbox a lazy sphere makes when asked for is the one `_shaded_draws` gives with the sphere's ops."""
+    rng = np.random.default_rng(41)
+    angles = np.linspace(0.0, 2 * math.pi, 96, endpoint=False)
+    for _ in range(50):
+        centre, radii = rng.uniform(-300.0, 900.0, 2), rng.uniform(0.5, 200.0, 2)
+        outline = centre + radii * np.column_stack((np.cos(angles), np.sin(angles))) + rng.normal(0.0, 0.01, (96, 2))
+        layers = sphere_layers(outline).transpose(2, 0, 1)[None]
+        assert _one_sphere_bbox(outline) == _shaded_draws(layers, [sphere_colours("red", True)])[0][1]

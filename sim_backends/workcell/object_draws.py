@@ -316,11 +316,12 @@ def _shaded_draws(layers: np.ndarray, colours: Sequence[list[Colour]]) -> list[t
 SphereDraw = tuple[list[FixedOp], Bounds | LazyBounds | None]
 
 
-def _one_sphere_bbox(outline: np.ndarray, colours: list[Colour]) -> Bounds:
-    """The bbox of a sphere's shading layers, from its pixel outline (`painter.sphere_layers`)."""
-    bbox = _shaded_draws(sphere_layers(outline).transpose(2, 0, 1)[None], [colours])[0][1]
-    assert bbox is not None
-    return bbox
+def _one_sphere_bbox(outline: np.ndarray) -> Bounds:
+    """The bbox of a sphere's shading layers, from its pixel outline (`painter.sphere_layers`): the bounds
+    `_shaded_draws` gives them, without their fixed-point ops."""
+    points = sphere_layers(outline).reshape(-1, 2)
+    (x0, y0), (x1, y1) = (points.min(axis=0) - 1).tolist(), (points.max(axis=0) + 1).tolist()
+    return (x0, y0, x1, y1)
 
 
 _LAYER_SPAN = 0.3 * (1 - float(LAYER_SCALES.min()))
@@ -374,9 +375,8 @@ def _sphere_draws(spheres: Sequence[SceneObject], projected: ProjectedBatch, fir
         if b is None:
             out[i] = ([], None)
         elif surely_off(spread(b, 0.3, 2.0), camera):
-            out[i] = ([], LazyBounds(_layers_outer(b), functools.partial(_one_sphere_bbox, projected.pixels(first + i),
-                                                                         colours[i]), solid=True,
-                                     inner=_layers_inner(b)))
+            out[i] = ([], LazyBounds(_layers_outer(b), functools.partial(_one_sphere_bbox, projected.pixels(first + i)),
+                                     solid=True, inner=_layers_inner(b)))
     whole, ids = projected.whole(len(spheres), CIRCLE_SAMPLES, first)  # the unclipped ones
     picks = [k for k, i in enumerate(ids) if out[i] is None]
     together = [ids[k] for k in picks]
