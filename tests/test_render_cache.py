@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 from dataclasses import replace
 
+import cv2
 import numpy as np
 import pytest
 
@@ -16,8 +17,24 @@ from sim_backends.workcell import frame_ops as frame_ops_module
 from sim_backends.workcell import render_cache as render_cache_module
 from sim_backends.workcell.frame_ops import scene_of
 from sim_backends.workcell.item_tests import LazyBounds, facing, overlaps_any, shown
-from sim_backends.workcell.object_draws import object_draws
-from sim_backends.workcell.painter import overlap
+from sim_backends.workcell.object_draws import (
+    _object_set,
+    _one_sphere_bbox,
+    _shaded_draws,
+    _with_moved,
+    cube_shape,
+    object_draws,
+)
+from sim_backends.workcell.painter import (
+    _marker_image,
+    bgr,
+    cube_sides,
+    overlap,
+    side_factor,
+    sphere_colours,
+    sphere_layers,
+    warp_marker,
+)
 from sim_backends.workcell.projection import project_batch
 from sim_backends.workcell.render import RenderCache, RenderParams, overhead_camera_pose, reference_render, render
 
@@ -234,3 +251,93 @@ def test_lazy_sphere_bounds_hold_the_layers_bbox_and_decide_overlaps_as_it_does(
             assert bounds.inner is not None
             assert x0 <= bounds.inner[0] and y0 <= bounds.inner[1] and bounds.inner[2] <= x1 and bounds.inner[3] <= y1
     assert lazy > 20
+
+
+def test_an_object_set_made_from_the_last_one_is_the_set_made_from_scratch() -> None:
+    """One or two objects moved (a carried one), or equal objects rebuilt: the set derived from the last
+    set holds what `_object_set` makes of the new objects; more moves, or a kind changed, are left to it."""
+    moves = np.random.default_rng(12)
+    before = CELL.objects
+    found = _object_set(before)
+    for step in range(16):
+        objects = list(before)
+        for k in moves.choice(len(objects), size=step % 3, replace=False).tolist():
+            x, y, z = objects[k].position
+            objects[k] = replace(objects[k], position=(x + float(moves.normal(0, 0.02)), y, z + 0.01 * step),
+                                 yaw=objects[k].yaw + 0.1)
+        if step % 4 == 3:  # equal objects, new instances
+            objects = [replace(o) for o in objects]
+        new = tuple(objects)
+        derived = _with_moved(before, found, new)
+        assert derived is not None
+        fresh = _object_set(new)
+        assert [o.colour for o in derived.spheres] == [o.colour for o in fresh.spheres]
+        assert [s.colours for s in derived.shapes] == [s.colours for s in fresh.shapes]
+        assert (derived.sizes, derived.slots) == (fresh.sizes, fresh.slots)
+        for name in ("sphere_centres", "cube_points", "normals", "face_points", "centres"):
+            assert np.array_equal(getattr(derived, name), getattr(fresh, name)), name
+        before, found = new, derived
+    assert _with_moved(before, found, tuple(replace(o, position=(0.0, 0.0, 0.0)) for o in before)) is None
+    cube = next(k for k, o in enumerate(before) if o.kind == "cube")
+    turned = tuple(replace(o, kind="sphere") if k == cube else o for k, o in enumerate(before))
+    assert _with_moved(before, found, turned) is None
+    assert _with_moved(before, found, before[:-1]) is None
+
+
+def test_a_marker_warped_in_place_is_the_marker_warped_onto_a_copy_of_its_region() -> None:
+    """`warp_marker` writes into the image's region itself: the pixels of warping onto a copy of the region
+    and putting it back, for markers across the image's edges too."""
+    rng = np.random.default_rng(21)
+    camera = PinholeCamera()
+    marker = CELL.markers[0]
+    for _ in range(12):
+        image = rng.integers(0, 256, (camera.height, camera.width, 3), dtype=np.uint8)
+        centre = rng.uniform([-40.0, -40.0], [camera.width + 40.0, camera.height + 40.0])
+        px = centre + rng.uniform(20.0, 90.0) * np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]]) \
+            + rng.normal(0.0, 4.0, (4, 2))
+        expected = image.copy()
+        x0, y0 = np.floor(px.min(axis=0) - 2).astype(int)
+        x1, y1 = np.ceil(px.max(axis=0) + 2).astype(int)
+        x0, y0, x1, y1 = max(x0, 0), max(y0, 0), min(x1, camera.width), min(y1, camera.height)
+        if x1 > x0 and y1 > y0:
+            cell_px = max(2, round(float(np.linalg.norm(px[1] - px[0])) / 6))
+            pad_cells = round(6 * marker.margin / marker.side * 0.8, 2)
+            pad, side = round(pad_cells * cell_px), 6 * cell_px
+            src = np.array([[pad, pad], [pad + side, pad], [pad + side, pad + side], [pad, pad + side]],
+                           np.float32) - 0.5
+            roi = expected[y0:y1, x0:x1].copy()
+            cv2.warpPerspective(_marker_image(marker.id, cell_px, pad_cells),
+                                cv2.getPerspectiveTransform(src, (px - (x0, y0)).astype(np.float32)),
+                                (x1 - x0, y1 - y0), dst=roi, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_TRANSPARENT)
+            expected[y0:y1, x0:x1] = roi
+        warp_marker(image, camera, marker, px)
+        assert np.array_equal(image, expected)
+
+
+def test_a_cubes_shape_is_the_painters_cube() -> None:
+    """`cube_shape` (numpy for the BLAS products, Python floats for the rest) gives the corners, normals and
+    colours of `painter.cube_sides` and `painter.side_factor`, bit for bit, for cubes anywhere at any yaw."""
+    rng = np.random.default_rng(31)
+    base = next(o for o in CELL.objects if o.kind == "cube")
+    for _ in range(300):
+        cube = replace(base, size=float(rng.uniform(0.01, 0.08)), yaw=float(rng.uniform(-7.0, 7.0)),
+                       position=(float(rng.uniform(-0.6, 0.6)), float(rng.uniform(-0.6, 0.6)),
+                                 float(rng.uniform(0.0, 0.5))))
+        shape = cube_shape(cube)
+        top, sides = cube_sides(cube)
+        assert np.array_equal(shape.points, np.concatenate([face for face, _ in sides] + [top]))
+        assert np.array_equal(shape.normals, np.array([normal for _, normal in sides]))
+        assert np.array_equal(shape.face_points, np.array([face[3] for face, _ in sides]))
+        assert list(shape.colours[1][:4]) == [bgr(cube.colour, side_factor(normal, True)) for _, normal in sides]
+        assert list(shape.colours[0][:4]) == [bgr(cube.colour, side_factor(normal, False)) for _, normal in sides]
+
+
+def test_a_lazy_spheres_bbox_is_the_bbox_of_its_shaded_draw() -> None:
+    """The bbox a lazy sphere makes when asked for is the one `_shaded_draws` gives with the sphere's ops."""
+    rng = np.random.default_rng(41)
+    angles = np.linspace(0.0, 2 * math.pi, 96, endpoint=False)
+    for _ in range(50):
+        centre, radii = rng.uniform(-300.0, 900.0, 2), rng.uniform(0.5, 200.0, 2)
+        outline = centre + radii * np.column_stack((np.cos(angles), np.sin(angles))) + rng.normal(0.0, 0.01, (96, 2))
+        layers = sphere_layers(outline).transpose(2, 0, 1)[None]
+        assert _one_sphere_bbox(outline) == _shaded_draws(layers, [sphere_colours("red", True)])[0][1]

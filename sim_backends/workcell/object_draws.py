@@ -44,7 +44,7 @@ from sim_backends.workcell.painter import (
     sphere_layers,
     unit_circle,
 )
-from sim_backends.workcell.projection import SCALE, PolygonBatch, ProjectedBatch, project_batch
+from sim_backends.workcell.projection import PolygonBatch, ProjectedBatch, project_batch, to_fixed
 
 
 @dataclass
@@ -90,24 +90,27 @@ _CORNER_SIGNS = np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]])
 _NEXT = [1, 2, 3, 0]
 
 
-def cube_geometry(cubes: Sequence[SceneObject]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """`painter.cube_sides` of many cubes at once, operation for operation: tops (cubes, 4, 3), sides
-    (cubes, 4, 4, 3) and their outward normals (cubes, 4, 3)."""
-    half = np.array([o.size / 2 for o in cubes])
-    turns = np.array([[[c, s], [-s, c]] for c, s in ((math.cos(o.yaw), math.sin(o.yaw)) for o in cubes)])
-    local = np.matmul(_CORNER_SIGNS * half[:, None, None], turns)  # one BLAS product per cube
-    top = np.empty((len(cubes), 4, 3))
-    top[:, :, :2] = local + np.array([o.position[:2] for o in cubes], dtype=float)[:, None, :]
-    top[:, :, 2] = np.array([o.position[2] + o.size for o in cubes])[:, None]
-    drop = np.zeros((len(cubes), 1, 3))
-    drop[:, 0, 2] = [o.size for o in cubes]
-    bottom = top - drop
-    edge = top[:, _NEXT] - top
-    flat = np.ascontiguousarray(edge[:, :, :2]).reshape(-1, 2)
-    length = np.sqrt(row_dots(flat, flat)).reshape(len(cubes), 4, 1)
-    normals = np.stack([edge[:, :, 1], -edge[:, :, 0], np.zeros(edge.shape[:2])], axis=2) / length
-    sides = np.stack([bottom, bottom[:, _NEXT], top[:, _NEXT], top], axis=2)
+def cube_geometry(cube: SceneObject) -> tuple[list[list[float]], list[list[list[float]]], list[list[float]]]:
+    """`painter.cube_sides` of one cube, operation for operation: its top (4 corners), its sides (4 sides of
+    4 corners) and their outward normals (4), as Python floats. The products whose rounding BLAS decides
+    (the corners turned by the yaw, the edges' lengths) are numpy's as for a stack of cubes; the sums,
+    differences and quotients are the same IEEE operations on Python floats, without numpy's cost per call
+    for a few numbers."""
+    turn = np.array([[[math.cos(cube.yaw), math.sin(cube.yaw)], [-math.sin(cube.yaw), math.cos(cube.yaw)]]])
+    local = np.matmul(_CORNER_SIGNS * np.array([cube.size / 2])[:, None, None], turn)[0].tolist()  # one BLAS product
+    x, y, _ = (float(v) for v in cube.position)
+    z = cube.position[2] + cube.size
+    top = [[u + x, v + y, z] for u, v in local]
+    bottom = [[u - 0.0, v - 0.0, w - cube.size] for u, v, w in top]  # top - (0, 0, size)
+    edge = [[top[j][0] - top[i][0], top[j][1] - top[i][1]] for i, j in enumerate(_NEXT)]
+    length = np.sqrt(row_dots(np.array(edge), np.array(edge))).tolist()
+    normals = [[ey / d, -ex / d, 0.0 / d] for (ex, ey), d in zip(edge, length, strict=True)]
+    sides = [[bottom[i], bottom[j], top[j], top[i]] for i, j in enumerate(_NEXT)]
     return top, sides, normals
+
+
+_TOWARD_LIGHT_ROWS = np.tile(LIGHT, (4, 1))
+"""`LIGHT` once per side of a cube, for the sides' dot products."""
 
 
 @dataclass(frozen=True)
@@ -125,12 +128,13 @@ class CubeShape:
 @functools.lru_cache(maxsize=1024)
 def cube_shape(cube: SceneObject) -> CubeShape:
     """`cube_geometry` and the colours of one cube (`painter.side_factor`: 0.35 + 0.4 * max(0, n . light))."""
-    top, sides, normals = cube_geometry([cube])
-    lit = row_dots(normals[0], np.tile(LIGHT, (4, 1))).tolist()
+    top, sides, normals = cube_geometry(cube)
+    outward = np.array(normals)
+    lit = row_dots(outward, _TOWARD_LIGHT_ROWS).tolist()
     shaded = (*(bgr(cube.colour, 0.35 + 0.4 * max(0.0, dot)) for dot in lit), bgr(cube.colour))
     flat = (*(bgr(cube.colour, 1.0) for _ in lit), bgr(cube.colour))
-    points = np.concatenate((sides[0].reshape(16, 3), top[0]))
-    return CubeShape(points, normals[0], np.ascontiguousarray(sides[0, :, 3]), (flat, shaded))
+    points = np.array([corner for side in sides for corner in side] + top)
+    return CubeShape(points, outward, np.array(top), (flat, shaded))
 
 
 @dataclass(frozen=True)
@@ -147,6 +151,8 @@ class ObjectSet:
     sizes: tuple[int, ...]
     centres: np.ndarray
     """(objects, 3) `painter.object_centre` of each object, in order."""
+    slots: tuple[int, ...]
+    """Per object, its index among the spheres or among the cubes."""
 
 
 def _stacked(arrays: list[np.ndarray]) -> np.ndarray:
@@ -157,11 +163,57 @@ def _object_set(objects: Sequence[SceneObject]) -> ObjectSet:
     spheres = [o for o in objects if o.kind == "sphere"]
     shapes = [cube_shape(o) for o in objects if o.kind != "sphere"]
     centres = [object_centre(o) for o in objects]
+    counts = {True: 0, False: 0}
+    slots = []
+    for o in objects:
+        slots.append(counts[o.kind == "sphere"])
+        counts[o.kind == "sphere"] += 1
     return ObjectSet(spheres, np.array([c for c, o in zip(centres, objects, strict=True) if o.kind == "sphere"]
                                        ).reshape(-1, 3), shapes,
                      _stacked([c.points for c in shapes]), _stacked([c.normals for c in shapes]),
                      _stacked([c.face_points for c in shapes]),
-                     (CIRCLE_SAMPLES,) * len(spheres) + (4,) * (5 * len(shapes)), np.array(centres).reshape(-1, 3))
+                     (CIRCLE_SAMPLES,) * len(spheres) + (4,) * (5 * len(shapes)), np.array(centres).reshape(-1, 3),
+                     tuple(slots))
+
+
+_MOVED_AT_MOST = 2
+"""Objects that may differ from the last set's for the new set to be made from it (`_with_moved`)."""
+
+
+def _with_moved(before: tuple[SceneObject, ...], found: ObjectSet,
+                objects: tuple[SceneObject, ...]) -> ObjectSet | None:
+    """The `ObjectSet` of `objects` made from `found`, the set of `before`, when at most `_MOVED_AT_MOST`
+    objects differ and each is of the kind it replaces: the changed objects' rows replaced in copies of the
+    arrays (the same values as `_object_set`'s, without re-stacking the objects that stayed); `found` itself
+    when none differs (equal objects rebuilt); None otherwise."""
+    if len(before) != len(objects):
+        return None
+    moved = [k for k, (a, b) in enumerate(zip(before, objects, strict=True)) if a is not b and a != b]
+    if not moved:
+        return found
+    if len(moved) > _MOVED_AT_MOST or any((before[k].kind == "sphere") != (objects[k].kind == "sphere")
+                                          for k in moved):
+        return None
+    spheres, shapes = list(found.spheres), list(found.shapes)
+    sphere_centres, centres = found.sphere_centres, found.centres.copy()
+    cube_points, normals, face_points = found.cube_points, found.normals, found.face_points
+    if any(objects[k].kind == "sphere" for k in moved):
+        sphere_centres = sphere_centres.copy()
+    if any(objects[k].kind != "sphere" for k in moved):
+        cube_points, normals, face_points = cube_points.copy(), normals.copy(), face_points.copy()
+    for k in moved:
+        obj, j = objects[k], found.slots[k]
+        centres[k] = centre = object_centre(obj)
+        if obj.kind == "sphere":
+            spheres[j] = obj
+            sphere_centres[j] = centre
+        else:
+            shapes[j] = shape = cube_shape(obj)
+            cube_points[20 * j:20 * j + 20] = shape.points
+            normals[4 * j:4 * j + 4] = shape.normals
+            face_points[4 * j:4 * j + 4] = shape.face_points
+    return ObjectSet(spheres, sphere_centres, shapes, cube_points, normals, face_points, found.sizes, centres,
+                     found.slots)
 
 
 _SETS: dict[tuple[SceneObject, ...], ObjectSet] = {}
@@ -172,8 +224,8 @@ _last_set: tuple[tuple[SceneObject, ...], ObjectSet] | None = None
 
 def object_set(objects: Sequence[SceneObject]) -> ObjectSet:
     """The `ObjectSet` of `objects`, made once per tuple of objects (the same tuple as last time known at
-    once, a new tuple of the same objects by their ids, which the entry keeps alive, or else by content) and
-    for any other sequence every time."""
+    once, a new tuple of the same objects by their ids, which the entry keeps alive, one in which a few
+    objects moved from the last set, or else by content) and for any other sequence every time."""
     global _last_set
     if not isinstance(objects, tuple):
         return _object_set(objects)
@@ -185,7 +237,8 @@ def object_set(objects: Sequence[SceneObject]) -> ObjectSet:
     if known is not None:
         found = known[1]
     else:
-        found = _SETS.get(objects)
+        moved = _with_moved(*last, objects) if last is not None else None
+        found = moved if moved is not None else _SETS.get(objects)
         if found is None:
             found = _object_set(objects)
             if len(_SETS) >= _SET_MEMORY:
@@ -253,7 +306,7 @@ def _layers(outlines: np.ndarray) -> np.ndarray | None:
 
 def _shaded_draws(layers: np.ndarray, colours: Sequence[list[Colour]]) -> list[tuple[list[FixedOp], Bounds | None]]:
     """Ops and bbox of spheres from their shading layers as planes (spheres, 2, layers, N)."""
-    fixed = np.round(layers.transpose(0, 2, 3, 1) * SCALE).astype(np.int32, order="C")
+    fixed = to_fixed(layers.transpose(0, 2, 3, 1))
     flat = layers.reshape(len(layers), 2, -1)
     bounds = np.concatenate([flat.min(axis=2) - 1, flat.max(axis=2) + 1], axis=1).tolist()
     return [([(fixed[k, j], c) for j, c in enumerate(cs)], (b[0], b[1], b[2], b[3]))
@@ -263,11 +316,12 @@ def _shaded_draws(layers: np.ndarray, colours: Sequence[list[Colour]]) -> list[t
 SphereDraw = tuple[list[FixedOp], Bounds | LazyBounds | None]
 
 
-def _one_sphere_bbox(outline: np.ndarray, colours: list[Colour]) -> Bounds:
-    """The bbox of a sphere's shading layers, from its pixel outline (`painter.sphere_layers`)."""
-    bbox = _shaded_draws(sphere_layers(outline).transpose(2, 0, 1)[None], [colours])[0][1]
-    assert bbox is not None
-    return bbox
+def _one_sphere_bbox(outline: np.ndarray) -> Bounds:
+    """The bbox of a sphere's shading layers, from its pixel outline (`painter.sphere_layers`): the bounds
+    `_shaded_draws` gives them, without their fixed-point ops."""
+    points = sphere_layers(outline).reshape(-1, 2)
+    (x0, y0), (x1, y1) = (points.min(axis=0) - 1).tolist(), (points.max(axis=0) + 1).tolist()
+    return (x0, y0, x1, y1)
 
 
 _LAYER_SPAN = 0.3 * (1 - float(LAYER_SCALES.min()))
@@ -321,9 +375,8 @@ def _sphere_draws(spheres: Sequence[SceneObject], projected: ProjectedBatch, fir
         if b is None:
             out[i] = ([], None)
         elif surely_off(spread(b, 0.3, 2.0), camera):
-            out[i] = ([], LazyBounds(_layers_outer(b), functools.partial(_one_sphere_bbox, projected.pixels(first + i),
-                                                                         colours[i]), solid=True,
-                                     inner=_layers_inner(b)))
+            out[i] = ([], LazyBounds(_layers_outer(b), functools.partial(_one_sphere_bbox, projected.pixels(first + i)),
+                                     solid=True, inner=_layers_inner(b)))
     whole, ids = projected.whole(len(spheres), CIRCLE_SAMPLES, first)  # the unclipped ones
     picks = [k for k, i in enumerate(ids) if out[i] is None]
     together = [ids[k] for k in picks]
