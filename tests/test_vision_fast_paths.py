@@ -200,23 +200,7 @@ def test_appearance_features_are_the_numpy_means(frames: list[np.ndarray]) -> No
 
 def _plain_projection(mask: np.ndarray) -> tuple[float, float | None, int]:
     """estimate_orientation_projection(mask, "square") as first written: np.nonzero, mean, .max() and .min()."""
-    pad = 4
-    img = np.zeros((mask.shape[0] + 2 * pad, mask.shape[1] + 2 * pad))
-    img[pad:-pad, pad:-pad] = mask.astype(np.float64)
-    img = cv2.GaussianBlur(img, (0, 0), 1.0)
-    h = img.shape[0] - 2 * pad
-    inside = img >= 0.5
-    pts = []
-    for axis in (1, 0):
-        a, b = (img[:, :-1], img[:, 1:]) if axis == 1 else (img[:-1, :], img[1:, :])
-        ia, ib = (inside[:, :-1], inside[:, 1:]) if axis == 1 else (inside[:-1, :], inside[1:, :])
-        rows, cols = np.nonzero(ia != ib)
-        av, bv = a[rows, cols], b[rows, cols]
-        t = (0.5 - av) / (bv - av)
-        u = cols + t if axis == 1 else cols.astype(np.float64)
-        v = rows.astype(np.float64) if axis == 1 else rows + t
-        pts.append(np.column_stack([u - pad, (h - 1) - (v - pad)]))
-    points = np.concatenate(pts)
+    points = _plain_boundary_points(mask, 1.0)  # the blur of sigma 1 px, padded by 4
     idx = cv2.convexHull((points - points.mean(axis=0)).astype(np.float32), returnPoints=False)
     hull = points[np.asarray(idx).reshape(-1)]
 
