@@ -32,6 +32,7 @@ from sim_backends.pulse_card.messages import (
     unpack_move,
 )
 from sim_backends.pulse_card.receiver import Receiver, crc16, encode_frame
+from tests.damaged_streams import chunks, damaged_stream
 
 VECTORS = json.loads(
     (Path(__file__).resolve().parents[1] / "docs" / "pulse_card_vectors.json").read_text()
@@ -773,14 +774,10 @@ def test_whole_frame_fast_path_is_the_byte_machine(parts: list, damage: list, cu
     """Frames taken whole (the fast path of `Receiver.feed`) are exactly what feeding the same bytes one at a
     time finds: the same frames, CRC errors, framing errors and short LENs, on good, damaged and noisy input
     cut into chunks anywhere."""
-    stream = bytearray(b"".join(g + f for g, f in parts))
-    for at, flip in damage:
-        stream[at % len(stream)] ^= flip
-    data = bytes(stream)
-    rx, out, start = Receiver(), [], 0
-    for cut in [*sorted(c % (len(data) + 1) for c in cuts), len(data)]:
-        out += rx.feed(data[start:cut], 0.0)
-        start = max(start, cut)
+    data = damaged_stream(parts, damage)
+    rx, out = Receiver(), []
+    for chunk in chunks(data, cuts):
+        out += rx.feed(chunk, 0.0)
     out += rx.poll(10.0)
     want, counters = _byte_at_a_time(data)
     assert [f.raw for f in out] == want

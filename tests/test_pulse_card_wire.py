@@ -22,6 +22,7 @@ from drivers.pulse_card.wire import (
     encode_move,
     encode_zero,
 )
+from tests.damaged_streams import chunks, damaged_stream
 
 VECTORS = json.loads((Path(__file__).parents[1] / "docs" / "pulse_card_vectors.json").read_text())
 FRAMES = {v["name"]: v for v in VECTORS["frames"]}
@@ -142,14 +143,10 @@ def test_whole_frame_fast_path_is_the_parsing_loop(parts: list, damage: list, cu
     """`FrameParser.feed` takes a whole frame with nothing buffered at once (a reply read in one piece); it finds
     exactly what one byte per feed (never that path) finds: the same frames, CRC errors and discarded bytes, on
     good, damaged and noisy input cut into chunks anywhere (a single whole chunk included)."""
-    stream = bytearray(b"".join(g + f for g, f in parts))
-    for at, flip in damage:
-        stream[at % len(stream)] ^= flip
-    data = bytes(stream)
-    chunked, out, start = FrameParser(), [], 0
-    for cut in [*sorted(c % (len(data) + 1) for c in cuts), len(data)]:
-        out += chunked.feed(data[start:cut])
-        start = max(start, cut)
+    data = damaged_stream(parts, damage)
+    chunked, out = FrameParser(), []
+    for chunk in chunks(data, cuts):
+        out += chunked.feed(chunk)
     bytewise = FrameParser()
     want = [f for b in data for f in bytewise.feed(bytes([b]))]
     chunked.reset()
