@@ -198,7 +198,7 @@ def serve_bench(bench: BenchConfig, scenario: ScenarioConfig, *, seed: int | Non
     with contextlib.ExitStack() as stack:
         # the stand-in for hardware answers like hardware: on the real-time scheduler where allowed
         print(f"emulated bench: {stack.enter_context(realtime_priority())}", file=sys.stderr, flush=True)
-        if bench.hold_cpu_wakeup:  # its device exchanges wake CPUs as the card's would not
+        if bench.hold_cpu_wakeup:  # as `hil run` does: every pty hop and camera frame wakes a CPU
             print(f"emulated bench: {stack.enter_context(cpu_wakeup_held())}", file=sys.stderr, flush=True)
         twin = BenchTwin(bench, scenario, seed=seed, fps=fps, faults=faults, plan=plan, board=board,
                          board_camera=board_camera, board_motion=board_motion, cell=cell)

@@ -87,13 +87,13 @@ def run_bench(bench: BenchConfig, scenario: ScenarioConfig, out: Path, *, seed: 
     job.count_into(result)
     attachments = {"bench.toml": bench.path.read_text(), "scenario.toml": scenario.path.read_text()}
     with contextlib.ExitStack() as stack:
-        held = []
+        got: list[str] = []  # what the OS granted the run (priority, CPU wake-up), for its start line
         if use_realtime:  # before any thread starts: they all inherit it
-            held.append(stack.enter_context(realtime_priority()))
+            got.append(stack.enter_context(realtime_priority()))
             stack.enter_context(switch_interval(REALTIME_SWITCH_INTERVAL_S))
         if bench.hold_cpu_wakeup:  # every pty hop and period boundary wakes a CPU: keep them from halting
-            held.append(stack.enter_context(cpu_wakeup_held()))
-        scheduling = f" ({', '.join(held)})" if held else ""
+            got.append(stack.enter_context(cpu_wakeup_held()))
+        granted = f" ({', '.join(got)})" if got else ""
         plant = plant_cls(twin or bench, cell, stack, seed=seed, now=clock.now)  # opens the cameras, not the arm
         run_info = {"clock": clock.name, "seed": seed, "driver": bench.driver.get("driver", ""),
                     "device": plant.device, "bench_kind": bench.kind, "scenario": str(scenario.path),
@@ -140,7 +140,7 @@ def run_bench(bench: BenchConfig, scenario: ScenarioConfig, out: Path, *, seed: 
                          inject=_injector(plan, inject, parts.telemetry, bench.period_s), progress=show)
         try:
             loop.log("INFO", "bench", f"run start: {job.start_line()}, controller {scenario.controller}, "
-                     f"clock {clock.name}{scheduling}, seed {seed}, {bench.kind} bench on {plant.device}")
+                     f"clock {clock.name}{granted}, seed {seed}, {bench.kind} bench on {plant.device}")
             if use_realtime:
                 raise_control_thread()
                 lower_worker_threads()
