@@ -61,3 +61,10 @@ def counting(run: Run) -> dict[str, Any]:
     with (directory / "starts.log").open("a") as log:
         log.write(f"done {run.seed}\n")
     return summary
+
+
+def alone_marking(run: Run) -> dict[str, Any]:
+    """`fake`, whose stand-in recording says whether the run was told it was the only bench on its machine."""
+    summary = fake(run)
+    Path(run.recording).write_text(f"alone={run.alone}")
+    return summary

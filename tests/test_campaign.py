@@ -268,6 +268,17 @@ def _alive(pid: int) -> bool:
         return False
 
 
+def test_runs_side_by_side_are_told_so_and_a_lone_run_is_not(tmp_path: Path) -> None:
+    """Several benches at once on one machine leave the CPUs to the scheduler (hil/run/control_cpu.py)."""
+    scenario = _scenario(tmp_path)
+    for workers, seeds, alone in ((2, (0, 1, 2), False), (1, (0, 1), True), (2, (0,), True)):
+        out = tmp_path / f"campaign-{workers}-{len(seeds)}"
+        run_campaign(CampaignSpec(scenario=scenario, seeds=seeds), out, workers=workers,
+                     runner="campaign_runners:alone_marking")
+        marks = {p.read_text() for p in (out / "runs" / "none").glob("*.mcap")}
+        assert marks == {f"alone={alone}"}, (workers, seeds)
+
+
 def test_a_half_written_result_is_run_again(tmp_path: Path) -> None:
     spec = CampaignSpec(scenario=_scenario(tmp_path), seeds=(0, 1))
     out = tmp_path / "campaign"

@@ -23,6 +23,7 @@ from drivers.errors import BenchFault
 from hil.run.cameras import DEFAULT_OBJECT_TOP, twin_gripper_mount
 from hil.run.clocks import LockstepClock, RealtimeClock
 from hil.run.config import BenchConfig, ScenarioConfig
+from hil.run.control_cpu import control_cpu_pinned
 from hil.run.cpu_wakeup import cpu_wakeup_held
 from hil.run.detector import target_detector
 from hil.run.fault_plan import CAMERA_FAULTS, UNPLUG, WIRE_FAULTS, FaultAt, FaultPlan
@@ -87,13 +88,12 @@ def run_bench(bench: BenchConfig, scenario: ScenarioConfig, out: Path, *, seed: 
     job.count_into(result)
     attachments = {"bench.toml": bench.path.read_text(), "scenario.toml": scenario.path.read_text()}
     with contextlib.ExitStack() as stack:
-        got: list[str] = []  # what the OS granted the run (priority, CPU wake-up), for its start line
+        got: list[str] = []  # what the OS granted the run (priority, CPU wake-up, control CPU), for its start line
         if use_realtime:  # before any thread starts: they all inherit it
             got.append(stack.enter_context(realtime_priority()))
             stack.enter_context(switch_interval(REALTIME_SWITCH_INTERVAL_S))
         if bench.hold_cpu_wakeup:  # every pty hop and period boundary wakes a CPU: keep them from halting
             got.append(stack.enter_context(cpu_wakeup_held()))
-        granted = f" ({', '.join(got)})" if got else ""
         plant = plant_cls(twin or bench, cell, stack, seed=seed, now=clock.now)  # opens the cameras, not the arm
         run_info = {"clock": clock.name, "seed": seed, "driver": bench.driver.get("driver", ""),
                     "device": plant.device, "bench_kind": bench.kind, "scenario": str(scenario.path),
@@ -138,6 +138,9 @@ def run_bench(bench: BenchConfig, scenario: ScenarioConfig, out: Path, *, seed: 
             plan.check(plant.fault_names(), driver.joint_names)
         loop = BenchLoop(parts, period_s=bench.period_s, max_periods=scenario.max_periods,
                          inject=_injector(plan, inject, parts.telemetry, bench.period_s), progress=show)
+        if bench.pin_control_cpu and not use_realtime:  # once every worker runs: they go to the other CPUs
+            got.append(stack.enter_context(control_cpu_pinned()))
+        granted = f" ({', '.join(got)})" if got else ""
         try:
             loop.log("INFO", "bench", f"run start: {job.start_line()}, controller {scenario.controller}, "
                      f"clock {clock.name}{granted}, seed {seed}, {bench.kind} bench on {plant.device}")

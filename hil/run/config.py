@@ -102,6 +102,8 @@ class BenchConfig:
     """A twin's gripper camera turned from the straight-down mount: a rotation vector [rad] (emulated_tilt_deg)."""
     hold_cpu_wakeup: bool = True
     """Hold the CPUs' wake-up latency at 0 while the bench runs (hil/run/cpu_wakeup.py)."""
+    pin_control_cpu: bool = True
+    """The control thread and the kernel's unbound work on one CPU, the workers on the rest (hil/run/control_cpu.py)."""
 
     @property
     def emulated(self) -> bool:
@@ -156,6 +158,7 @@ def load_bench(path: str | Path | None = None) -> BenchConfig:
         model=Path(bench.vision.model).expanduser() if bench.vision.model else None,
         gripper_twin_tilt=(math.radians(tx), math.radians(ty), math.radians(tz)),
         hold_cpu_wakeup=bench.hold_cpu_wakeup,
+        pin_control_cpu=bench.pin_control_cpu,
     )
 
 

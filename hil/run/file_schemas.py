@@ -126,6 +126,7 @@ class Bench(Schema):
     clock: Literal["lockstep", "realtime"] = Field("lockstep", validate_default=True)
     period_s: float = Field(0.02, gt=0)
     hold_cpu_wakeup: bool = True
+    pin_control_cpu: bool = True
     cameras: Cameras = Field(default_factory=Cameras, validate_default=True)
     limits: Limits = Field(default_factory=Limits)
     vision: Vision = Field(default_factory=Vision)

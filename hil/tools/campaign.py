@@ -28,6 +28,7 @@ clock, on emulated benches only (a physical arm cannot be run many times at once
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import re
@@ -203,6 +204,8 @@ def run_campaign(spec: CampaignSpec, out_dir: Path, workers: int | None = None, 
     runs = plan_runs(spec, store)
     store.prepare(runs)
     todo = [r for r in runs if store.read_row(r) is None]
+    side_by_side = ray_address is not None or min(workers or os.cpu_count() or 1, len(todo)) > 1
+    todo = [dataclasses.replace(r, alone=False) for r in todo] if side_by_side else todo
     if progress is not None:
         progress.started(len(runs), len(runs) - len(todo))
 

@@ -43,6 +43,10 @@ class Run:
     bench: str | None
     plan: str | None
     recording: str
+    alone: bool = True
+    """The only bench on its machine while it runs (a campaign of one worker here): it may pin its control CPU
+    (hil/run/control_cpu.py). Benches side by side leave the CPUs to the scheduler: with 2 workers on 2 CPUs,
+    one worker pinned measured 2,079 runs an hour against 2,453 with none."""
 
     @property
     def key(self) -> tuple[str, int]:
