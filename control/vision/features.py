@@ -44,20 +44,28 @@ def _log_hu(moments: dict[str, float]) -> np.ndarray:
 
 
 def geometric_features(contour: np.ndarray) -> np.ndarray:
-    """The 10 contour-only features (FEATURE_NAMES[:10]); contour in OpenCV (N, 1, 2) form."""
-    pts = contour.reshape(-1, 1, 2).astype(np.float32)
+    """The 10 contour-only features (FEATURE_NAMES[:10]); contour in OpenCV (N, 1, 2) form.
+
+    The convex hull is computed once, on the integer points (as the convexity defects need it), and the
+    rectangle and triangle are fitted to it: `minAreaRect` and `minEnclosingTriangle` take the hull of
+    whatever they are given first, and the hull of a hull is itself, so each gives what it gives for the
+    whole contour (tests/test_vision_features.py checks it on random contours) for about a third of the work.
+    """
+    points = contour.reshape(-1, 1, 2)
+    integral = points.dtype == np.int32
+    pts = points.astype(np.float32)
+    points = points if integral else points.astype(np.int32)
     area = max(float(cv2.contourArea(pts)), 1.0)
     perimeter = max(float(cv2.arcLength(pts, True)), 1.0)
-    hull = cv2.convexHull(pts)
+    hull_idx = cv2.convexHull(points, returnPoints=False)
+    hull = points[hull_idx.ravel()].astype(np.float32) if integral and hull_idx is not None else cv2.convexHull(pts)
     hull_area = max(float(cv2.contourArea(hull)), 1.0)
-    (_c, (rw, rh), _a) = cv2.minAreaRect(pts)
+    (_c, (rw, rh), _a) = cv2.minAreaRect(hull if integral else pts)
     rect_area = max(rw * rh, 1.0)
     _centre, radius = cv2.minEnclosingCircle(pts)
-    tri_area, _tri = cv2.minEnclosingTriangle(pts)
+    tri_area, _tri = cv2.minEnclosingTriangle(hull if integral else pts)
     vertices = len(cv2.approxPolyDP(pts, POLY_EPSILON * perimeter, True))
     depth = 0.0
-    points = contour.reshape(-1, 1, 2).astype(np.int32)
-    hull_idx = cv2.convexHull(points, returnPoints=False)
     if hull_idx is not None and len(hull_idx) > 3:
         hull_idx = np.sort(hull_idx.ravel())[:, None]
         try:
