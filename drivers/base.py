@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import enum
 import math
+import sys
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Sequence, Set
 from dataclasses import dataclass, field
@@ -97,6 +98,16 @@ class JointState:
 _T = TypeVar("_T")
 _ACTIVE = frozenset({Lifecycle.ACTIVE})
 _READABLE = frozenset({Lifecycle.INACTIVE, Lifecycle.ACTIVE, Lifecycle.ERROR})
+_FLOATS = frozenset({float, np.float64})
+"""The gripper target types `write` checks in line (`_check_gripper` takes every other)."""
+
+
+def _finite_bounds(lower: float, upper: float) -> tuple[float, float]:
+    """Joint limits for one comparison that is `math.isfinite(value) and lower <= value <= upper` for every float
+    value: an infinite end becomes the largest finite float, so an infinite target fails it as NaN does, and a
+    finite target is inside the new ends exactly when it is inside the old ones."""
+    return (-sys.float_info.max if lower == -math.inf else lower, sys.float_info.max if upper == math.inf else upper)
+
 
 
 class ArmDriver(ABC):
@@ -111,6 +122,9 @@ class ArmDriver(ABC):
     def __init__(self, device: str, joints: Sequence[JointSpec]) -> None:
         self.device = device
         self._joints = tuple(joints)
+        self._target_shape = (len(self._joints),)
+        # the joint limits as `write` compares them, once: `_finite_bounds`
+        self._bounds = [_finite_bounds(j.lower, j.upper) for j in self._joints]
         self._state = Lifecycle.UNCONFIGURED
         self._connected = False
         self.last_error: DriverError | None = None
@@ -228,25 +242,36 @@ class ArmDriver(ABC):
         if self._state is not Lifecycle.ACTIVE:
             self._require(_ACTIVE, "write")
         q = np.asarray(targets, dtype=float)
-        if q.shape != (len(self._joints),):
+        if q.shape != self._target_shape:
             raise TargetOutOfLimits(
                 self.device, f"expected {len(self._joints)} joint targets, got shape {q.shape}"
             )
-        if not (math.isfinite(period) and period > 0):
+        if not 0.0 < period < math.inf:  # `math.isfinite(period) and period > 0`: NaN and inf fail it too
             raise TargetOutOfLimits(self.device, f"period must be a positive number of seconds, got {period}")
-        for joint, value in zip(self._joints, q.tolist(), strict=True):  # Python floats: cheaper to compare
+        for value, (lower, upper) in zip(q.tolist(), self._bounds, strict=True):  # Python floats: cheaper to compare
+            if not lower <= value <= upper:  # `math.isfinite(value) and joint.contains(value)` (`_finite_bounds`)
+                self._refuse_targets(q)
+        if gripper is None:
+            closure = None
+        elif type(gripper) in _FLOATS and 0.0 <= gripper <= 1.0 and self.has_gripper:
+            closure = float(gripper)  # what `_check_gripper` makes of a float in range, without its checks' calls
+        else:
+            closure = self._check_gripper(gripper)
+        try:  # `_guarded`, in line: this is every period's
+            self._write(q, period, closure)
+        except DriverError as exc:
+            self._on_driver_error(exc)
+            raise
+
+    def _refuse_targets(self, q: np.ndarray) -> None:
+        """Raise TargetOutOfLimits for the first joint target that is not finite or outside its joint's limits."""
+        for joint, value in zip(self._joints, q.tolist(), strict=True):
             if not (math.isfinite(value) and joint.lower <= value <= joint.upper):  # `joint.contains`, in line
                 raise TargetOutOfLimits(
                     self.device,
                     f"target {value:.6g} rad for joint {joint.name} outside "
                     f"[{joint.lower:.6g}, {joint.upper:.6g}]",
                 )
-        closure = None if gripper is None else self._check_gripper(gripper)
-        try:  # `_guarded`, in line: this is every period's
-            self._write(q, period, closure)
-        except DriverError as exc:
-            self._on_driver_error(exc)
-            raise
 
     def _check_gripper(self, gripper: float | None) -> float | None:
         """The gripper target as a float in [0, 1], or None; raises before anything is sent."""
@@ -263,7 +288,7 @@ class ArmDriver(ABC):
 
     def read(self) -> JointState:
         """Measured joint state (after the last write, or a fresh poll)."""
-        if self._state not in _READABLE:
+        if self._state is not Lifecycle.ACTIVE and self._state not in _READABLE:  # ACTIVE first: no Enum hash
             self._require(_READABLE, "read")
         try:  # `_guarded`, in line
             joint_state = self._read()
