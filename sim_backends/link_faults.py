@@ -84,13 +84,15 @@ class LinkFaults:
     def _chance(self, p: float) -> bool:
         return p > 0.0 and self.rng.random() < p
 
+    # on_rx and on_tx draw like `_chance` with its test in line (`p > 0.0 and ...`): they run on every frame
+
     def on_rx(self, frame: bytes) -> bytes | None:
         """Receive faults for one intact frame: None if dropped, else (maybe) corrupted."""
-        if self.pending_drop_rx > 0 or self._chance(self.drop_rx):
+        if self.pending_drop_rx > 0 or (self.drop_rx > 0.0 and self._chance(self.drop_rx)):
             self.pending_drop_rx = max(0, self.pending_drop_rx - 1)
             self.dropped_rx += 1
             return None
-        if self.pending_corrupt_rx > 0 or self._chance(self.corrupt_rx):
+        if self.pending_corrupt_rx > 0 or (self.corrupt_rx > 0.0 and self._chance(self.corrupt_rx)):
             self.pending_corrupt_rx = max(0, self.pending_corrupt_rx - 1)
             self.corrupted_rx += 1
             return flip_one_bit(frame, self.rng)
@@ -98,17 +100,17 @@ class LinkFaults:
 
     def on_tx(self, frame: bytes) -> bytes | None:
         """Transmit faults for one reply: None if dropped, else (maybe) damaged (`_damage_tx`) or corrupted."""
-        if self.pending_drop_tx > 0 or self._chance(self.drop_tx):
+        if self.pending_drop_tx > 0 or (self.drop_tx > 0.0 and self._chance(self.drop_tx)):
             self.pending_drop_tx = max(0, self.pending_drop_tx - 1)
             self.dropped_tx += 1
             return None
-        if self.delay_s > 0.0 and self._chance(self.delay_tx):
+        if self.delay_s > 0.0 and self.delay_tx > 0.0 and self._chance(self.delay_tx):
             self.delayed_tx += 1
             self.delay_due_s += self.delay_s
         damaged = self._damage_tx(frame)
         if damaged is not None:
             return damaged
-        if self.pending_corrupt_tx > 0 or self._chance(self.corrupt_tx):
+        if self.pending_corrupt_tx > 0 or (self.corrupt_tx > 0.0 and self._chance(self.corrupt_tx)):
             self.pending_corrupt_tx = max(0, self.pending_corrupt_tx - 1)
             self.corrupted_tx += 1
             return flip_one_bit(frame, self.rng)

@@ -1008,3 +1008,135 @@ def test_pty_port_write_the_pty_does_not_take_at_once_is_finished(monkeypatch: p
         monkeypatch.undo()
         assert ser.read(10) == b"0123456789"
         assert _ShortFirstWrite.calls == 1 + 4
+
+
+def _reference_process(card: PulseCard, data: bytes, now: float) -> list[bytes]:
+    """`PulseCardEmulator._process` of a fault-free lockstep card as first written: the card advanced to `now`
+    before the bytes, every frame handled (each `handle` advancing again) and the card advanced to `now` after."""
+    if data:
+        card.advance(now)
+    replies = []
+    for good in Receiver().feed(data, now):
+        reply = card.handle(good.seq, good.cmd, good.payload, now)
+        replies.append(encode_frame(reply.seq, reply.code, reply.payload))
+    card.advance(now)
+    return replies
+
+
+def _whole_card_state(card: PulseCard) -> tuple:
+    return (_card_state(card), card.clock_us, card.last_rx, card.watchdog_ms, card.duplicates, card.segment_flags)
+
+
+def test_lockstep_process_advances_the_card_like_around_each_request() -> None:
+    """A lockstep card is advanced to a request's arrival once, not again after it: the replies and the card's
+    state are those of advancing it before and after every request too (the watchdog running out between them,
+    ENABLE with and without one, several frames in one read, idle polls)."""
+    import random
+
+    rng = random.Random(5)
+    for _case in range(20):
+        n_axes = rng.randint(1, 4)
+        emu = PulseCardEmulator(n_axes=n_axes, mode="lockstep")
+        try:
+            ref = PulseCard(n_axes, mode="lockstep", epoch=emu.card.epoch)
+            now, seq = 10.0, 0
+            for _ in range(60):
+                now += rng.choice([0.0, 0.001, 0.02, 0.06, 0.3])
+                requests = []
+                for _ in range(rng.choice([0, 1, 1, 1, 2])):
+                    seq = (seq + 1) & 0xFF
+                    kind = rng.random()
+                    if kind < 0.15:
+                        requests.append(frame(seq, CONFIG_AXIS, config(rng.randrange(n_axes), min_rate=0)))
+                    elif kind < 0.3:
+                        requests.append(frame(seq, ENABLE, struct.pack("<BH", 1, rng.choice([0, 50, 100]))))
+                    elif kind < 0.35:
+                        requests.append(frame(seq, CLEAR_FAULT))
+                    elif kind < 0.45:
+                        requests.append(frame(seq, STATUS))
+                    else:
+                        requests.append(frame(seq, MOVE, move(20_000, *(rng.randint(-50, 50) for _ in range(n_axes)))))
+                data = b"".join(requests)
+                assert emu._process(data, now) == _reference_process(ref, data, now)
+                assert _whole_card_state(emu.card) == _whole_card_state(ref)
+        finally:
+            emu.stop()
+
+
+def test_configured_is_every_axis_configured() -> None:
+    """`configured`, kept once it is True, is every axis configured: in STATUS flags and MOVE's NOT_CONFIGURED."""
+    import random
+
+    rng = random.Random(2)
+    for _case in range(20):
+        n_axes = rng.randint(1, 5)
+        card = PulseCard(n_axes)
+        for seq in range(3 * n_axes):
+            card.handle(seq, CONFIG_AXIS, config(rng.randrange(n_axes)), 0.0)
+            every = all(ax.config is not None for ax in card.axes)
+            assert card.configured == every
+            assert bool(decode_status(card.handle(seq, STATUS, b"", 0.0).payload)["flags"] & F_CONFIGURED) == every
+            reply = card.handle(seq, MOVE, move(20_000, *[0] * n_axes), 0.0)
+            assert (reply.payload == nak_payload(MOVE, NOT_CONFIGURED)) == (not every)
+
+
+class _ReferencePlan(FaultPlan):
+    """`LinkFaults.on_rx` / `on_tx` as first written: every probability asked through `_chance`."""
+
+    def on_rx(self, frame: bytes) -> bytes | None:
+        from sim_backends.link_faults import flip_one_bit
+
+        if self.pending_drop_rx > 0 or self._chance(self.drop_rx):
+            self.pending_drop_rx = max(0, self.pending_drop_rx - 1)
+            self.dropped_rx += 1
+            return None
+        if self.pending_corrupt_rx > 0 or self._chance(self.corrupt_rx):
+            self.pending_corrupt_rx = max(0, self.pending_corrupt_rx - 1)
+            self.corrupted_rx += 1
+            return flip_one_bit(frame, self.rng)
+        return frame
+
+    def on_tx(self, frame: bytes) -> bytes | None:
+        from sim_backends.link_faults import flip_one_bit
+
+        if self.pending_drop_tx > 0 or self._chance(self.drop_tx):
+            self.pending_drop_tx = max(0, self.pending_drop_tx - 1)
+            self.dropped_tx += 1
+            return None
+        if self.delay_s > 0.0 and self._chance(self.delay_tx):
+            self.delayed_tx += 1
+            self.delay_due_s += self.delay_s
+        damaged = self._damage_tx(frame)
+        if damaged is not None:
+            return damaged
+        if self.pending_corrupt_tx > 0 or self._chance(self.corrupt_tx):
+            self.pending_corrupt_tx = max(0, self.pending_corrupt_tx - 1)
+            self.corrupted_tx += 1
+            return flip_one_bit(frame, self.rng)
+        return frame
+
+
+def test_fault_plan_draws_like_chance_for_every_probability() -> None:
+    """on_rx / on_tx test a zero probability in line: the same faults, counters and random draws as asking
+    `_chance` for each, with probabilities zero or not, one-shot faults and delays (set live, as tests do)."""
+    import dataclasses
+    import random
+
+    rng = random.Random(9)
+    for seed in range(30):
+        fields = {name: rng.choice([0.0, 0.0, 0.2, 1.0]) for name in FaultPlan.PROBABILITIES}
+        fields["delay_s"] = rng.choice([0.0, 0.01])
+        plan, ref = FaultPlan(seed=seed, **fields), _ReferencePlan(seed=seed, **fields)
+        for step in range(200):
+            if step % 50 == 25:  # a fault armed or a probability changed while the link runs
+                for p in (plan, ref):
+                    p.drop_next_tx(1)
+                    p.corrupt_next_rx(2)
+                    p.drop_rx = 0.0 if step == 75 else 0.3
+            data = bytes(rng.randrange(256) for _ in range(rng.randint(1, 12)))
+            assert plan.on_rx(data) == ref.on_rx(data)
+            assert plan.on_tx(data) == ref.on_tx(data)
+            assert plan.take_delay() == ref.take_delay()
+        assert plan.rng.getstate() == ref.rng.getstate()
+        assert {f.name: getattr(plan, f.name) for f in dataclasses.fields(plan) if f.name != "rng"} == \
+               {f.name: getattr(ref, f.name) for f in dataclasses.fields(ref) if f.name != "rng"}

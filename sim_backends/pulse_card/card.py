@@ -212,6 +212,7 @@ class PulseCard:
         )
         self.queue_capacity = queue_capacity
         self.axes = [Axis() for _ in range(n_axes)]
+        self._all_configured = False  # `configured` once it is True (an axis is never unconfigured again)
         self.enabled = False
         self.watchdog_ms = 0
         self.faults = 0
@@ -303,7 +304,7 @@ class PulseCard:
         if enable:
             if self.faults:
                 raise _Refused(Nak.FAULTED)
-            if not self.configured:
+            if not (self._all_configured or self.configured):
                 raise _Refused(Nak.NOT_CONFIGURED)
             self.enabled = True
             self.watchdog_ms = watchdog_ms
@@ -363,7 +364,7 @@ class PulseCard:
     def _check_can_move(self, period_us: int) -> None:
         if self.faults:
             raise _Refused(Nak.FAULTED)
-        if not self.configured:
+        if not (self._all_configured or self.configured):
             raise _Refused(Nak.NOT_CONFIGURED)
         if not self.enabled:
             raise _Refused(Nak.NOT_ENABLED)
@@ -395,8 +396,8 @@ class PulseCard:
         """Apply section 5 steps 1-4 per axis; return effective counts and signed rates."""
         t = period_us
         flags = 0
-        counts: list[int] = []
-        rates: list[int] = []
+        counts = [0] * self.n_axes  # filled in by index: no append call per axis
+        rates = [0] * self.n_axes
         for i, (ax, n) in enumerate(zip(self.axes, requested, strict=True)):
             cfg = ax.config
             assert cfg is not None  # _check_can_move ensured every axis is configured
@@ -427,8 +428,8 @@ class PulseCard:
                     self._latch(Fault.LIMIT, i)
             rate = n * US_PER_S // t if n >= 0 else -(-n * US_PER_S // t)
             ax.last_rate = rate
-            counts.append(n)
-            rates.append(rate)
+            counts[i] = n
+            rates[i] = rate
         self.segment_flags = flags
         return counts, rates
 
@@ -588,8 +589,13 @@ class PulseCard:
 
     @property
     def configured(self) -> bool:
-        """True when every axis has been configured."""
-        return all(ax.config is not None for ax in self.axes)
+        """True when every axis has been configured.
+
+        Once True it stays True (CONFIG_AXIS replaces a configuration, nothing removes one), so it is kept: the
+        per-request checks read `_all_configured` first and ask the axes only while it is False."""
+        if not self._all_configured:
+            self._all_configured = all(ax.config is not None for ax in self.axes)
+        return self._all_configured
 
     def _status_flags(self) -> int:
         flags = self.segment_flags & _SEGMENT_BITS
@@ -599,7 +605,7 @@ class PulseCard:
             if seg.has_pulses():
                 flags |= _MOVING
                 break
-        if self.configured:
+        if self._all_configured or self.configured:
             flags |= _CONFIGURED
         if self.lockstep:
             flags |= _LOCKSTEP

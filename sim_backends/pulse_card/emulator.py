@@ -169,12 +169,15 @@ class PulseCardEmulator(PtyServer[FaultPlan]):
         """Feed received bytes to the card; return the reply frames to send."""
         replies: list[bytes] = []
         with self._lock:
-            if data and self.card.lockstep:
+            advanced = data and self.card.lockstep
+            if advanced:
                 self.card.advance(now)  # a watchdog that ran out before these bytes came latches first
             rx = self._receiver
             errors_before = rx.crc_errors + rx.framing_errors
             frames = rx.feed(data, now) if data else rx.poll(now)
-            self.card.count_link_errors(rx.crc_errors + rx.framing_errors - errors_before)
+            errors = rx.crc_errors + rx.framing_errors - errors_before
+            if errors:
+                self.card.count_link_errors(errors)
             for frame in frames:
                 self._rx_frames += 1
                 if self._faults.silent:
@@ -186,7 +189,10 @@ class PulseCardEmulator(PtyServer[FaultPlan]):
                     if wire is not None:
                         replies.append(wire)
                         self._replies_sent += 1
-            self.card.advance(now)
+            if not advanced:
+                # A lockstep card advanced to `now` above has nothing left to run at `now`: its requests only
+                # moved `last_rx` on to `now` (a watchdog's expiry only later), and nothing else runs in lockstep.
+                self.card.advance(now)
         return replies
 
     def _receive_faults(self, frame: Frame, now: float) -> list[Frame]:

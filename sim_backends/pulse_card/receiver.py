@@ -42,7 +42,7 @@ def encode_frame(seq: int, cmd: int, payload: bytes = b"") -> bytes:
     if len(payload) > MAX_PAYLOAD:
         raise ValueError(f"payload of {len(payload)} bytes exceeds {MAX_PAYLOAD}")
     body = bytes((len(payload) + 2, seq, cmd)) + bytes(payload)
-    return bytes((SOF,)) + body + crc16(body).to_bytes(2, "big")
+    return bytes((SOF,)) + body + _CRC.calc(body).to_bytes(2, "big")  # `crc16`, in line
 
 
 @dataclass(frozen=True, slots=True)
@@ -89,7 +89,8 @@ class Receiver:
     def feed(self, data: bytes, now: float) -> list[Frame]:
         """Feed bytes that arrived at ``now`` (seconds); return the frames they complete."""
         out: list[Frame] = []
-        self._expire(now, out)
+        if self._state is not _State.HUNT:  # `_expire` has nothing to do while hunting
+            self._expire(now, out)
         start = self._whole_frames(data, now, out)
         for byte in data[start:] if start else data:
             self._replay.append(byte)
@@ -102,13 +103,15 @@ class Receiver:
         accepts the same bytes as the same frame); how many bytes they took. Anything else (a damaged
         frame, a partial one, noise) is left to the byte machine."""
         at = 0
-        while self._state is _State.HUNT and not self._replay and len(data) - at >= 1 + 1 + MIN_LEN + 2:
+        size = len(data)
+        calc = _CRC.calc  # `crc16`, in line (it takes any bytes-like body)
+        while self._state is _State.HUNT and not self._replay and size - at >= 1 + 1 + MIN_LEN + 2:
             length = data[at + 1]
             end = at + 2 + length + 2
-            if data[at] != SOF or length < MIN_LEN or end > len(data):
+            if data[at] != SOF or length < MIN_LEN or end > size:
                 break
             body = data[at + 1:end - 2]
-            if crc16(body) != int.from_bytes(data[end - 2:end], "big"):
+            if calc(body) != int.from_bytes(data[end - 2:end], "big"):
                 break
             out.append(Frame(seq=body[1], cmd=body[2], payload=bytes(body[3:]), raw=bytes(data[at:end])))
             self.frames += 1
