@@ -170,3 +170,24 @@ def test_status_decode_is_the_head_then_each_axis(head: bytes, axes: list[bytes]
     assert (status.card_time_us, status.flags, status.faults, status.fault_axes, status.queue_depth,
             status.crc_errors, status.duplicates) == struct.unpack("<IHHBBHH", head)
     assert [tuple(a.__dict__.values()) for a in status.axes] == [struct.unpack("<iiii", a) for a in axes]
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.binary(min_size=14, max_size=14), st.lists(st.binary(min_size=16, max_size=16), max_size=8))
+def test_status_decode_builds_what_the_constructors_build(head: bytes, axes: list[bytes]) -> None:
+    """`Status.decode` fills its objects' fields in (as pickle does): equal, same repr, hash and fields in the
+    same order as `Status(...)` of `AxisStatus(...)`, and as frozen."""
+    import dataclasses
+
+    from drivers.pulse_card.wire import AxisStatus, move_layout
+
+    got = Status.decode(head + b"".join(axes))
+    want = Status(*struct.unpack("<IHHBBHH", head), axes=tuple(AxisStatus(*struct.unpack("<iiii", a)) for a in axes))
+    assert got == want and repr(got) == repr(want) and hash(got) == hash(want)
+    assert list(vars(got).items()) == list(vars(want).items())
+    assert [list(vars(a).items()) for a in got.axes] == [list(vars(a).items()) for a in want.axes]
+    assert type(got) is Status and all(type(a) is AxisStatus for a in got.axes)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        got.flags = 0  # type: ignore[misc]
+    counts = list(struct.unpack(f"<{len(axes)}i", b"".join(a[:4] for a in axes)))
+    assert move_layout(len(counts)).pack(7, *counts) == encode_move(7, counts)

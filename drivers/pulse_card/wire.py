@@ -9,7 +9,6 @@ import enum
 import functools
 import struct
 from dataclasses import dataclass
-from itertools import starmap
 
 import anycrc
 
@@ -96,7 +95,7 @@ def encode_frame(seq: int, cmd: int, payload: bytes = b"") -> bytes:
     if len(payload) > MAX_LEN - 2:
         raise ValueError(f"payload of {len(payload)} bytes exceeds {MAX_LEN - 2}")
     body = bytes((len(payload) + 2, seq, cmd)) + payload
-    return bytes((SOF,)) + body + crc16(body).to_bytes(2, "big")
+    return bytes((SOF,)) + body + _CRC.calc(body).to_bytes(2, "big")  # `crc16`, in line
 
 
 @dataclass(frozen=True)
@@ -127,11 +126,12 @@ class FrameParser:
 
     def feed(self, data: bytes) -> list[Frame]:
         """Add received bytes and return every frame they complete, in order."""
-        if not self._buf and len(data) >= FRAME_OVERHEAD and data[0] == SOF and len(data) == 4 + data[1] >= 6:
+        size = len(data)
+        if not self._buf and size >= FRAME_OVERHEAD and data[0] == SOF and size == 4 + data[1] >= 6:
             # the common case, one whole frame and nothing buffered: what the loop below makes of it, if its
             # CRC is good (else the loop takes it)
             body = bytes(data[1:-2])
-            if crc16(body) == int.from_bytes(data[-2:], "big"):
+            if _CRC.calc(body) == int.from_bytes(data[-2:], "big"):  # `crc16`, in line
                 return [Frame(seq=body[1], cmd=body[2], payload=body[3:])]
         self._buf += data
         frames: list[Frame] = []
@@ -228,13 +228,15 @@ def encode_enable(enable: bool, watchdog_ms: int) -> bytes:
 
 
 @functools.cache
-def _move_layout(n_axes: int) -> struct.Struct:
+def move_layout(n_axes: int) -> struct.Struct:
+    """The MOVE / MOVE_TO payload of `n_axes` axes as one layout: `move_layout(n).pack(period_us, *counts)` is
+    `encode_move(period_us, counts)` for n counts (a caller that sends many keeps it)."""
     return struct.Struct(f"<I{n_axes}i")
 
 
 def encode_move(period_us: int, counts: list[int]) -> bytes:
     """MOVE / MOVE_TO payload: period then one i32 per axis."""
-    return _move_layout(len(counts)).pack(period_us, *counts)
+    return move_layout(len(counts)).pack(period_us, *counts)
 
 
 def encode_zero(axis_mask: int) -> bytes:
@@ -267,11 +269,27 @@ class Status:
 
     @classmethod
     def decode(cls, payload: bytes) -> Status:
-        """Parse a STATUS payload; raises ValueError on a malformed length."""
+        """Parse a STATUS payload; raises ValueError on a malformed length.
+
+        The Status and its AxisStatus are filled in field by field, the way pickle rebuilds a dataclass instance
+        (`object.__new__`, then its `__dict__`): the objects their __init__ makes of the same values, without a
+        frozen __init__'s `object.__setattr__` per field, which cost more than the rest of a period's decoding.
+        """
         head = _STATUS_HEAD.size
         rest = len(payload) - head
         if rest < 0 or rest % _AXIS_STATUS.size:
             raise ValueError(f"STATUS payload of {len(payload)} bytes is not 14 + 16 x n_axes")
-        fields = _STATUS_HEAD.unpack_from(payload)
-        axes = tuple(starmap(AxisStatus, _AXIS_STATUS.iter_unpack(memoryview(payload)[head:])))
-        return cls(*fields, axes=axes)
+        new = object.__new__
+        axes: list[AxisStatus] = []
+        append = axes.append
+        for counters in _AXIS_STATUS.iter_unpack(memoryview(payload)[head:]):
+            axis = new(AxisStatus)
+            fields = axis.__dict__
+            fields["position"], fields["planned"], fields["encoder"], fields["rate"] = counters
+            append(axis)
+        status = new(cls)
+        fields = status.__dict__
+        (fields["card_time_us"], fields["flags"], fields["faults"], fields["fault_axes"], fields["queue_depth"],
+         fields["crc_errors"], fields["duplicates"]) = _STATUS_HEAD.unpack_from(payload)
+        fields["axes"] = tuple(axes)
+        return status
