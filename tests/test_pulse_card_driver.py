@@ -741,3 +741,53 @@ def test_the_per_joint_float_arithmetic_is_numpys(arm_entry: dict[str, Any]) -> 
     finally:
         driver.close()
         emu.stop()
+
+
+def test_the_period_frame_and_state_are_the_straightforward_ones(arm_entry: dict[str, Any]) -> None:
+    """A period's MOVE frame is `encode_frame(seq, MOVE, encode_move(...))` of the straightforward counts (numpy's
+    step targets less `planned`, the gripper's `steps_toward` its `config.gripper.target_steps`), and read()'s
+    gripper closure is `config.gripper.closure` of the card's counter: for varied joint and gripper targets."""
+    from drivers.pulse_card.profile import steps_toward
+    from drivers.pulse_card.wire import Command, encode_move
+
+    rng = np.random.default_rng(8)
+    emu = PulseCardEmulator(n_axes=AXES, mode="lockstep", seed=3).start_inline()
+    driver = _driver(arm_entry, emu.inline_url)
+    try:
+        driver.configure()
+        driver.enable()
+        port = driver._port
+        assert port is not None
+        sent: list[bytes] = []
+        real_write = port.write
+
+        def spy(data: bytes) -> int | None:
+            sent.append(bytes(data))
+            return real_write(data)
+
+        port.write = spy  # type: ignore[method-assign]
+        lower = np.array([j.lower for j in driver.joints])
+        upper = np.array([j.upper for j in driver.joints])
+        gripper = driver.config.gripper
+        assert gripper is not None and driver._gripper_axis is not None
+        n = len(driver.joints)
+        target = 0.0
+        for k in range(150):
+            q = rng.uniform(lower, upper) * (0.01 if k % 3 else 0.2)
+            target = float(rng.uniform(0, 1)) if k % 10 == 0 else target
+            status, rate = driver.status, driver._gripper_rate
+            assert status is not None
+            counts = (driver.step_targets(q) - [a.planned for a in status.axes[:n]]).tolist()
+            counts.append(steps_toward(gripper.target_steps(target) - status.axes[n].planned, rate,
+                                       driver._gripper_axis, round(TS * 1e6)))
+            sent.clear()
+            driver.write(q, TS, gripper=target)
+            assert sent == [encode_frame(driver._seq, Command.MOVE, encode_move(round(TS * 1e6), counts))]
+            state = driver.read()
+            status = driver.status
+            assert status is not None
+            assert state.gripper == gripper.closure(status.axes[n].position)
+            assert state.faults == driver._fault_names(status) == ()
+    finally:
+        driver.close()
+        emu.stop()

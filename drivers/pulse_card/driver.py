@@ -36,6 +36,7 @@ import serial
 
 from drivers.base import ArmDriver, JointSpec, JointState
 from drivers.errors import DeviceDisconnected, DeviceFault, DeviceTimeout, ProtocolError
+from drivers.jaw import jaw_closure, jaw_position
 from drivers.pacing import Pacer
 from drivers.pulse_card.config import PulseCardConfig
 from drivers.pulse_card.profile import steps_toward
@@ -56,6 +57,7 @@ from drivers.pulse_card.wire import (
     encode_frame,
     encode_move,
     encode_zero,
+    move_layout,
 )
 from drivers.serial_port import open_serial
 
@@ -131,6 +133,10 @@ class PulseCardDriver(ArmDriver):
         self._home_list: list[float] = self._home.tolist()
         # the gripper axis' AXIS_CONFIG (the card's integer rules its per-period plan follows), once
         self._gripper_axis = None if config.gripper is None else config.gripper.axis.axis_config(len(joints))
+        # the jaw's open and closed ends in steps, once: what `StepperGripper.target_steps` / `closure` map onto
+        self._jaw_ends = None if config.gripper is None else (config.gripper.open_steps, config.gripper.closed_steps)
+        self._n_joints = len(joints)
+        self._move_layout = move_layout(config.n_axes)  # a period's MOVE payload (`encode_move`), laid out once
         self._clock_base = 0
         self._clock_last: int | None = None
         self._n_axes = config.n_axes
@@ -313,6 +319,8 @@ class PulseCardDriver(ArmDriver):
                 f"pulse card did not answer {cmd.name} (seq {seq}) after {tries} tries of "
                 f"{self.config.reply_timeout * 1e3:.0f} ms",
             )
+        if reply.cmd == cmd | ACK_BIT:  # an ACK: what `_reply_payload` returns, without the call
+            return reply.payload
         return self._reply_payload(cmd, reply)
 
     def _reply_payload(self, cmd: Command, reply: Frame) -> bytes:
@@ -528,7 +536,8 @@ class PulseCardDriver(ArmDriver):
         if not 1 <= period_us <= 0xFFFFFFFF:
             raise ProtocolError(self.device, f"period {period} s does not fit the card's u32 microseconds")
         realtime = self.identity is not None and not self.identity.lockstep
-        deadline = time.monotonic() + _PERIOD_SHARE * period
+        # only a real-time card's exchange is bounded by the period (a lockstep card's request keeps its tries)
+        deadline = time.monotonic() + _PERIOD_SHARE * period if realtime else math.inf
         self._late_read = False
         if gripper is not None:
             self._gripper_target = gripper
@@ -552,9 +561,9 @@ class PulseCardDriver(ArmDriver):
         values = targets.tolist()
         n_target = [round((t - h) / q) for t, h, q in zip(values, self._home_list, self._step_list, strict=True)]
         counts = [n - a.planned for n, a in zip(n_target, status.axes[: len(n_target)], strict=True)]
-        if max(map(abs, counts)) > _I32_MAX:
+        if max(counts) > _I32_MAX or min(counts) < -_I32_MAX:  # max(map(abs, counts)) > _I32_MAX
             raise ProtocolError(self.device, "step count does not fit the card's i32")
-        if self.has_gripper:
+        if self._gripper_axis is not None:  # has_gripper
             if realtime and status.queue_depth == 0:
                 self._gripper_rate = 0  # the queue ran dry: the jaw motor has stopped
             counts.append(self._gripper_count(period_us))
@@ -576,8 +585,9 @@ class PulseCardDriver(ArmDriver):
                 self._late("no answer to the still MOVE that restarts an idle card")
                 return
             self._decode_status(still, Command.MOVE)
-        move = encode_move(period_us, counts)
-        payload = self._period_request(Command.MOVE, move, deadline) if realtime else self._request(Command.MOVE, move)
+        move = self._move_layout.pack(period_us, *counts)  # encode_move: one count per card axis
+        # `_period_request` on a real-time card, `_request` on a lockstep one (which never returns None)
+        payload = self._exchange(Command.MOVE, move, deadline=deadline if realtime else None)
         if payload is None:
             self._unconfirmed = True
             self._pending = np.array(counts[: len(self.joints)], dtype=np.int64)
@@ -590,7 +600,8 @@ class PulseCardDriver(ArmDriver):
             self.counters.queue_underruns += 1
         self._status_fresh = True
         self.link.on_time()
-        self._check_faults(status)
+        if status.faults:  # `_check_faults`, called only when it raises
+            self._check_faults(status)
 
     def _late_answer(self, deadline: float) -> bool:
         """The answer to the last unanswered request, if it has come since (a slow link, not a lost frame):
@@ -614,9 +625,10 @@ class PulseCardDriver(ArmDriver):
 
     def _gripper_count(self, period_us: int) -> int:
         """This period's gripper steps toward its closure target; remembers the segment's rate."""
-        gripper = self.config.gripper
-        assert gripper is not None and self._status is not None and self._gripper_target is not None
-        remaining = gripper.target_steps(self._gripper_target) - self._status.axes[len(self.joints)].planned
+        assert self._jaw_ends is not None and self._status is not None and self._gripper_target is not None
+        # `config.gripper.target_steps(target)`, on the jaw ends kept at construction
+        target = jaw_position(self._jaw_ends[0], self._jaw_ends[1], self._gripper_target)
+        remaining = target - self._status.axes[self._n_joints].planned
         assert self._gripper_axis is not None
         count = steps_toward(remaining, self._gripper_rate, self._gripper_axis, period_us)
         self._gripper_rate = int(math.copysign(abs(count) * 1_000_000 // period_us, count)) if count else 0
@@ -625,13 +637,12 @@ class PulseCardDriver(ArmDriver):
     def _read(self) -> JointState:
         # The STATUS that came back with this period's MOVE is the measurement, as long as
         # nothing happened since: no other exchange, and (on a real-time card) still recent.
-        age = time.monotonic() - self._status_host_time
         lockstep = self.identity is not None and self.identity.lockstep
         if self._late_read and self._status is not None:
             self._late_read = False  # this period's exchange was late: the last STATUS stands
         elif self._status is None or not self._status_fresh:
             self._poll_status()
-        elif not lockstep and age > _STATUS_MAX_AGE:
+        elif not lockstep and time.monotonic() - self._status_host_time > _STATUS_MAX_AGE:
             # a real-time card's STATUS from this period's MOVE, grown old: a fresher one if it comes in
             # time, else the MOVE's stands (the period's exchange did complete)
             share = _PERIOD_SHARE * self._last_period_us / 1e6
@@ -641,21 +652,24 @@ class PulseCardDriver(ArmDriver):
         self._status_fresh = False
         status = self._status
         assert status is not None
-        axes = status.axes[: len(self.joints)]
-        planned = [a.planned for a in axes]
-        if self._pending is not None:  # a late period: where the queue ends if the unanswered MOVE landed
-            planned = [p + d for p, d in zip(planned, self._pending.tolist(), strict=True)]
+        axes = status.axes[: self._n_joints]
         # home + steps x step angle per joint, as numpy's element-wise int64 -> float64 products and sums give it
         home, step = self._home_list, self._step_list
+        if self._pending is None:
+            planned = np.array([h + a.planned * q for h, a, q in zip(home, axes, step, strict=True)])
+        else:  # a late period: where the queue ends if the unanswered MOVE landed
+            steps = [a.planned + d for a, d in zip(axes, self._pending.tolist(), strict=True)]
+            planned = np.array([h + n * q for h, n, q in zip(home, steps, step, strict=True)])
+        jaw = self._jaw_ends  # `config.gripper.closure(...)` on the jaw ends kept at construction
         return JointState(
             stamp=self._clock_base / 1e6,
             host_time=self._status_host_time,
             positions=np.array([h + a.position * q for h, a, q in zip(home, axes, step, strict=True)]),
-            planned=np.array([h + n * q for h, n, q in zip(home, planned, step, strict=True)]),
+            planned=planned,
             velocities=np.array([a.rate * q for a, q in zip(axes, step, strict=True)]),
-            faults=self._fault_names(status),
+            faults=self._fault_names(status) if status.faults else (),
             residual=self._residual.copy(),
             flags=bit_names(status.flags, Flag),
-            gripper=None if self.config.gripper is None else self.config.gripper.closure(
-                status.axes[len(self.joints)].position),
+            gripper=None if jaw is None else jaw_closure(jaw[0], jaw[1], status.axes[self._n_joints].position,
+                                                         clip=False),
         )
