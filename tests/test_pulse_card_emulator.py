@@ -1140,3 +1140,80 @@ def test_fault_plan_draws_like_chance_for_every_probability() -> None:
         assert plan.rng.getstate() == ref.rng.getstate()
         assert {f.name: getattr(plan, f.name) for f in dataclasses.fields(plan) if f.name != "rng"} == \
                {f.name: getattr(ref, f.name) for f in dataclasses.fields(ref) if f.name != "rng"}
+
+
+def _reference_limit(card: PulseCard, period_us: int, requested: list[int]) -> tuple[list[int], list[int]]:
+    """`PulseCard._limit` as first written: section 5 steps 1-4 per axis from its AXIS_CONFIG."""
+    from sim_backends.pulse_card.messages import Fault
+
+    t, flags, counts, rates = period_us, 0, [], []
+    for i, (ax, n) in enumerate(zip(card.axes, requested, strict=True)):
+        cfg = ax.config
+        assert cfg is not None
+        s = (n > 0) - (n < 0)
+        mag = abs(n)
+        if mag * 1_000_000 > cfg.max_rate * t:
+            mag = cfg.max_rate * t // 1_000_000
+            flags |= F_RATE
+        last = ax.last_rate
+        r_prev = abs(last) if last == 0 or (last > 0) - (last < 0) == s else 0
+        r_allow = max(r_prev, cfg.min_rate) + cfg.max_accel * t // 1_000_000
+        if mag * 1_000_000 > r_allow * t:
+            mag = r_allow * t // 1_000_000
+            flags |= F_ACCEL
+        if 0 < mag * 1_000_000 < cfg.min_rate * t:
+            mag = 0
+            flags |= F_TRUNC
+        n = s * mag
+        if cfg.soft_limits:
+            end = ax.planned + n
+            if n > 0 and end > cfg.limit_max:
+                n = max(0, cfg.limit_max - ax.planned)
+                card._latch(Fault.LIMIT, i)
+            elif n < 0 and end < cfg.limit_min:
+                n = min(0, cfg.limit_min - ax.planned)
+                card._latch(Fault.LIMIT, i)
+        rate = n * 1_000_000 // t if n >= 0 else -(-n * 1_000_000 // t)
+        ax.last_rate = rate
+        counts.append(n)
+        rates.append(rate)
+    card.segment_flags = flags
+    return counts, rates
+
+
+def test_segment_limits_are_the_first_written_ones() -> None:
+    """`_limit` with its per-period axis terms kept (and a zero count taken at once) limits exactly as the spec's
+    steps written out per axis: counts, rates, flags, faults, for changing periods, configurations replaced by
+    CONFIG_AXIS or written directly, soft limits, start rates, reversals."""
+    import copy
+    import random
+
+    from sim_backends.pulse_card.messages import AxisConfig as CardAxisConfig
+
+    rng = random.Random(4)
+    for _case in range(40):
+        n_axes = rng.randint(1, 5)
+        card = PulseCard(n_axes)
+
+        def configure(i: int) -> CardAxisConfig:
+            limit = rng.choice([0, 0, 300, 5000])
+            return CardAxisConfig(i, 0, 200, 16, 1, 1, rng.choice([2000, 40000]), rng.choice([5000, 200000]),
+                                  rng.choice([0, 0, 300, 1500]), 0, -limit, limit)
+
+        for i in range(n_axes):
+            card.axes[i].config = configure(i)
+        period = rng.choice([1000, 20_000, 33_333])
+        for _step in range(80):
+            if rng.random() < 0.1:
+                period = rng.choice([1000, 20_000, 33_333, 50_000])
+            if rng.random() < 0.05:
+                card.axes[rng.randrange(n_axes)].config = configure(0)  # replaced: its terms are new too
+            requested = [rng.choice([0, 0, rng.randint(-3000, 3000), rng.randint(-30, 30)]) for _ in range(n_axes)]
+            reference = copy.deepcopy(card)
+            want = _reference_limit(reference, period, requested)
+            assert card._limit(period, requested) == want
+            assert _whole_card_state(card) == _whole_card_state(reference)
+            for ax, n in zip(card.axes, want[0], strict=True):  # the segment queued: where the axes' queues end
+                ax.planned += n
+            for ax, n in zip(reference.axes, want[0], strict=True):
+                ax.planned += n

@@ -32,6 +32,7 @@ from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 from fractions import Fraction
+from typing import NamedTuple
 
 from sim_backends.pulse_card.messages import (
     ACK_BIT,
@@ -100,6 +101,28 @@ def _pulses_due(count: int, period_us: int, t_us: Fraction | int, *, strict: boo
     den = 2 * period_us * t_den
     due = -(-num // den) if strict else num // den + 1
     return max(0, min(count, due))
+
+
+class _AxisTerms(NamedTuple):
+    """The terms of section 5 steps 1-4 that depend only on an axis's configuration and the period ``t``."""
+
+    config: AxisConfig
+    max_rate_t: int
+    """``max_rate * t``: the rate limit's bound on ``|n| * 10^6``."""
+    max_rate_n: int
+    """``max_rate * t // 10^6``: the count the rate limit cuts to."""
+    accel_n: int
+    """``max_accel * t // 10^6``: what the acceleration limit adds to the previous rate."""
+    min_rate: int
+    min_rate_t: int
+    """``min_rate * t``: the truncation's bound on ``|n| * 10^6``."""
+    soft_limits: bool
+
+    @classmethod
+    def of(cls, cfg: AxisConfig, t: int) -> _AxisTerms:
+        """The terms of `cfg` over a segment of ``t`` microseconds."""
+        return cls(cfg, cfg.max_rate * t, cfg.max_rate * t // US_PER_S, cfg.max_accel * t // US_PER_S, cfg.min_rate,
+                   cfg.min_rate * t, cfg.soft_limits)
 
 
 class _Refused(Exception):
@@ -213,6 +236,8 @@ class PulseCard:
         self.queue_capacity = queue_capacity
         self.axes = [Axis() for _ in range(n_axes)]
         self._all_configured = False  # `configured` once it is True (an axis is never unconfigured again)
+        self._terms: list[_AxisTerms | None] = [None] * n_axes  # `_limit`'s per-axis terms of `_terms_period`
+        self._terms_period = 0
         self.enabled = False
         self.watchdog_ms = 0
         self.faults = 0
@@ -398,27 +423,37 @@ class PulseCard:
         flags = 0
         counts = [0] * self.n_axes  # filled in by index: no append call per axis
         rates = [0] * self.n_axes
+        if self._terms_period != t:
+            self._terms = [None] * self.n_axes
+            self._terms_period = t
+        terms = self._terms
         for i, (ax, n) in enumerate(zip(self.axes, requested, strict=True)):
             cfg = ax.config
             assert cfg is not None  # _check_can_move ensured every axis is configured
-            s = (n > 0) - (n < 0)
-            mag = n if n >= 0 else -n
-            if mag * US_PER_S > cfg.max_rate * t:  # 1. rate limit
-                mag = cfg.max_rate * t // US_PER_S
+            term = terms[i]
+            if term is None or term[0] is not cfg:  # the axis's terms of this period, once per configuration
+                term = terms[i] = _AxisTerms.of(cfg, t)
+            if not n:  # nothing asked: what steps 1-4 make of 0 (no limit, no flag, no fault, rate 0)
+                ax.last_rate = 0
+                continue
+            _, max_rate_t, max_rate_n, accel_n, min_rate, min_rate_t, soft = term
+            s = 1 if n > 0 else -1
+            mag = n if n > 0 else -n
+            if mag * US_PER_S > max_rate_t:  # 1. rate limit
+                mag = max_rate_n
                 flags |= _RATE_LIMITED
             last = ax.last_rate
             same_dir = last == 0 or (last > 0) - (last < 0) == s
             r_prev = (last if last >= 0 else -last) if same_dir else 0
-            min_rate = cfg.min_rate
-            r_allow = (r_prev if r_prev > min_rate else min_rate) + cfg.max_accel * t // US_PER_S
+            r_allow = (r_prev if r_prev > min_rate else min_rate) + accel_n
             if mag * US_PER_S > r_allow * t:  # 2. acceleration limit
                 mag = r_allow * t // US_PER_S
                 flags |= _ACCEL_LIMITED
-            if 0 < mag * US_PER_S < min_rate * t:  # 3. minimum-rate truncation
+            if 0 < mag * US_PER_S < min_rate_t:  # 3. minimum-rate truncation
                 mag = 0
                 flags |= _TRUNCATED
             n = s * mag
-            if cfg.limit_min != 0 or cfg.limit_max != 0:  # 4. soft limits (cfg.soft_limits)
+            if soft:  # 4. soft limits
                 end = ax.planned + n
                 if n > 0 and end > cfg.limit_max:
                     n = max(0, cfg.limit_max - ax.planned)
