@@ -109,7 +109,6 @@ def _finite_bounds(lower: float, upper: float) -> tuple[float, float]:
     return (-sys.float_info.max if lower == -math.inf else lower, sys.float_info.max if upper == math.inf else upper)
 
 
-
 class ArmDriver(ABC):
     """Base of every arm driver: lifecycle bookkeeping around the device hooks.
 
