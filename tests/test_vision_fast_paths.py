@@ -20,6 +20,7 @@ from control.vision.contours import (
 from control.vision.features import appearance_features, appearance_ring
 from control.vision.orientation import (
     _golden_section,
+    _width_on,
     boundary_points,
     estimate_orientation_projection,
     modification_rule,
@@ -297,3 +298,18 @@ def test_one_colour_windows_are_the_many_colour_ones(frames: list[np.ndarray]) -
                 assert (w.colour, w.origin, w.image_shape) == (c.name, together[c.name].origin, shape)
                 assert np.array_equal(w.mask, together[c.name].mask) and w.mask.dtype == np.uint8
     assert windows > 20
+
+
+def test_the_width_is_numpys_max_minus_min_of_the_projections() -> None:
+    """`_width_on`'s one minMaxLoc gives numpy's `proj.max() - proj.min()` of the same product, bit for bit."""
+    rng = np.random.default_rng(8)
+    for _ in range(400):
+        n = int(rng.integers(1, 90))
+        points = rng.uniform(-1, 1, (n, 2)) * rng.choice([1e-3, 1.0, 60.0, 1e4])
+        if rng.random() < 0.2:
+            points = np.round(points)  # ties and zeros
+        width = _width_on(points)
+        for theta in [*rng.uniform(-math.pi, math.pi, 8).tolist(), 0.0, math.pi / 2, -math.pi / 4]:
+            proj = points @ np.array([math.cos(theta), math.sin(theta)])
+            fast = width(theta)
+            assert type(fast) is float and np.float64(fast).tobytes() == (proj.max() - proj.min()).tobytes()

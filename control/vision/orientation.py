@@ -156,8 +156,10 @@ def projection_width(points: np.ndarray, theta: float) -> float:
     return _width(pts, theta)
 
 
-#: the reductions behind ndarray.max and .min, called directly (the golden section calls them ~50 times)
+#: the reductions behind ndarray.max and .min, called directly (the bracketing's per-angle widths)
 _MAX, _MIN = np.maximum.reduce, np.minimum.reduce
+#: the smallest and the largest element of an array in one call (exact: each is one of the elements)
+_MIN_MAX = cv2.minMaxLoc
 
 
 def _width(points: np.ndarray, theta: float) -> float:
@@ -166,13 +168,17 @@ def _width(points: np.ndarray, theta: float) -> float:
 
 def _width_on(points: np.ndarray) -> Callable[[float], float]:
     """`_width` on `points` as a function of theta, filling one direction vector in place (the golden
-    section evaluates it ~25 times: the same product and reductions, less to allocate)."""
+    section evaluates it ~25 times: the same product, less to allocate).
+
+    The largest and the smallest projection are found by one `cv2.minMaxLoc` instead of numpy's two
+    reductions: both pick elements of the same (finite) products, so their difference is the same float.
+    """
     direction = np.empty(2)
 
     def width(theta: float) -> float:
         direction[0], direction[1] = math.cos(theta), math.sin(theta)
-        proj = points @ direction
-        return float(_MAX(proj) - _MIN(proj))
+        low, high, _low_at, _high_at = _MIN_MAX(points @ direction)
+        return high - low
 
     return width
 
