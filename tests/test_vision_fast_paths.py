@@ -26,6 +26,7 @@ from control.vision.orientation import (
     modification_rule,
 )
 from control.vision.pipeline import _largest_component, top_face
+from control.vision.scratch import FrameScratch
 from control.vision.segmentation import (
     DEFAULT_COLOURS,
     ColourClass,
@@ -313,3 +314,19 @@ def test_the_width_is_numpys_max_minus_min_of_the_projections() -> None:
             proj = points @ np.array([math.cos(theta), math.sin(theta)])
             fast = width(theta)
             assert type(fast) is float and np.float64(fast).tobytes() == (proj.max() - proj.min()).tobytes()
+
+
+def test_a_window_is_converted_to_hsv_as_the_frame_is(frames: list[np.ndarray]) -> None:
+    """A window of a frame (rows not contiguous) converted through a scratch copy gives the frame's own HSV there."""
+    rng = np.random.default_rng(13)
+    scratch = FrameScratch()
+    for frame in frames:
+        whole = cv2.cvtColor(frame, cv2.COLOR_BGR2HSV)
+        for _ in range(12):
+            h, w = (int(v) for v in rng.integers(1, 320, 2))
+            y, x = int(rng.integers(0, frame.shape[0] - h + 1)), int(rng.integers(0, frame.shape[1] - w + 1))
+            window = frame[y:y + h, x:x + w]
+            fast = to_hsv(window, scratch)
+            assert fast.shape == (h, w, 3) and np.array_equal(fast, whole[y:y + h, x:x + w])
+            assert np.array_equal(fast, to_hsv(window))
+        assert np.array_equal(to_hsv(frame, scratch), whole)
