@@ -97,6 +97,9 @@ def control_cpu_pinned(cpumask: str = WORKQUEUE_CPUMASK, lock: str = CONTROL_CPU
     if len(mine) < 2 or not candidates:
         yield f"control CPU not pinned (the run may use CPU {_cpus(mine)} and unbound work CPU {_cpus(allowed)})"
         return
+    if not os.access(cpumask, os.W_OK):  # before the lock file: the reason a user without root needs to read
+        yield f"control CPU not pinned ({cpumask}: Permission denied; run as root)"
+        return
     control = candidates[0]
     workers = mine - {control}
     try:
