@@ -222,8 +222,9 @@ def test_a_lockstep_run_says_where_its_control_thread_ran_and_gives_the_cpus_bac
         out = tmp_path / f"pin-{pin}-{clock}.mcap"
         run_bench(bench, scenario, out, realtime=clock)
         line = _start_line(out)
-        if pin and not clock:
-            assert ("control on CPU " if _REAL else "control CPU not pinned (") in line
+        if pin and not clock:  # (another bench on this machine may hold it meanwhile: that is said too)
+            held_elsewhere = "control CPU not pinned (another bench holds it: " in line
+            assert ("control on CPU " if _REAL else "control CPU not pinned (") in line or held_elsewhere
         else:  # turned off, or on the wall clock (the module says why)
             assert "control" not in line.split("clock ")[1]
         assert os.sched_getaffinity(0) == _MINE
