@@ -5,14 +5,20 @@
 message: it polls every `poll_s` and drains what has accumulated, so its Python work (which
 holds the GIL) comes in batches rather than interleaved with every control-thread call. Only a
 queue past its high-water mark (a quarter of the capacity) wakes it early, so a burst does not
-fill the queue while it sleeps. A full queue refuses the item (the caller counts it lost).
+fill the queue while it sleeps. A full queue refuses the item (the caller counts it lost), or, for a
+producer with no deadline to miss (a lockstep run), `offer_waiting` wakes the consumer and waits for room.
 """
 
 from __future__ import annotations
 
 import collections
 import threading
+import time
+from collections.abc import Callable
 from typing import Any
+
+_ROOM_POLL_S = 0.0005
+"""How often [s] a waiting producer looks for room (the consumer drains a whole backlog once woken)."""
 
 
 class Handoff:
@@ -40,6 +46,24 @@ class Handoff:
         if len(items) >= self._high_water and not self._woken:
             self._woken = True
             self._event.set()
+        return True
+
+    def offer_waiting(self, item: tuple[Any, ...], timeout_s: float, alive: Callable[[], bool]) -> bool:
+        """Append `item`, waiting up to `timeout_s` for room while `alive()` (the consumer still takes); False
+        if refused. The consumer is woken at once: a full queue is a backlog it should drain now."""
+        items = self._items
+        deadline = None
+        while len(items) >= self._capacity:
+            if not alive():
+                return False
+            now = time.monotonic()
+            deadline = now + timeout_s if deadline is None else deadline
+            if now >= deadline:
+                return False
+            self._woken = True
+            self._event.set()
+            time.sleep(_ROOM_POLL_S)
+        items.append(item)
         return True
 
     def force(self, item: tuple[Any, ...]) -> None:

@@ -5,7 +5,9 @@ bounded queue (`recordings.handoff`): joint and internals values as raw float64 
 4x4 frames as copied arrays, camera images by reference (do not write into an image after
 passing it). One writer thread encodes (JPEG/PNG, protobuf, CDR: `recordings.encoding`) and
 writes. If the queue is full the message is dropped and counted per topic in `Recorder.lost`;
-the losses are written into the summary metadata and as a final WARNING on /events.
+the losses are written into the summary metadata and as a final WARNING on /events. A caller with
+no deadline to miss (a lockstep run: `full_wait_s`) waits for room instead, up to that long, so a
+writer slowed by a loaded machine slows the run rather than losing what it records.
 
 Crash safety: a chunk holds at most `chunk_seconds` of log time (and at most `chunk_bytes`),
 and is written and flushed to the OS as it closes (fsync too with `fsync=True`), so a killed
@@ -186,11 +188,14 @@ class Recorder:
     def __init__(self, path: str | os.PathLike[str], *, run_info: Mapping[str, Any],
                  attachments: Mapping[str, str] | None = None, chunk_seconds: float = 1.0,
                  queue_size: int = 4096, jpeg_quality: int = 90, image_format: str = "jpeg",
-                 chunk_bytes: int = 8 * 2**20, fsync: bool = False) -> None:
+                 chunk_bytes: int = 8 * 2**20, fsync: bool = False, full_wait_s: float | None = None) -> None:
         if not chunk_seconds > 0.0:
             raise ValueError(f"chunk_seconds {chunk_seconds} must be positive")
         if queue_size < 1:
             raise ValueError(f"queue_size {queue_size} must be at least 1")
+        if full_wait_s is not None and not full_wait_s >= 0.0:
+            raise ValueError(f"full_wait_s {full_wait_s} must be at least 0 s (or None: drop at once)")
+        self._full_wait_s = full_wait_s
         if not 0 <= jpeg_quality <= 100:
             raise ValueError(f"jpeg_quality {jpeg_quality} is not in [0, 100]")
         if image_format not in ("jpeg", "png"):
@@ -260,8 +265,13 @@ class Recorder:
     def _put(self, item: tuple[Any, ...]) -> None:
         if self._closed:
             raise RecordingError(f"{self.path}: the recorder is closed")
-        if not self._queue.offer(item):
+        if not self._queue.offer(item) and (self._full_wait_s is None or not self._queue.offer_waiting(
+                item, self._full_wait_s, self._writer_takes)):
             self._count_lost(item[1])
+
+    def _writer_takes(self) -> bool:
+        """Whether the writer thread still drains the queue (running, and not stopped by a fatal error)."""
+        return self._thread.is_alive() and self._fatal is None
 
     def _count_lost(self, topic: str) -> None:
         with self._lost_lock:

@@ -249,3 +249,4 @@ def test_the_built_in_bench_files_pin_it_and_the_key_reads_false(tmp_path: Path)
     text = load_bench().path.read_text().replace("pin_control_cpu = true", "pin_control_cpu = false")
     (tmp_path / "bench.toml").write_text(text)
     assert load_bench(tmp_path / "bench.toml").pin_control_cpu is False
+

@@ -10,6 +10,8 @@ import signal
 import subprocess
 import sys
 import textwrap
+import threading
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -300,6 +302,46 @@ def test_a_full_queue_drops_and_counts_every_lost_message(tmp_path: Path) -> Non
     warning = recording.messages[EVENTS_TOPIC][-1].message
     assert warning.level == 3 and warning.name == "recorder"  # WARNING
     assert "lost 17 messages" in warning.message and "/joints/measured 12" in warning.message
+
+
+def test_a_caller_with_no_deadline_waits_for_room_and_loses_nothing(tmp_path: Path) -> None:
+    """A lockstep run's recorder (full_wait_s): a writer that falls behind holds the control thread back."""
+    path = tmp_path / "waits.mcap"
+    rec = Recorder(path, run_info={"bench": "waits"}, queue_size=8, full_wait_s=30.0)
+    resume = rec._pause_writer()  # the writer is parked with the queue empty: it falls behind
+    done = threading.Event()
+
+    def control() -> None:
+        for p in range(20):
+            rec.joint_state("measured", p, p / RATE, ["j1"], [float(p)])
+        done.set()
+
+    producer = threading.Thread(target=control, daemon=True)
+    producer.start()
+    assert not done.wait(0.3)  # held back at the ninth message, not dropping it
+    assert rec.lost == {}
+    resume.set()
+    assert done.wait(10.0)
+    producer.join()
+    summary = rec.close()
+    assert summary["lost_total"] == "0" and rec.lost == {}
+    recording = read_recording(path)
+    assert [m.message.position[0] for m in recording.messages["/joints/measured"]] == [float(p) for p in range(20)]
+
+
+def test_a_wait_for_room_ends_and_counts_the_message_lost(tmp_path: Path) -> None:
+    """The wait is bounded: a writer that never drains (here parked for good) costs lost messages, not a hang."""
+    rec = Recorder(tmp_path / "bounded.mcap", run_info={"bench": "bounded"}, queue_size=4, full_wait_s=0.05)
+    resume = rec._pause_writer()
+    start = time.monotonic()
+    for p in range(6):
+        rec.joint_state("measured", p, p / RATE, ["j1"], [float(p)])
+    assert rec.lost == {"/joints/measured": 2}
+    assert 0.1 <= time.monotonic() - start < 5.0  # two waits of 0.05 s each
+    resume.set()
+    assert rec.close()["lost_total"] == "2"
+    with pytest.raises(ValueError, match="full_wait_s -1 must be at least 0 s"):
+        Recorder(tmp_path / "bad.mcap", run_info={}, full_wait_s=-1)
 
 
 def test_recorder_contract_errors_and_png(tmp_path: Path) -> None:

@@ -46,6 +46,10 @@ from recordings import Recorder
 from sim_backends.pinhole import GripperCameraMount
 from sim_backends.workcell import WorkCell
 
+LOCKSTEP_RECORDING_WAIT_S = 30.0
+"""How long [s] a lockstep period waits for room in the recorder's queue before a message is lost: lockstep
+has no deadline, so a writer slowed by a loaded machine slows the run instead (the wall clock never waits)."""
+
 
 def run_bench(bench: BenchConfig, scenario: ScenarioConfig, out: Path, *, seed: int | None = None,
               realtime: bool | None = None, faults: Any = None, inject: Injector | None = None,
@@ -99,7 +103,8 @@ def run_bench(bench: BenchConfig, scenario: ScenarioConfig, out: Path, *, seed: 
                     "device": plant.device, "bench_kind": bench.kind, "scenario": str(scenario.path),
                     "bench": str(bench.path), "controller": scenario.controller, "job": scenario.job}
         wall0 = time.perf_counter()
-        recorder = Recorder(out, run_info=run_info, attachments=attachments)
+        recorder = Recorder(out, run_info=run_info, attachments=attachments,
+                            full_wait_s=None if use_realtime else LOCKSTEP_RECORDING_WAIT_S)
         stack.callback(lambda: recorder.close(result.summary()))
         try:
             driver = plant.connect(realtime=use_realtime, faults=faults)
