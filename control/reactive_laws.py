@@ -23,6 +23,8 @@ from typing import Literal
 
 import numpy as np
 
+from control.frozen_init import fast_frozen_init
+
 __all__ = [
     "CUBE_PERIOD",
     "NO_SYMMETRY_PERIOD",
@@ -186,6 +188,7 @@ def _time_step(ts: float) -> float:
     return dt
 
 
+@fast_frozen_init
 @dataclass(frozen=True)
 class DesiredPose:
     """Desired end-effector pose fed to the inverse kinematics: position [m], yaw and pitch [rad].
@@ -216,6 +219,7 @@ def _frozen(a: np.ndarray) -> np.ndarray:
     return out
 
 
+@fast_frozen_init
 @dataclass(frozen=True, eq=False)
 class ReactiveStep:
     """Everything one reactive step computed, for recording and plots (arrays are read-only).

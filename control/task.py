@@ -40,6 +40,7 @@ from typing import Literal
 
 import numpy as np
 
+from control.frozen_init import fast_frozen_init
 from control.reactive import TABLE_V_F1, TABLE_V_F1_IDEAL, TABLE_V_F2, TABLE_V_F3, ReactiveFunction, ReactiveParams
 from control.reactive_laws import (
     CUBE_PERIOD,
@@ -331,6 +332,7 @@ def _optional_vector(value: object, size: int) -> np.ndarray | None:
     return arr
 
 
+@fast_frozen_init
 @dataclass(frozen=True)
 class TaskObservation:
     """What the bench measured in one period.
@@ -371,6 +373,7 @@ class TaskObservation:
                                _count(owner, "stationary_periods", self.stationary_periods, 0))
 
 
+@fast_frozen_init
 @dataclass(frozen=True)
 class Transition:
     """One switch: in period `period` (0-based index of the `step` call) from -> to, and why."""
@@ -381,6 +384,7 @@ class Transition:
     reason: str
 
 
+@fast_frozen_init
 @dataclass(frozen=True, eq=False)
 class TaskInternals:
     """Everything behind one command, for recording (never NaN; None where not applicable).
@@ -405,6 +409,7 @@ class TaskInternals:
     object_seen: bool
 
 
+@fast_frozen_init
 @dataclass(frozen=True, eq=False)
 class TaskCommand:
     """The output of one period: desired pose (eq. 10), gripper command, state, internals.
@@ -419,6 +424,7 @@ class TaskCommand:
     transition: Transition | None = None
 
 
+@fast_frozen_init
 @dataclass(frozen=True)
 class LawStep:
     """A state's law for one period: the command, its reactive record and whether the subtask is finished."""

@@ -18,6 +18,7 @@ from typing import Any, ClassVar, Literal
 
 import numpy as np
 
+from control.frozen_init import fast_frozen_init
 from control.kinematics import DHArm, ToolPose
 from control.servo_task import ServoTask
 from control.task import GripperCommand, PickPlaceTask
@@ -94,6 +95,7 @@ class ControllerInput:
         return bool((velocities == 0.0).all() and np.array_equal(planned, positions))
 
 
+@fast_frozen_init
 @dataclass(frozen=True)
 class Internal:
     """A named group of numbers to record this period (`/controller/<group>`)."""
@@ -103,6 +105,7 @@ class Internal:
     values: tuple[float, ...]
 
 
+@fast_frozen_init
 @dataclass(frozen=True)
 class Event:
     """Something the controller wants in the run's log: a level and a message."""
@@ -111,6 +114,7 @@ class Event:
     message: str
 
 
+@fast_frozen_init
 @dataclass(frozen=True, eq=False)
 class ControllerOutput:
     """One period's command: exactly one of `pose` (desired tool pose) and `joints` (targets [rad])

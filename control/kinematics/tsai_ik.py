@@ -42,6 +42,7 @@ from functools import lru_cache
 import numpy as np
 from numpy.typing import ArrayLike
 
+from control.frozen_init import fast_frozen_init
 from control.kinematics.arms import TsaiGeometry, tsai_arm
 from control.kinematics.dh import DHArm, forward_shared
 from control.kinematics.rotations import wrap_angle
@@ -60,6 +61,7 @@ _REACH_TOL = 1e-12
 _DEG = 180.0 / math.pi
 
 
+@fast_frozen_init
 @dataclass(frozen=True)
 class ToolPose:
     """Tool pose in the base (world) frame: tool point (m), yaw about +Z and pitch (rad).
@@ -83,6 +85,7 @@ class ToolPose:
         return np.array([self.x, self.y, self.z])
 
 
+@fast_frozen_init
 @dataclass(frozen=True, eq=False)
 class IKResult:
     """Outcome of an IK solve: q (rad) when ok, else None and a sentence in reason.
