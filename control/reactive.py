@@ -168,21 +168,26 @@ def hardware_aware_s(e: float | np.ndarray, p: ReactiveParams) -> float | np.nda
     """
     p.check_hardware_aware()
     if isinstance(e, float):  # one error: the branches of the np.where below, on the float
-        m = _scalar_magnitude(e)
-        if m <= p.epsilon:
-            return 0.0
-        if m <= p.e_min:
-            return float(p.s_min)
-        if m >= p.e_max:
-            return float(p.s_max)
-        x = clip_float((m - p.e_min) / (p.e_max - p.e_min), 0.0, 1.0)
-        return float(clip_float((p.s_max - p.s_min) * _rise_scalar(x) + p.s_min, p.s_min, p.s_max))
+        return _hardware_aware_float(e, p)
     arr = _as_magnitude(e)
     x = np.clip((arr - p.e_min) / (p.e_max - p.e_min), 0.0, 1.0)
     ramp = np.clip((p.s_max - p.s_min) * _rise(x) + p.s_min, p.s_min, p.s_max)
     ramp = np.where(arr >= p.e_max, p.s_max, ramp)  # exactly s_max from e_max on, whatever the rounding
     out = np.where(arr <= p.epsilon, 0.0, np.where(arr <= p.e_min, p.s_min, ramp))
     return float(out) if out.ndim == 0 else out
+
+
+def _hardware_aware_float(e: float, p: ReactiveParams) -> float:
+    """`hardware_aware_s` of one float, `p` already checked (`check_hardware_aware`)."""
+    m = _scalar_magnitude(e)
+    if m <= p.epsilon:
+        return 0.0
+    if m <= p.e_min:
+        return float(p.s_min)
+    if m >= p.e_max:
+        return float(p.s_max)
+    x = clip_float((m - p.e_min) / (p.e_max - p.e_min), 0.0, 1.0)
+    return float(clip_float((p.s_max - p.s_min) * _rise_scalar(x) + p.s_min, p.s_min, p.s_max))
 
 
 @dataclass(frozen=True)
@@ -209,6 +214,8 @@ class ReactiveFunction:
     def __call__(self, e: np.ndarray) -> np.ndarray: ...
     def __call__(self, e: float | np.ndarray) -> float | np.ndarray:
         """Speed for error magnitude `e` (>= 0)."""
+        if isinstance(e, float) and self.kind == "hardware_aware":  # params checked at construction (frozen)
+            return _hardware_aware_float(e, self.params)
         if self.kind == "ideal":
             return ideal_s(e, self.params)
         return hardware_aware_s(e, self.params)

@@ -452,6 +452,34 @@ def _cmp(value: float, limit: float) -> str:
     return "<=" if value <= limit else ">"
 
 
+@dataclass(frozen=True)
+class _StatusTexts:
+    """The parts of the laws' status that are the same every period: formatted once per task and config."""
+
+    task: PickPlaceTask
+    config: PickPlaceConfig
+    position_tolerance: str
+    depth_tolerance: str
+    above_object: str
+    above_hole: str
+
+    @classmethod
+    def of(cls, task: PickPlaceTask, config: PickPlaceConfig) -> _StatusTexts:
+        """The texts of `task` under `config` (the same f-strings the laws would format every period)."""
+        (ox, oy), (hx, hy) = task.object_xy, task.hole_xy
+        return cls(task, config, _mm(config.position_tolerance), _mm(config.depth_tolerance),
+                   f"above the object's overhead estimate ({ox:.3f}, {oy:.3f}) m",
+                   f"above the hole ({hx:.3f}, {hy:.3f}) m")
+
+
+def _texts(m: PickPlaceStateMachine) -> _StatusTexts:
+    """The machine's constant status texts, made again if its task or config was replaced."""
+    texts = m._texts
+    if texts is None or texts.task is not m.task or texts.config is not m.config:
+        texts = m._texts = _StatusTexts.of(m.task, m.config)
+    return texts
+
+
 # -- the laws of the states: (machine, obs, Ts) -> LawStep, command and finished together -------------
 
 
@@ -470,7 +498,8 @@ def _move_to(m: PickPlaceStateMachine, obs: TaskObservation, ts: float, target: 
     """PBVS to `target` at `yaw`; finished when |e_w| <= position_tolerance."""
     step = _pbvs(m, obs, ts, target, yaw, period)
     e, tol = step.position_error_norm, m.config.position_tolerance
-    return _pbvs_law(step, target, yaw, e <= tol, f"position error {_mm(e)} {_cmp(e, tol)} {_mm(tol)} {where}")
+    return _pbvs_law(step, target, yaw, e <= tol,
+                     f"position error {_mm(e)} {_cmp(e, tol)} {_texts(m).position_tolerance} {where}")
 
 
 def _vertical(m: PickPlaceStateMachine, obs: TaskObservation, ts: float, z: float) -> tuple[np.ndarray, ReactiveStep]:
@@ -482,7 +511,7 @@ def _vertical(m: PickPlaceStateMachine, obs: TaskObservation, ts: float, z: floa
 def _depth(m: PickPlaceStateMachine, obs: TaskObservation, z: float, name: str) -> tuple[bool, str]:
     """Whether |Z_e - z| <= depth_tolerance, and the status saying so."""
     e, tol = abs(float(obs.x_e[2]) - z), m.config.depth_tolerance
-    return e <= tol, f"depth error {_mm(e)} {_cmp(e, tol)} {_mm(tol)} at {name} {z:.3f} m"
+    return e <= tol, f"depth error {_mm(e)} {_cmp(e, tol)} {_texts(m).depth_tolerance} at {name} {z:.3f} m"
 
 
 def _vertical_to(m: PickPlaceStateMachine, obs: TaskObservation, ts: float, z: float, name: str) -> LawStep:
@@ -496,8 +525,7 @@ def _move_above_object(m: PickPlaceStateMachine, obs: TaskObservation, ts: float
     """PBVS (f2) to (x_obj, y_obj, Z_move), the overhead camera's estimate, holding the yaw."""
     xy = m.task.object_xy
     target = np.array([*xy, m.config.z_move])
-    where = f"above the object's overhead estimate ({xy[0]:.3f}, {xy[1]:.3f}) m"
-    return _move_to(m, obs, ts, target, m._hold_yaw, NO_SYMMETRY_PERIOD, where)
+    return _move_to(m, obs, ts, target, m._hold_yaw, NO_SYMMETRY_PERIOD, _texts(m).above_object)
 
 
 def _align_object(m: PickPlaceStateMachine, obs: TaskObservation, ts: float) -> LawStep:
@@ -571,7 +599,7 @@ def _move_to_hole(m: PickPlaceStateMachine, obs: TaskObservation, ts: float) -> 
     """PBVS (f2) to (x_hole, y_hole, Z_move); a cube also turns to theta_s (eq. 9, position-based line)."""
     task = m.task
     target = np.array([*task.hole_xy, m.config.z_move])
-    where = f"above the hole ({task.hole_xy[0]:.3f}, {task.hole_xy[1]:.3f}) m"
+    where = _texts(m).above_hole
     if task.kind == "cube":
         return _move_to(m, obs, ts, target, float(task.hole_theta), CUBE_PERIOD, where)  # type: ignore[arg-type]
     return _move_to(m, obs, ts, target, m._hold_yaw, NO_SYMMETRY_PERIOD, where)
@@ -685,6 +713,8 @@ class PickPlaceStateMachine:
     Observable: `state`, `history` (list of `Transition`), `period` (number of periods stepped),
     `periods_in_state`, `stationary_count`, `lost_periods`, `failure_reason`.
     """
+
+    _texts: _StatusTexts | None = None  # the laws' constant status texts (`_texts`), made at the first use
 
     def __init__(self, task: PickPlaceTask, config: PickPlaceConfig | None = None) -> None:
         if not isinstance(task, PickPlaceTask):

@@ -39,7 +39,7 @@ from control.task import (
 )
 from control.vision.pipeline import Detection, projection_orientation
 
-_STATES = list(TaskState)
+_STATE_INDEX = {state._name_: i for i, state in enumerate(TaskState)}  # by name: an Enum's hash is a Python call
 _TASK_FIELDS = ("state", "stationary_count", "periods_in_state", "object_seen", "error")
 _ERROR_FIELDS = {"image_error": ("e_u", "e_v", "norm"), "world_error": ("e_x", "e_y", "e_z", "norm")}
 _VELOCITY_FIELDS = ("vx", "vy", "vz", "omega")
@@ -102,7 +102,7 @@ class TsaiController(Controller):
             events = (Event(level, f"{tr.from_state.name} -> {tr.to_state.name}: {tr.reason}"),)
         st = command.internals
         err = st.reactive.position_error_norm if st.reactive is not None else 0.0
-        internals = [Internal("task", _TASK_FIELDS, (_STATES.index(st.state), st.stationary_count,
+        internals = [Internal("task", _TASK_FIELDS, (_STATE_INDEX[st.state._name_], st.stationary_count,
                                                      st.periods_in_state, float(st.object_seen), float(err)))]
         if st.reactive is not None:
             internals += _reactive_internals(st.reactive)
