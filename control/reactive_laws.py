@@ -215,7 +215,7 @@ class DesiredPose:
 
 def _frozen(a: np.ndarray) -> np.ndarray:
     out = np.array(a, dtype=float)
-    out.flags.writeable = False
+    out.setflags(write=False)
     return out
 
 
@@ -239,8 +239,9 @@ class ReactiveStep:
     desired: DesiredPose
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "position_error", _frozen(self.position_error))
-        object.__setattr__(self, "velocity", _frozen(self.velocity))
+        d = self.__dict__  # the fields' own entries: what object.__setattr__ would write
+        d["position_error"] = _frozen(self.position_error)
+        d["velocity"] = _frozen(self.velocity)
 
 
 def ibvs_step(x_ref: np.ndarray, x_obs: np.ndarray, theta_c: float, theta_ref: float, x_e: np.ndarray,

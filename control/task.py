@@ -178,7 +178,7 @@ def _finite_vector(owner: str, name: str, value: object, size: int) -> np.ndarra
     values = arr.tolist()
     if not all(map(math.isfinite, values)):  # np.isfinite(arr).all(), on a few floats
         raise ValueError(f"{owner}.{name} must be finite, got {values}")
-    arr.flags.writeable = False
+    arr.setflags(write=False)
     return arr
 
 
@@ -328,7 +328,7 @@ def _optional_vector(value: object, size: int) -> np.ndarray | None:
         raise ValueError(f"TaskObservation.object_pixel must have shape ({size},) or be None, got {arr.shape}")
     if not all(map(math.isfinite, arr.tolist())):
         return None
-    arr.flags.writeable = False
+    arr.setflags(write=False)
     return arr
 
 
@@ -357,20 +357,20 @@ class TaskObservation:
 
     def __post_init__(self) -> None:
         owner = "TaskObservation"
-        object.__setattr__(self, "x_e", _finite_vector(owner, "x_e", self.x_e, 3))
-        object.__setattr__(self, "theta_e", _finite_float(owner, "theta_e", self.theta_e))
-        object.__setattr__(self, "object_pixel", _optional_vector(self.object_pixel, 2))
+        d = self.__dict__  # the fields' own entries (no descriptors): what object.__setattr__ would write
+        d["x_e"] = _finite_vector(owner, "x_e", self.x_e, 3)
+        d["theta_e"] = _finite_float(owner, "theta_e", self.theta_e)
+        d["object_pixel"] = _optional_vector(self.object_pixel, 2)
         if self.object_angle is not None:
             angle = float(self.object_angle)
-            object.__setattr__(self, "object_angle", angle if math.isfinite(angle) else None)
-        object.__setattr__(self, "stationary", bool(self.stationary))
-        object.__setattr__(self, "gripper_closed", bool(self.gripper_closed))
-        object.__setattr__(self, "gripper_open", bool(self.gripper_open))
+            d["object_angle"] = angle if math.isfinite(angle) else None
+        d["stationary"] = bool(self.stationary)
+        d["gripper_closed"] = bool(self.gripper_closed)
+        d["gripper_open"] = bool(self.gripper_open)
         if self.gripper_closed and self.gripper_open:
             raise ValueError(f"{owner}: gripper_closed and gripper_open cannot both be True")
         if self.stationary_periods is not None:
-            object.__setattr__(self, "stationary_periods",
-                               _count(owner, "stationary_periods", self.stationary_periods, 0))
+            d["stationary_periods"] = _count(owner, "stationary_periods", self.stationary_periods, 0)
 
 
 @fast_frozen_init

@@ -136,3 +136,21 @@ def test_post_init_errors_are_the_same() -> None:
         ControllerOutput("open", "running", "LIFT")
     with pytest.raises(ValueError, match="x_e must be finite"):
         TaskObservation([0.0, math.inf, 0.0], 0.0, True, None, None, False, False)
+
+
+@pytest.mark.parametrize("cls", [TaskObservation, ReactiveStep], ids=lambda c: c.__name__)
+def test_post_init_dict_writes_are_object_setattr(cls: type) -> None:
+    """Their __post_init__ writes fields into __dict__: what object.__setattr__ does for a name that no data
+    descriptor on the class takes over."""
+    for f in dataclasses.fields(cls):
+        attr = inspect.getattr_static(cls, f.name, None)
+        assert not hasattr(type(attr), "__set__"), f.name
+
+
+def test_frozen_arrays_stay_read_only() -> None:
+    obs = TaskObservation([0.1, 0.2, 0.3], 0.0, True, [1.0, 2.0], None, False, False)
+    step = ReactiveStep("pbvs", [0.1, 0.2, 0.3], 0.3, 0.1, 0.0, [0.0, 0.1, 0.2], 0.0, DesiredPose(0.1, 0.2, 0.3, 0.0))
+    for arr in (obs.x_e, obs.object_pixel, step.position_error, step.velocity):
+        assert isinstance(arr, np.ndarray) and not arr.flags.writeable
+        with pytest.raises(ValueError):
+            arr[0] = 1.0
