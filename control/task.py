@@ -124,7 +124,7 @@ class TaskState(enum.Enum):
     @property
     def terminal(self) -> bool:
         """True for DONE and FAILED."""
-        return self in (TaskState.DONE, TaskState.FAILED)
+        return self._name_ in ("DONE", "FAILED")  # those two members, by name: no look-up of the class's members
 
 
 def table_v_functions(kind: Literal["hardware_aware", "ideal"] = "hardware_aware",

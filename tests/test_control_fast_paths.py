@@ -71,3 +71,9 @@ def test_status_texts_follow_a_replaced_task_or_config() -> None:
     assert m._law(_obs(0.3, 0.0, 0.3), 0.02).status.endswith("estimate (0.250, 0.050) m")
     m.config = PickPlaceConfig(position_tolerance=0.0125)
     assert " 12.5 mm above the object" in m._law(_obs(0.3, 0.0, 0.3), 0.02).status
+
+
+def test_terminal_is_done_or_failed() -> None:
+    for state in TaskState:
+        assert state.terminal == (state in (TaskState.DONE, TaskState.FAILED))
+        assert state._name_ == state.name

@@ -116,10 +116,10 @@ class TsaiController(Controller):
             # ends. Re-solving IK from a quantised pose would not: its pitch is a count off -90
             # deg, the exact solution rounds a count away, and on a coarse arm (a servo count of
             # 0.088 deg) the joints then alternate between two solutions and never come to rest.
-            return ControllerOutput(command.gripper, "running", state.name, joints=inp.planned,
+            return ControllerOutput(command.gripper, "running", state._name_, joints=inp.planned,
                                     internals=tuple(internals), events=events)
         pose = command.pose
-        return ControllerOutput(command.gripper, "running", state.name,
+        return ControllerOutput(command.gripper, "running", state._name_,  # .name: the member's _name_
                                 pose=ToolPose(pose.x, pose.y, pose.z, pose.yaw),
                                 internals=tuple(internals), events=events)
 
