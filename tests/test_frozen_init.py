@@ -10,14 +10,14 @@ import random
 import numpy as np
 import pytest
 
-from control.controllers.interface import ControllerOutput, Event, Internal
+from control.controllers.interface import ControllerInput, ControllerOutput, Event, Internal
 from control.frozen_init import fast_frozen_init
 from control.kinematics import IKResult, ToolPose
 from control.reactive_laws import DesiredPose, ReactiveStep
 from control.task import LawStep, TaskCommand, TaskInternals, TaskObservation, TaskState, Transition
 
 DECORATED = (ToolPose, IKResult, DesiredPose, ReactiveStep, TaskObservation, Transition, TaskInternals, TaskCommand,
-             LawStep, Internal, Event, ControllerOutput)
+             LawStep, Internal, Event, ControllerOutput, ControllerInput)
 
 
 def _straightforward(cls: type, *args: object, **kwargs: object) -> object:
@@ -126,6 +126,8 @@ def test_seeded_records_match_the_generated_init() -> None:
             (Event, ("INFO", "m"), {}),
             (ControllerOutput, ("open", "running", "LIFT"), {"pose": ToolPose(*f[:4]), "internals": ()}),
             (ControllerOutput, ("open", "done", "DONE"), {}),
+            (ControllerInput, (rng.randrange(99), f[0], 0.02, arr, arr * 0.0, arr, f[1]), {}),
+            (ControllerInput, (1, f[0], 0.02, arr, arr, arr, None), {"detections": (), "features": arr}),
         ]
         for cls, args, kwargs in cases:
             _same(cls(*args, **kwargs), _straightforward(cls, *args, **kwargs))

@@ -62,6 +62,7 @@ class ControllerSetup:
     tool_from_camera: np.ndarray | None = None
 
 
+@fast_frozen_init
 @dataclass(frozen=True, eq=False)
 class ControllerInput:
     """One period's measurements: joint state [rad, rad/s] and jaw closure (0 open .. 1 closed, None
