@@ -261,9 +261,17 @@ def ibvs_step(x_ref: np.ndarray, x_obs: np.ndarray, theta_c: float, theta_ref: f
 def pbvs_step(x_t: np.ndarray, x_e: np.ndarray, theta_s: float, theta_e: float, f2: Speed, f3: Speed,
               ts: float, *, period: float, pitch: float = -math.pi / 2) -> ReactiveStep:
     """One position-based reactive step (eqs. 8-10) towards world target `x_t` (3,) [m]."""
+    return _pbvs_step_floats(_floats("x_t", x_t, (3,)), _floats("x_e", x_e, (3,)), theta_s, theta_e, f2, f3, ts,
+                             period, pitch)
+
+
+def _pbvs_step_floats(x_t: list[float], x_e: list[float], theta_s: float, theta_e: float, f2: Speed, f3: Speed,
+                      ts: float, period: float, pitch: float = -math.pi / 2) -> ReactiveStep:
+    """`pbvs_step` of `x_t` and `x_e` as three finite floats each (what `_floats` returns), for a caller that
+    has them checked already."""
     # the operations and checks of pbvs_velocity, pose_update and DesiredPose.from_position, on the
     # three coordinates as floats (control/scalar_math.py): one step every control period
-    (t0, t1, t2), (x0, x1, x2) = _floats("x_t", x_t, (3,)), _floats("x_e", x_e, (3,))
+    (t0, t1, t2), (x0, x1, x2) = x_t, x_e
     e_w = [t0 - x0, t1 - x1, t2 - x2]
     norm = math.hypot(*e_w)
     if norm == 0.0:

@@ -49,12 +49,13 @@ from control.reactive_laws import (
     TABLE_V_X_REF,
     DesiredPose,
     ReactiveStep,
+    _checked_floats,
+    _pbvs_step_floats,
     angular_velocity,
     ibvs_velocity,
     image_error,
     orientation_error_ibvs,
     orientation_error_pbvs,
-    pbvs_step,
     pose_update,
 )
 
@@ -485,8 +486,14 @@ def _texts(m: PickPlaceStateMachine) -> _StatusTexts:
 
 def _pbvs(m: PickPlaceStateMachine, obs: TaskObservation, ts: float, target: np.ndarray, yaw: float,
           period: float) -> ReactiveStep:
-    """One PBVS period: f2 on e_w to `target`, f3 on the yaw error to `yaw` (modulo `period`)."""
-    return pbvs_step(target, obs.x_e, yaw, obs.theta_e, m.config.f2, m.config.f3, ts, period=period)
+    """One PBVS period: f2 on e_w to `target`, f3 on the yaw error to `yaw` (modulo `period`).
+
+    `pbvs_step` on floats: the laws' targets are new float64 arrays (checked here as pbvs_step checks them),
+    the observation's x_e a checked, read-only (3,) float64 array (TaskObservation), whose floats are
+    what pbvs_step's check would return."""
+    cfg = m.config
+    return _pbvs_step_floats(_checked_floats("x_t", np.asarray(target, dtype=float), (3,)), obs.x_e.tolist(), yaw,
+                             obs.theta_e, cfg.f2, cfg.f3, ts, period)
 
 
 def _pbvs_law(step: ReactiveStep, target: np.ndarray, yaw: float, finished: bool, status: str) -> LawStep:

@@ -77,3 +77,31 @@ def test_terminal_is_done_or_failed() -> None:
     for state in TaskState:
         assert state.terminal == (state in (TaskState.DONE, TaskState.FAILED))
         assert state._name_ == state.name
+
+
+def test_the_laws_pbvs_on_floats_is_pbvs_step() -> None:
+    from control.reactive_laws import CUBE_PERIOD, NO_SYMMETRY_PERIOD, pbvs_step
+    from control.task import _pbvs
+
+    rng = random.Random(9)
+    task = PickPlaceTask("cube", (0.3, 0.1), (0.2, -0.1), hole_theta=0.3)
+    for kind in ("hardware_aware", "ideal"):
+        cfg = PickPlaceConfig.table_v(kind)  # type: ignore[arg-type]
+        m = PickPlaceStateMachine(task, cfg)
+        for _ in range(500):
+            x_e = [rng.uniform(-0.5, 0.5), rng.uniform(-0.5, 0.5), rng.uniform(0.0, 0.5)]
+            near = rng.random() < 0.3
+            target = np.array([x + rng.uniform(-0.006, 0.006) for x in x_e] if near else
+                              [rng.uniform(-0.5, 0.5), rng.uniform(-0.5, 0.5), rng.uniform(0.0, 0.5)])
+            if rng.random() < 0.1:
+                target = np.array(x_e)  # no error at all
+            obs = TaskObservation(x_e, rng.uniform(-4.0, 4.0), True, None, None, False, False)
+            yaw, period, ts = rng.uniform(-4.0, 4.0), rng.choice([CUBE_PERIOD, NO_SYMMETRY_PERIOD]), 0.02
+            got = _pbvs(m, obs, ts, target, yaw, period)
+            want = pbvs_step(target, obs.x_e, yaw, obs.theta_e, cfg.f2, cfg.f3, ts, period=period)
+            for field in ("mode", "position_error_norm", "speed", "orientation_error", "angular_velocity", "desired"):
+                assert repr(getattr(got, field)) == repr(getattr(want, field))
+            for field in ("position_error", "velocity"):
+                assert getattr(got, field).tobytes() == getattr(want, field).tobytes()
+    with pytest.raises(ValueError, match="x_t must be finite"):
+        _pbvs(m, obs, 0.02, np.array([0.0, math.nan, 0.0]), 0.0, CUBE_PERIOD)
