@@ -40,6 +40,7 @@ from typing import Literal
 
 import numpy as np
 
+from control.frozen_init import fast_frozen_init
 from control.reactive import TABLE_V_F1, TABLE_V_F1_IDEAL, TABLE_V_F2, TABLE_V_F3, ReactiveFunction, ReactiveParams
 from control.reactive_laws import (
     CUBE_PERIOD,
@@ -48,12 +49,13 @@ from control.reactive_laws import (
     TABLE_V_X_REF,
     DesiredPose,
     ReactiveStep,
+    _checked_floats,
+    _pbvs_step_floats,
     angular_velocity,
     ibvs_velocity,
     image_error,
     orientation_error_ibvs,
     orientation_error_pbvs,
-    pbvs_step,
     pose_update,
 )
 
@@ -123,7 +125,7 @@ class TaskState(enum.Enum):
     @property
     def terminal(self) -> bool:
         """True for DONE and FAILED."""
-        return self in (TaskState.DONE, TaskState.FAILED)
+        return self._name_ in ("DONE", "FAILED")  # those two members, by name: no look-up of the class's members
 
 
 def table_v_functions(kind: Literal["hardware_aware", "ideal"] = "hardware_aware",
@@ -177,7 +179,7 @@ def _finite_vector(owner: str, name: str, value: object, size: int) -> np.ndarra
     values = arr.tolist()
     if not all(map(math.isfinite, values)):  # np.isfinite(arr).all(), on a few floats
         raise ValueError(f"{owner}.{name} must be finite, got {values}")
-    arr.flags.writeable = False
+    arr.setflags(write=False)
     return arr
 
 
@@ -327,10 +329,11 @@ def _optional_vector(value: object, size: int) -> np.ndarray | None:
         raise ValueError(f"TaskObservation.object_pixel must have shape ({size},) or be None, got {arr.shape}")
     if not all(map(math.isfinite, arr.tolist())):
         return None
-    arr.flags.writeable = False
+    arr.setflags(write=False)
     return arr
 
 
+@fast_frozen_init
 @dataclass(frozen=True)
 class TaskObservation:
     """What the bench measured in one period.
@@ -355,22 +358,23 @@ class TaskObservation:
 
     def __post_init__(self) -> None:
         owner = "TaskObservation"
-        object.__setattr__(self, "x_e", _finite_vector(owner, "x_e", self.x_e, 3))
-        object.__setattr__(self, "theta_e", _finite_float(owner, "theta_e", self.theta_e))
-        object.__setattr__(self, "object_pixel", _optional_vector(self.object_pixel, 2))
+        d = self.__dict__  # the fields' own entries (no descriptors): what object.__setattr__ would write
+        d["x_e"] = _finite_vector(owner, "x_e", self.x_e, 3)
+        d["theta_e"] = _finite_float(owner, "theta_e", self.theta_e)
+        d["object_pixel"] = _optional_vector(self.object_pixel, 2)
         if self.object_angle is not None:
             angle = float(self.object_angle)
-            object.__setattr__(self, "object_angle", angle if math.isfinite(angle) else None)
-        object.__setattr__(self, "stationary", bool(self.stationary))
-        object.__setattr__(self, "gripper_closed", bool(self.gripper_closed))
-        object.__setattr__(self, "gripper_open", bool(self.gripper_open))
+            d["object_angle"] = angle if math.isfinite(angle) else None
+        d["stationary"] = bool(self.stationary)
+        d["gripper_closed"] = bool(self.gripper_closed)
+        d["gripper_open"] = bool(self.gripper_open)
         if self.gripper_closed and self.gripper_open:
             raise ValueError(f"{owner}: gripper_closed and gripper_open cannot both be True")
         if self.stationary_periods is not None:
-            object.__setattr__(self, "stationary_periods",
-                               _count(owner, "stationary_periods", self.stationary_periods, 0))
+            d["stationary_periods"] = _count(owner, "stationary_periods", self.stationary_periods, 0)
 
 
+@fast_frozen_init
 @dataclass(frozen=True)
 class Transition:
     """One switch: in period `period` (0-based index of the `step` call) from -> to, and why."""
@@ -381,6 +385,7 @@ class Transition:
     reason: str
 
 
+@fast_frozen_init
 @dataclass(frozen=True, eq=False)
 class TaskInternals:
     """Everything behind one command, for recording (never NaN; None where not applicable).
@@ -405,6 +410,7 @@ class TaskInternals:
     object_seen: bool
 
 
+@fast_frozen_init
 @dataclass(frozen=True, eq=False)
 class TaskCommand:
     """The output of one period: desired pose (eq. 10), gripper command, state, internals.
@@ -419,6 +425,7 @@ class TaskCommand:
     transition: Transition | None = None
 
 
+@fast_frozen_init
 @dataclass(frozen=True)
 class LawStep:
     """A state's law for one period: the command, its reactive record and whether the subtask is finished."""
@@ -446,13 +453,47 @@ def _cmp(value: float, limit: float) -> str:
     return "<=" if value <= limit else ">"
 
 
+@dataclass(frozen=True)
+class _StatusTexts:
+    """The parts of the laws' status that are the same every period: formatted once per task and config."""
+
+    task: PickPlaceTask
+    config: PickPlaceConfig
+    position_tolerance: str
+    depth_tolerance: str
+    above_object: str
+    above_hole: str
+
+    @classmethod
+    def of(cls, task: PickPlaceTask, config: PickPlaceConfig) -> _StatusTexts:
+        """The texts of `task` under `config` (the same f-strings the laws would format every period)."""
+        (ox, oy), (hx, hy) = task.object_xy, task.hole_xy
+        return cls(task, config, _mm(config.position_tolerance), _mm(config.depth_tolerance),
+                   f"above the object's overhead estimate ({ox:.3f}, {oy:.3f}) m",
+                   f"above the hole ({hx:.3f}, {hy:.3f}) m")
+
+
+def _texts(m: PickPlaceStateMachine) -> _StatusTexts:
+    """The machine's constant status texts, made again if its task or config was replaced."""
+    texts = m._texts
+    if texts is None or texts.task is not m.task or texts.config is not m.config:
+        texts = m._texts = _StatusTexts.of(m.task, m.config)
+    return texts
+
+
 # -- the laws of the states: (machine, obs, Ts) -> LawStep, command and finished together -------------
 
 
 def _pbvs(m: PickPlaceStateMachine, obs: TaskObservation, ts: float, target: np.ndarray, yaw: float,
           period: float) -> ReactiveStep:
-    """One PBVS period: f2 on e_w to `target`, f3 on the yaw error to `yaw` (modulo `period`)."""
-    return pbvs_step(target, obs.x_e, yaw, obs.theta_e, m.config.f2, m.config.f3, ts, period=period)
+    """One PBVS period: f2 on e_w to `target`, f3 on the yaw error to `yaw` (modulo `period`).
+
+    `pbvs_step` on floats: the laws' targets are new float64 arrays (checked here as pbvs_step checks them),
+    the observation's x_e a checked, read-only (3,) float64 array (TaskObservation), whose floats are
+    what pbvs_step's check would return."""
+    cfg = m.config
+    return _pbvs_step_floats(_checked_floats("x_t", np.asarray(target, dtype=float), (3,)), obs.x_e.tolist(), yaw,
+                             obs.theta_e, cfg.f2, cfg.f3, ts, period)
 
 
 def _pbvs_law(step: ReactiveStep, target: np.ndarray, yaw: float, finished: bool, status: str) -> LawStep:
@@ -464,7 +505,8 @@ def _move_to(m: PickPlaceStateMachine, obs: TaskObservation, ts: float, target: 
     """PBVS to `target` at `yaw`; finished when |e_w| <= position_tolerance."""
     step = _pbvs(m, obs, ts, target, yaw, period)
     e, tol = step.position_error_norm, m.config.position_tolerance
-    return _pbvs_law(step, target, yaw, e <= tol, f"position error {_mm(e)} {_cmp(e, tol)} {_mm(tol)} {where}")
+    return _pbvs_law(step, target, yaw, e <= tol,
+                     f"position error {_mm(e)} {_cmp(e, tol)} {_texts(m).position_tolerance} {where}")
 
 
 def _vertical(m: PickPlaceStateMachine, obs: TaskObservation, ts: float, z: float) -> tuple[np.ndarray, ReactiveStep]:
@@ -476,7 +518,7 @@ def _vertical(m: PickPlaceStateMachine, obs: TaskObservation, ts: float, z: floa
 def _depth(m: PickPlaceStateMachine, obs: TaskObservation, z: float, name: str) -> tuple[bool, str]:
     """Whether |Z_e - z| <= depth_tolerance, and the status saying so."""
     e, tol = abs(float(obs.x_e[2]) - z), m.config.depth_tolerance
-    return e <= tol, f"depth error {_mm(e)} {_cmp(e, tol)} {_mm(tol)} at {name} {z:.3f} m"
+    return e <= tol, f"depth error {_mm(e)} {_cmp(e, tol)} {_texts(m).depth_tolerance} at {name} {z:.3f} m"
 
 
 def _vertical_to(m: PickPlaceStateMachine, obs: TaskObservation, ts: float, z: float, name: str) -> LawStep:
@@ -490,8 +532,7 @@ def _move_above_object(m: PickPlaceStateMachine, obs: TaskObservation, ts: float
     """PBVS (f2) to (x_obj, y_obj, Z_move), the overhead camera's estimate, holding the yaw."""
     xy = m.task.object_xy
     target = np.array([*xy, m.config.z_move])
-    where = f"above the object's overhead estimate ({xy[0]:.3f}, {xy[1]:.3f}) m"
-    return _move_to(m, obs, ts, target, m._hold_yaw, NO_SYMMETRY_PERIOD, where)
+    return _move_to(m, obs, ts, target, m._hold_yaw, NO_SYMMETRY_PERIOD, _texts(m).above_object)
 
 
 def _align_object(m: PickPlaceStateMachine, obs: TaskObservation, ts: float) -> LawStep:
@@ -565,7 +606,7 @@ def _move_to_hole(m: PickPlaceStateMachine, obs: TaskObservation, ts: float) -> 
     """PBVS (f2) to (x_hole, y_hole, Z_move); a cube also turns to theta_s (eq. 9, position-based line)."""
     task = m.task
     target = np.array([*task.hole_xy, m.config.z_move])
-    where = f"above the hole ({task.hole_xy[0]:.3f}, {task.hole_xy[1]:.3f}) m"
+    where = _texts(m).above_hole
     if task.kind == "cube":
         return _move_to(m, obs, ts, target, float(task.hole_theta), CUBE_PERIOD, where)  # type: ignore[arg-type]
     return _move_to(m, obs, ts, target, m._hold_yaw, NO_SYMMETRY_PERIOD, where)
@@ -679,6 +720,8 @@ class PickPlaceStateMachine:
     Observable: `state`, `history` (list of `Transition`), `period` (number of periods stepped),
     `periods_in_state`, `stationary_count`, `lost_periods`, `failure_reason`.
     """
+
+    _texts: _StatusTexts | None = None  # the laws' constant status texts (`_texts`), made at the first use
 
     def __init__(self, task: PickPlaceTask, config: PickPlaceConfig | None = None) -> None:
         if not isinstance(task, PickPlaceTask):
