@@ -28,8 +28,11 @@ def fast_frozen_init(cls: C) -> C:
         raise TypeError(f"fast_frozen_init: {cls.__name__} is not a frozen dataclass")
     if "__slots__" in cls.__dict__:
         raise TypeError(f"fast_frozen_init: {cls.__name__} has __slots__ (no instance __dict__)")
-    fields = [f for f in cls.__dict__["__dataclass_fields__"].values()]
-    if any(f._field_type is not dataclasses._FIELD or not f.init or f.kw_only for f in fields):  # type: ignore[attr-defined]
+    fields = list(cls.__dict__["__dataclass_fields__"].values())
+    plain = getattr(dataclasses, "_FIELD", None)  # how dataclasses marks a plain field (not ClassVar, InitVar)
+    if plain is None or any(not hasattr(f, "_field_type") for f in fields):
+        return cls  # a dataclasses module laid out otherwise: the generated __init__ stays (correct, slower)
+    if any(f._field_type is not plain or not f.init or f.kw_only for f in fields):
         raise TypeError(f"fast_frozen_init: {cls.__name__} has an InitVar, init=False or keyword-only field")
     namespace: dict[str, Any] = {"_MISSING": dataclasses.MISSING}
     args, body = ["self"], ["_d = self.__dict__"]

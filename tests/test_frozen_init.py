@@ -156,3 +156,15 @@ def test_frozen_arrays_stay_read_only() -> None:
         assert isinstance(arr, np.ndarray) and not arr.flags.writeable
         with pytest.raises(ValueError):
             arr[0] = 1.0
+
+
+def test_a_dataclasses_module_laid_out_otherwise_keeps_the_generated_init(monkeypatch: pytest.MonkeyPatch) -> None:
+    @dataclasses.dataclass(frozen=True)
+    class Point:
+        x: float
+        y: float = 0.0
+
+    generated = Point.__init__
+    monkeypatch.delattr(dataclasses, "_FIELD")  # a future Python's dataclasses, say
+    assert fast_frozen_init(Point) is Point and Point.__init__ is generated
+    assert Point(1.0) == Point(1.0, 0.0)
