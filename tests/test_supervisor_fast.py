@@ -63,10 +63,7 @@ def test_seeded_targets_match_the_straightforward_path() -> None:
             target = planned.copy()
             planned[rng.randrange(len(lo))] = math.nan
         _check(fast, plain, target, planned)
-        fast_answer = fast._within_limits(target, planned)
-        if fast_answer is not None:
-            taken += 1
-            assert fast_answer[2] == fast_answer[0].tolist()
+        taken += fast._within_limits(target, planned) is not None
     assert taken > 1000  # the float path decided most of them
 
 

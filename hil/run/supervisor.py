@@ -57,18 +57,17 @@ class Supervisor:
         """
         fast = self._within_limits(q_target, q_planned)
         if fast is not None:
-            q_cmd, limited, q_floats = fast
+            q_cmd, limited = fast
         else:
             clamped, violations = clamp_to_limits(q_target, self.lower, self.upper, self.names)
             worst = [v for v in violations if abs(v.value - v.limit) > self.limit_tolerance] if violations else None
             if worst:
                 raise SafetyStop("supervisor/joint_limits", f"target outside the joint limits: {worst[0]}")
             q_cmd, limited = limit_step(clamped, q_planned, self.max_step)
-            q_floats = q_cmd.tolist()
         floor = -self.table_margin
         # the tool point's height on floats decides when it is clear of the floor by more than its error
         # bound; else (and for the message) forward's exact z, as tool_pose has it, decides
-        if tool_height(self.arm, q_floats) >= floor + HEIGHT_ERROR_BOUND:
+        if tool_height(self.arm, q_cmd.tolist()) >= floor + HEIGHT_ERROR_BOUND:
             return q_cmd, limited
         z = float(forward_shared(self.arm, q_cmd)[2, 3])
         if z < floor:
@@ -77,13 +76,12 @@ class Supervisor:
                              f"minus {self.table_margin * 1e3:.0f} mm")
         return q_cmd, limited
 
-    def _within_limits(self, q_target: np.ndarray, q_planned: np.ndarray,
-                       ) -> tuple[np.ndarray, bool, list[float]] | None:
+    def _within_limits(self, q_target: np.ndarray, q_planned: np.ndarray) -> tuple[np.ndarray, bool] | None:
         """`limit_step(clamp_to_limits(q_target, ...)[0], q_planned, max_step)` of the usual period, on floats
         with the limits checked once: float64 vectors of the limits' length, all finite, the target inside
         limits that have no zero (clamp_to_limits then returns the target itself, without violations) and
-        one positive float bound; also the command's floats (its tolist()). None otherwise: `joints` then takes
-        the straightforward path, which also raises what it raises."""
+        one positive float bound. None otherwise: `joints` then takes the straightforward path, which also
+        raises what it raises."""
         lower, upper, names = self.lower, self.upper, self.names
         if not (type(q_target) is type(q_planned) is type(lower) is type(upper) is np.ndarray
                 and q_target.dtype == q_planned.dtype == lower.dtype == upper.dtype == np.float64
@@ -112,9 +110,8 @@ class Supervisor:
         if math.isnan(sum(ratios)):
             ratio = math.nan
         if ratio <= 1.0:
-            return np.array(targets), False, targets
-        bounded = [c + s / ratio for c, s in zip(currents, step, strict=True)]
-        return np.array(bounded), True, bounded
+            return np.array(targets), False
+        return np.array([c + s / ratio for c, s in zip(currents, step, strict=True)]), True
 
     def camera(self, name: str, frame_stamp: float | None, now: float, image: np.ndarray | None = None) -> None:
         """Refuse to servo on a frame older than `stale_after_s` (or on none at all), or on a black one
