@@ -7,10 +7,7 @@ point below the table plane minus a margin), and a stale- or black-frame check. 
 
 from __future__ import annotations
 
-import math
-import operator
 from dataclasses import dataclass
-from typing import ClassVar
 
 import numpy as np
 
@@ -43,9 +40,6 @@ class Supervisor:
     table_margin: float
     stale_after_s: float
     limit_tolerance: float = 1e-6
-    #: (lower bytes, upper bytes, names) and the limits as floats, once they were found valid, finite and
-    #: without a zero (see `_within_limits`): kept by the instance, rebuilt when the limits change
-    _limits: ClassVar[tuple[tuple[bytes, bytes, tuple[str, ...]], list[float], list[float]] | None] = None
 
     def joints(self, q_target: np.ndarray, q_planned: np.ndarray) -> tuple[np.ndarray, bool]:
         """The command to send: inside the limits, at most `max_step` per joint from `q_planned`
@@ -55,15 +49,11 @@ class Supervisor:
         segment or two ahead of its measured position, and bounding against that would throttle
         the arm to a fraction of `max_step`.
         """
-        fast = self._within_limits(q_target, q_planned)
-        if fast is not None:
-            q_cmd, limited = fast
-        else:
-            clamped, violations = clamp_to_limits(q_target, self.lower, self.upper, self.names)
-            worst = [v for v in violations if abs(v.value - v.limit) > self.limit_tolerance] if violations else None
-            if worst:
-                raise SafetyStop("supervisor/joint_limits", f"target outside the joint limits: {worst[0]}")
-            q_cmd, limited = limit_step(clamped, q_planned, self.max_step)
+        clamped, violations = clamp_to_limits(q_target, self.lower, self.upper, self.names)
+        worst = [v for v in violations if abs(v.value - v.limit) > self.limit_tolerance] if violations else None
+        if worst:
+            raise SafetyStop("supervisor/joint_limits", f"target outside the joint limits: {worst[0]}")
+        q_cmd, limited = limit_step(clamped, q_planned, self.max_step)
         floor = -self.table_margin
         # the tool point's height on floats decides when it is clear of the floor by more than its error
         # bound; else (and for the message) forward's exact z, as tool_pose has it, decides
@@ -75,43 +65,6 @@ class Supervisor:
                              f"tool point {z * 1e3:.1f} mm is below the table plane "
                              f"minus {self.table_margin * 1e3:.0f} mm")
         return q_cmd, limited
-
-    def _within_limits(self, q_target: np.ndarray, q_planned: np.ndarray) -> tuple[np.ndarray, bool] | None:
-        """`limit_step(clamp_to_limits(q_target, ...)[0], q_planned, max_step)` of the usual period, on floats
-        with the limits checked once: float64 vectors of the limits' length, all finite, the target inside
-        limits that have no zero (clamp_to_limits then returns the target itself, without violations) and
-        one positive float bound. None otherwise: `joints` then takes the straightforward path, which also
-        raises what it raises."""
-        lower, upper, names = self.lower, self.upper, self.names
-        if not (type(q_target) is type(q_planned) is type(lower) is type(upper) is np.ndarray
-                and q_target.dtype == q_planned.dtype == lower.dtype == upper.dtype == np.float64
-                and q_target.ndim == q_planned.ndim == lower.ndim == upper.ndim == 1):
-            return None
-        key = (lower.tobytes(), upper.tobytes(), names)
-        known = self._limits
-        if known is None or known[0] != key:
-            los, his = lower.tolist(), upper.tolist()
-            if (not all(map(math.isfinite, los)) or not all(map(math.isfinite, his)) or any(map(operator.gt, los, his))
-                    or 0.0 in los or 0.0 in his or (names is not None and len(names) != len(los))):
-                return None  # clamp_to_limits raises, or a zero limit makes np.clip's choices its own
-            known = self._limits = (key, los, his)
-        _key, los, his = known
-        bound = self.max_step
-        targets, currents = q_target.tolist(), q_planned.tolist()
-        n = len(los)
-        if (len(targets) != n or len(currents) != n or type(bound) is not float or not bound > 0.0
-                or not all(map(math.isfinite, targets)) or not all(map(math.isfinite, currents))
-                or not all(map(operator.le, los, targets)) or not all(map(operator.le, targets, his))):
-            return None
-        # limit_step's arithmetic on the same floats (control/joint_safety.py)
-        step = list(map(operator.sub, targets, currents))
-        ratios = [abs(s) / bound for s in step]
-        ratio = max(ratios) if n else 0.0
-        if math.isnan(sum(ratios)):
-            ratio = math.nan
-        if ratio <= 1.0:
-            return np.array(targets), False
-        return np.array([c + s / ratio for c, s in zip(currents, step, strict=True)]), True
 
     def camera(self, name: str, frame_stamp: float | None, now: float, image: np.ndarray | None = None) -> None:
         """Refuse to servo on a frame older than `stale_after_s` (or on none at all), or on a black one
