@@ -84,8 +84,16 @@ def test_the_control_thread_and_unbound_work_share_one_cpu_and_the_rest_get_the_
         started = threading.Thread(target=lambda: None)  # a thread started inside inherits the control CPU
         started.start()
         started.join()
+        stays, stays_done = threading.Event(), threading.Event()  # ... and one that outlives the block gets
+        lasting = threading.Thread(target=lambda: (stays.set(), stays_done.wait()), daemon=True)  # the caller's
+        lasting.start()  # CPUs back after it
+        stays.wait()
+        assert lasting.native_id is not None and os.sched_getaffinity(lasting.native_id) == {control}
     assert parse_cpumask(mask.read_text()) == _MINE
     assert os.sched_getaffinity(0) == _MINE and os.sched_getaffinity(worker_tid) == _MINE
+    assert os.sched_getaffinity(lasting.native_id) == _MINE
+    stays_done.set()
+    lasting.join()
     assert lock.read_text() == ""
 
 

@@ -159,9 +159,11 @@ def _restore(cpumask: str, original: str, held: int) -> None:
 
 @contextlib.contextmanager
 def _threads_placed(control: int, workers: set[int]) -> Iterator[None]:
-    """The calling thread on `control`, every other thread of the process on `workers`; each thread's old
-    affinity back after (threads that ended meanwhile are skipped)."""
+    """The calling thread on `control`, every other thread of the process on `workers`; after, each thread's old
+    affinity back, and the caller's to the threads started meanwhile that still run (they inherited the control
+    CPU: a native pool created lazily in the run would otherwise keep it for the life of the process)."""
     me = threading.get_native_id()
+    mine = os.sched_getaffinity(0)
     old: dict[int, set[int]] = {}
     for tid in _thread_ids():
         try:
@@ -172,9 +174,9 @@ def _threads_placed(control: int, workers: set[int]) -> Iterator[None]:
     try:
         yield
     finally:
-        for tid, cpus in old.items():
-            with contextlib.suppress(OSError):
-                os.sched_setaffinity(tid, cpus)
+        for tid in _thread_ids():
+            with contextlib.suppress(OSError):  # a thread that ended meanwhile
+                os.sched_setaffinity(tid, old.get(tid, mine))
 
 
 def _cpus(cpus: set[int]) -> str:
