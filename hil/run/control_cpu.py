@@ -41,6 +41,8 @@ import threading
 from collections.abc import Iterator
 from pathlib import Path
 
+from hil.run.realtime_priority import thread_ids
+
 WORKQUEUE_CPUMASK = "/sys/devices/virtual/workqueue/cpumask"
 """The CPUs the kernel's unbound workqueues may run on (a hex bitmap in 32-bit groups, "3" or "ff,ffffffff")."""
 CONTROL_CPU_LOCK = "/run/lock/hil-control-cpu.lock" if os.path.isdir("/run/lock") else \
@@ -67,14 +69,6 @@ def format_cpumask(cpus: set[int]) -> str:
         if not bits:
             break
     return ",".join([f"{groups[-1]:x}"] + [f"{g:08x}" for g in reversed(groups[:-1])])
-
-
-def _thread_ids() -> list[int]:
-    """Every thread of this process, native ones too (Linux: /proc/self/task); empty where unknown."""
-    try:
-        return [int(tid) for tid in os.listdir("/proc/self/task")]
-    except OSError:
-        return []
 
 
 @contextlib.contextmanager
@@ -165,7 +159,7 @@ def _threads_placed(control: int, workers: set[int]) -> Iterator[None]:
     me = threading.get_native_id()
     mine = os.sched_getaffinity(0)
     old: dict[int, set[int]] = {}
-    for tid in _thread_ids():
+    for tid in thread_ids():
         try:
             old[tid] = os.sched_getaffinity(tid)
             os.sched_setaffinity(tid, {control} if tid == me else workers)
@@ -174,7 +168,7 @@ def _threads_placed(control: int, workers: set[int]) -> Iterator[None]:
     try:
         yield
     finally:
-        for tid in _thread_ids():
+        for tid in thread_ids():
             with contextlib.suppress(OSError):  # a thread that ended meanwhile
                 os.sched_setaffinity(tid, old.get(tid, mine))
 

@@ -72,7 +72,7 @@ def raise_control_thread(priority: int = CONTROL_PRIORITY) -> bool:
     return True
 
 
-def _thread_ids() -> list[int]:
+def thread_ids() -> list[int]:
     """Every thread of this process, native ones too (Linux: /proc/self/task); empty where unknown."""
     try:
         return [int(tid) for tid in os.listdir("/proc/self/task")]
@@ -87,7 +87,7 @@ def lower_worker_threads(priority: int = RT_PRIORITY) -> int:
     if not hasattr(os, "sched_setscheduler"):
         return 0
     moved = 0
-    for tid in _thread_ids():
+    for tid in thread_ids():
         try:
             if os.sched_getscheduler(tid) == os.SCHED_FIFO and os.sched_getparam(tid).sched_priority == priority:
                 os.sched_setscheduler(tid, os.SCHED_OTHER, os.sched_param(0))

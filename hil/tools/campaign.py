@@ -28,12 +28,11 @@ clock, on emulated benches only (a physical arm cannot be run many times at once
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import os
 import re
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Protocol
 
@@ -205,7 +204,7 @@ def run_campaign(spec: CampaignSpec, out_dir: Path, workers: int | None = None, 
     store.prepare(runs)
     todo = [r for r in runs if store.read_row(r) is None]
     side_by_side = ray_address is not None or min(workers or os.cpu_count() or 1, len(todo)) > 1
-    todo = [dataclasses.replace(r, alone=False) for r in todo] if side_by_side else todo
+    todo = [replace(r, alone=False) for r in todo] if side_by_side else todo
     if progress is not None:
         progress.started(len(runs), len(runs) - len(todo))
 
